@@ -1,0 +1,155 @@
+//! The per-point encode pipeline shared by every backend.
+
+use rayon::prelude::*;
+
+use crate::interpolant::{InterpolantShape, TangentInterpolant, Value3};
+use crate::representation::{Representation, Resampler};
+use crate::samples::SampleSet;
+use crate::{Error, Result};
+
+/// The fitting half of a backend: turns each point's resampled values into its coefficients, and
+/// the per-point results into a [`Representation`].
+///
+/// # Note to implementors
+/// [`encode`] calls, in order: [`Fitter::resampler`] once; then, in parallel over points,
+/// [`Fitter::new_scratch`] once per worker and [`Fitter::fit_point`] once per point with the
+/// interpolated RGB values at the resampler's targets (in target order); finally
+/// [`Fitter::assemble`] once with every point's fit in point order.
+pub trait Fitter: Sync {
+    /// The representation this fitter produces.
+    type Output: Representation;
+    /// Per-worker scratch space, reused across points (no allocation per point).
+    type Scratch: Send;
+    /// One point's fitted data.
+    type PointFit: Send;
+
+    /// The target domain.
+    fn resampler(&self) -> &dyn Resampler;
+
+    /// Fresh scratch space for one worker.
+    fn new_scratch(&self) -> Self::Scratch;
+
+    /// Fit one point from its resampled RGB values (one per target).
+    ///
+    /// # Errors
+    /// A backend error naming `point` (for example [`Error::Numerical`]).
+    fn fit_point(
+        &self,
+        point: usize,
+        resampled: &[Value3],
+        scratch: &mut Self::Scratch,
+    ) -> Result<Self::PointFit>;
+
+    /// Assemble the field from every point's fit, in point order.
+    ///
+    /// # Errors
+    /// A backend error (for example when the field would be too large to index).
+    fn assemble(&self, fits: Vec<Self::PointFit>) -> Result<Self::Output>;
+}
+
+/// What an encode saw, for reports.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct EncodeReport {
+    /// Points encoded.
+    pub points: usize,
+    /// Samples used (above the horizon).
+    pub samples: usize,
+    /// Samples dropped below the horizon when the sample set was built.
+    pub dropped_below_horizon: u64,
+    /// Points with no sample at all (their colour is zero everywhere).
+    pub points_without_samples: usize,
+    /// Points whose samples all had one tangent-plane position.
+    pub points_single_site: usize,
+    /// Points whose samples were collinear on the tangent plane.
+    pub points_collinear: usize,
+    /// Samples merged into another at the same tangent-plane position.
+    pub duplicates_merged: usize,
+    /// Resampling targets per point.
+    pub targets: usize,
+}
+
+/// Encode a sample set with a backend: per point, project the samples to the tangent plane,
+/// interpolate ([`TangentInterpolant`]) at the resampler's targets, fit; in parallel over points
+/// (rayon); `progress` is called with the number of points finished since the last call.
+///
+/// # Errors
+/// The first error of any point (interpolation or fit), naming the point.
+pub fn encode<F: Fitter>(
+    samples: &SampleSet,
+    fitter: &F,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(F::Output, EncodeReport)> {
+    let targets = fitter.resampler().targets();
+    let n = samples.point_count();
+    let results: Vec<(F::PointFit, PointStats)> = (0..n)
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(
+            || (fitter.new_scratch(), PointBuffers::default()),
+            |(scratch, bufs), point| {
+                let stats = resample_point(samples, point, targets, bufs)?;
+                let fit = fitter.fit_point(point, &bufs.resampled, scratch)?;
+                progress(1);
+                Ok((fit, stats))
+            },
+        )
+        .collect::<Result<_>>()?;
+    let mut report = EncodeReport {
+        points: n,
+        samples: samples.sample_count(),
+        dropped_below_horizon: samples.total_dropped_below_horizon(),
+        targets: targets.len(),
+        ..EncodeReport::default()
+    };
+    let mut fits = Vec::with_capacity(n);
+    for (fit, s) in results {
+        match s.shape {
+            InterpolantShape::Empty => report.points_without_samples += 1,
+            InterpolantShape::Single => report.points_single_site += 1,
+            InterpolantShape::Collinear => report.points_collinear += 1,
+            _ => {}
+        }
+        report.duplicates_merged += s.merged;
+        fits.push(fit);
+    }
+    Ok((fitter.assemble(fits)?, report))
+}
+
+#[derive(Default)]
+struct PointBuffers {
+    uv: Vec<[f64; 2]>,
+    values: Vec<Value3>,
+    resampled: Vec<Value3>,
+}
+
+struct PointStats {
+    shape: InterpolantShape,
+    merged: usize,
+}
+
+fn resample_point(
+    samples: &SampleSet,
+    point: usize,
+    targets: &[[f64; 2]],
+    bufs: &mut PointBuffers,
+) -> Result<PointStats> {
+    let frame = samples.points().frame(point);
+    let (dirs, vals) = samples.point_samples(point);
+    bufs.uv.clear();
+    bufs.values.clear();
+    for (d, v) in dirs.iter().zip(vals) {
+        let l = frame.to_local(*d);
+        bufs.uv.push([f64::from(l.x), f64::from(l.y)]);
+        bufs.values.push(v.map(f64::from));
+    }
+    let interp = TangentInterpolant::new(&bufs.uv, &bufs.values).map_err(|e| Error::Numerical {
+        point,
+        reason: e.to_string(),
+    })?;
+    bufs.resampled.clear();
+    bufs.resampled.extend(targets.iter().map(|&t| interp.eval(t)));
+    Ok(PointStats {
+        shape: interp.shape(),
+        merged: dirs.len() - interp.site_count(),
+    })
+}

@@ -1,0 +1,217 @@
+//! Local frames (t, b, n) built from a normal, and the tangent-plane projection.
+
+use glam::Vec3;
+
+use crate::{Error, Result};
+
+/// An orthonormal, right-handed frame (t, b, n) at a point, built from its unit normal n.
+///
+/// The construction is the branchless one of Duff et al., "Building an Orthonormal Basis,
+/// Revisited" (JCGT 6(1), 2017), which is exact to rounding for every normal including
+/// (0, 0, -1), and deterministic: the same normal always gives the same frame, bit for bit, so
+/// frames are never stored (DESIGN section 3).
+///
+/// Local coordinates of a direction d are x = d.t, y = d.b, z = d.n; the tangent-plane
+/// position is (u, v) = (x, y).
+///
+/// *See also* [`LocalFrame::try_new`] for a checked constructor that normalises its input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalFrame {
+    /// First tangent, t.
+    pub t: Vec3,
+    /// Second tangent, b = n x t.
+    pub b: Vec3,
+    /// Unit normal, n.
+    pub n: Vec3,
+}
+
+impl LocalFrame {
+    /// Frame of a normal that is already unit length (not checked; see [`LocalFrame::try_new`]).
+    ///
+    /// The sign of `n.z` is taken with `copysign`, so `-0.0` counts as negative; both choices are
+    /// exact, and the rule makes the function branchless and deterministic.
+    #[inline]
+    pub fn from_unit_normal(n: Vec3) -> Self {
+        let sign = 1.0f32.copysign(n.z);
+        let a = -1.0 / (sign + n.z);
+        let c = n.x * n.y * a;
+        let t = Vec3::new(1.0 + sign * n.x * n.x * a, sign * c, -sign * n.x);
+        let b = Vec3::new(c, sign + n.y * n.y * a, -n.y);
+        Self { t, b, n }
+    }
+
+    /// Frame of a normal of any non-zero finite length, normalised first.
+    ///
+    /// # Errors
+    /// [`Error::InvalidNormal`] naming `point` when the normal is zero, too short to normalise,
+    /// or not finite.
+    pub fn try_new(point: usize, normal: Vec3) -> Result<Self> {
+        let n = unit_normal(point, normal)?;
+        Ok(Self::from_unit_normal(n))
+    }
+
+    /// Local coordinates (x, y, z) = (d.t, d.b, d.n) of a world direction.
+    #[inline]
+    pub fn to_local(&self, d: Vec3) -> Vec3 {
+        Vec3::new(d.dot(self.t), d.dot(self.b), d.dot(self.n))
+    }
+
+    /// World direction of local coordinates (x, y, z).
+    #[inline]
+    pub fn to_world(&self, local: Vec3) -> Vec3 {
+        self.t * local.x + self.b * local.y + self.n * local.z
+    }
+}
+
+/// The normalised normal of `point`, or [`Error::InvalidNormal`].
+///
+/// # Errors
+/// When the normal is zero, has a length that does not normalise to a finite unit vector, or
+/// has a NaN or infinite component.
+pub fn unit_normal(point: usize, normal: Vec3) -> Result<Vec3> {
+    normal.try_normalize().ok_or(Error::InvalidNormal {
+        point,
+        normal: normal.to_array(),
+    })
+}
+
+/// The local view direction used for reconstruction (DESIGN section 3), always with z >= 0.
+///
+/// Above the horizon (z > 0) it is the direction itself; its tangent-plane position is
+/// (u, v) = (x, y). At or below the horizon it is the horizon point in the same azimuth,
+/// (x, y, 0) / |(x, y)|; for the one direction with no azimuth (straight down, x = y = 0) it is
+/// (1, 0, 0), the t axis on the horizon. A zero input (the eye exactly at the point) gives
+/// (0, 0, 1), the view along the normal. The result's (x, y) lies in the closed unit disk.
+#[inline]
+pub fn view_direction(local: Vec3) -> Vec3 {
+    if local.z > 0.0 {
+        local
+    } else {
+        let r = (local.x * local.x + local.y * local.y).sqrt();
+        if r > 0.0 {
+            Vec3::new(local.x / r, local.y / r, 0.0)
+        } else if local.z < 0.0 {
+            Vec3::X
+        } else {
+            Vec3::Z
+        }
+    }
+}
+
+/// Unit direction from `position` toward `eye`, with the eye-at-the-point case defined.
+///
+/// Returns the normalised `eye - position`, or `None` when the eye is exactly at the point (or so
+/// close that the difference does not normalise); callers then use the view along the normal.
+#[inline]
+pub fn direction_to_eye(position: Vec3, eye: Vec3) -> Option<Vec3> {
+    (eye - position).try_normalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn check_frame(f: &LocalFrame) {
+        let tol = 8.0 * f32::EPSILON;
+        assert!((f.t.length() - 1.0).abs() < tol, "{f:?}");
+        assert!((f.b.length() - 1.0).abs() < tol, "{f:?}");
+        assert!(f.t.dot(f.b).abs() < tol, "{f:?}");
+        assert!(f.t.dot(f.n).abs() < tol, "{f:?}");
+        assert!(f.b.dot(f.n).abs() < tol, "{f:?}");
+        // Right-handed: t x b = n.
+        assert!((f.t.cross(f.b) - f.n).length() < tol, "{f:?}");
+    }
+
+    /// A unit vector from z in [-1, 1] and an angle: valid by construction, so shrinking stays valid.
+    fn unit_vector() -> impl Strategy<Value = Vec3> {
+        (-1.0f64..=1.0, 0.0f64..std::f64::consts::TAU).prop_map(|(z, phi)| {
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32).normalize()
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn frame_is_orthonormal_and_right_handed(n in unit_vector()) {
+            check_frame(&LocalFrame::from_unit_normal(n));
+        }
+
+        #[test]
+        fn frame_is_deterministic(n in unit_vector()) {
+            let a = LocalFrame::from_unit_normal(n);
+            let b = LocalFrame::from_unit_normal(n);
+            prop_assert_eq!(a.t.to_array().map(f32::to_bits), b.t.to_array().map(f32::to_bits));
+            prop_assert_eq!(a.b.to_array().map(f32::to_bits), b.b.to_array().map(f32::to_bits));
+        }
+
+        #[test]
+        fn local_world_round_trip(n in unit_vector(), d in unit_vector()) {
+            let f = LocalFrame::from_unit_normal(n);
+            let back = f.to_world(f.to_local(d));
+            prop_assert!((back - d).length() < 16.0 * f32::EPSILON);
+        }
+    }
+
+    #[test]
+    fn frame_of_south_pole_and_hair_away() {
+        for n in [
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, -0.0),
+            Vec3::new(1e-7, 0.0, -1.0).normalize(),
+            Vec3::new(0.0, -1e-7, -1.0).normalize(),
+            Vec3::new(3e-4, 2e-4, -1.0).normalize(),
+            Vec3::new(1e-20, 1e-20, -1.0).normalize(),
+            Vec3::X,
+            Vec3::NEG_Y,
+        ] {
+            if n.z == 0.0 && n.x == 0.0 && n.y == 0.0 {
+                continue;
+            }
+            check_frame(&LocalFrame::from_unit_normal(n));
+        }
+    }
+
+    #[test]
+    fn frame_matches_duff_and_glam() {
+        // glam implements the same construction; the two must agree, so the binding rule of
+        // DESIGN 3 is pinned against an independent implementation.
+        for n in [Vec3::new(0.3, -0.4, 0.866).normalize(), Vec3::new(-0.2, 0.1, -0.97).normalize()] {
+            let f = LocalFrame::from_unit_normal(n);
+            let (t, b) = n.any_orthonormal_pair();
+            assert!((f.t - t).length() < 4.0 * f32::EPSILON);
+            assert!((f.b - b).length() < 4.0 * f32::EPSILON);
+        }
+        let up = LocalFrame::from_unit_normal(Vec3::Z);
+        assert_eq!((up.t, up.b), (Vec3::X, Vec3::Y));
+    }
+
+    #[test]
+    fn zero_or_non_finite_normal_is_an_error_naming_the_point() {
+        for bad in [Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0), Vec3::new(0.0, f32::INFINITY, 0.0)] {
+            let err = LocalFrame::try_new(17, bad).unwrap_err();
+            assert!(matches!(err, Error::InvalidNormal { point: 17, .. }), "{err}");
+            assert!(err.to_string().contains("point 17"));
+        }
+        let ok = LocalFrame::try_new(0, Vec3::new(0.0, 0.0, 5.0)).unwrap();
+        assert_eq!(ok.n, Vec3::Z);
+    }
+
+    #[test]
+    fn eye_exactly_at_the_point_views_along_the_normal() {
+        assert!(direction_to_eye(Vec3::ONE, Vec3::ONE).is_none());
+        assert_eq!(view_direction(Vec3::ZERO), Vec3::Z);
+    }
+
+    #[test]
+    fn below_horizon_reconstruction_uses_the_horizon_point() {
+        assert_eq!(view_direction(Vec3::new(0.6, 0.0, -0.8)), Vec3::X);
+        assert_eq!(view_direction(Vec3::new(0.0, -0.3, -0.95)), Vec3::NEG_Y);
+        assert_eq!(view_direction(Vec3::new(0.0, 0.0, -1.0)), Vec3::X);
+        let d = view_direction(Vec3::new(0.6, 0.8, 0.0));
+        assert!((d - Vec3::new(0.6, 0.8, 0.0)).length() < 1e-6);
+        let up = Vec3::new(0.1, 0.2, 0.97);
+        assert_eq!(view_direction(up), up);
+    }
+}

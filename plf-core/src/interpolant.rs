@@ -1,0 +1,508 @@
+//! Interpolation of one point's samples on its tangent plane (DESIGN section 3).
+
+use spade::handles::FixedVertexHandle;
+use spade::{DelaunayTriangulation, HasPosition, Point2, PositionInTriangulation, Triangulation};
+
+use crate::{Error, Result};
+
+/// A colour channel triple in `f64`, as interpolated.
+pub type Value3 = [f64; 3];
+
+/// What the interpolant had to work with, after duplicates were merged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum InterpolantShape {
+    /// No samples: the interpolant is zero everywhere.
+    Empty,
+    /// One distinct position: constant.
+    Single,
+    /// Two or more distinct positions on one line: linear along the segment they span, and the
+    /// value at the closest point of that segment elsewhere.
+    Collinear,
+    /// A proper Delaunay triangulation.
+    Triangulated,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Site {
+    pos: Point2<f64>,
+    value: Value3,
+}
+
+impl HasPosition for Site {
+    type Scalar = f64;
+    fn position(&self) -> Point2<f64> {
+        self.pos
+    }
+}
+
+#[derive(Debug)]
+enum Inner {
+    Empty,
+    Constant(Value3),
+    Segment {
+        origin: [f64; 2],
+        axis: [f64; 2],
+        /// Parameters along `axis`, sorted ascending, with their values.
+        ts: Vec<f64>,
+        values: Vec<Value3>,
+    },
+    Delaunay {
+        tri: Box<DelaunayTriangulation<Site>>,
+        /// The convex hull as a closed polygon (positions and values).
+        hull: Vec<Site>,
+    },
+}
+
+/// The shared tangent-plane interpolant of one point: Delaunay triangulation (spade) of the
+/// projected samples, barycentric inside the convex hull; outside it, the value at the closest
+/// point of the hull boundary (linear along that hull edge).
+///
+/// Duplicate (u, v) positions are merged first and their values averaged. Degenerate inputs have
+/// defined results ([`InterpolantShape`]): no samples give zero, one gives a constant, two or
+/// more on one line give the closest point of their segment. Coordinates smaller in magnitude
+/// than [`spade::MIN_ALLOWED_VALUE`] (about 1e-19) are flushed to zero before they reach spade,
+/// which refuses them; that moves a point by less than 1e-19 in the unit disk.
+///
+/// ```
+/// use plf_core::TangentInterpolant;
+/// let uv = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+/// let vals = [[0.0; 3], [1.0; 3], [2.0; 3]];
+/// let f = TangentInterpolant::new(&uv, &vals).unwrap();
+/// let v = f.eval([0.25, 0.25]);
+/// assert!((v[0] - 0.75).abs() < 1e-12);
+/// ```
+#[derive(Debug)]
+pub struct TangentInterpolant {
+    inner: Inner,
+    sites: usize,
+}
+
+fn flush(c: f64) -> f64 {
+    // `+ 0.0` turns -0.0 into +0.0 so that the two compare as duplicates.
+    if c.abs() < spade::MIN_ALLOWED_VALUE {
+        0.0
+    } else {
+        c + 0.0
+    }
+}
+
+fn lerp3(a: Value3, b: Value3, t: f64) -> Value3 {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+/// Closest point of segment ab to p, as the parameter in [0, 1] and the squared distance.
+fn closest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
+    let ab = [b[0] - a[0], b[1] - a[1]];
+    let ap = [p[0] - a[0], p[1] - a[1]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1];
+    let t = if len2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
+    (t, d[0] * d[0] + d[1] * d[1])
+}
+
+impl TangentInterpolant {
+    /// Build the interpolant of samples at tangent-plane positions `uv` with colours `values`.
+    ///
+    /// # Errors
+    /// [`Error::Layout`] when the slices differ in length; [`Error::InvalidParameter`] when a
+    /// position or value is not finite, or a position lies outside [-1, 1]^2 by more than
+    /// rounding (tangent-plane positions of unit directions lie in the unit disk).
+    pub fn new(uv: &[[f64; 2]], values: &[Value3]) -> Result<Self> {
+        if uv.len() != values.len() {
+            return Err(Error::Layout(format!(
+                "{} positions but {} values",
+                uv.len(),
+                values.len()
+            )));
+        }
+        const LIMIT: f64 = 1.0 + 1e-6;
+        for (i, (p, v)) in uv.iter().zip(values).enumerate() {
+            if !p.iter().all(|c| c.is_finite() && c.abs() <= LIMIT) {
+                return Err(Error::InvalidParameter {
+                    name: "uv",
+                    reason: format!("sample {i}: position {p:?} is not finite or not in [-1, 1]^2"),
+                });
+            }
+            if !v.iter().all(|c| c.is_finite()) {
+                return Err(Error::InvalidParameter {
+                    name: "values",
+                    reason: format!("sample {i}: value {v:?} is not finite"),
+                });
+            }
+        }
+        let sites = merge_duplicates(uv, values);
+        let count = sites.len();
+        let inner = match sites.len() {
+            0 => Inner::Empty,
+            1 => Inner::Constant(sites[0].value),
+            _ => {
+                let mut tri = DelaunayTriangulation::<Site>::new();
+                for s in &sites {
+                    // Positions were validated and flushed, so spade cannot refuse them.
+                    tri.insert(*s).map_err(|e| Error::Numerical {
+                        point: usize::MAX,
+                        reason: format!("triangulation refused a site: {e:?}"),
+                    })?;
+                }
+                if tri.num_inner_faces() == 0 {
+                    segment_of(&sites)
+                } else {
+                    let hull = tri
+                        .convex_hull()
+                        .map(|e| *e.from().data())
+                        .collect::<Vec<_>>();
+                    Inner::Delaunay {
+                        tri: Box::new(tri),
+                        hull,
+                    }
+                }
+            }
+        };
+        Ok(Self {
+            inner,
+            sites: count,
+        })
+    }
+
+    /// Number of distinct positions after duplicates were merged.
+    pub fn site_count(&self) -> usize {
+        self.sites
+    }
+
+    /// What kind of input the interpolant had (degenerate cases included).
+    pub fn shape(&self) -> InterpolantShape {
+        match self.inner {
+            Inner::Empty => InterpolantShape::Empty,
+            Inner::Constant(_) => InterpolantShape::Single,
+            Inner::Segment { .. } => InterpolantShape::Collinear,
+            Inner::Delaunay { .. } => InterpolantShape::Triangulated,
+        }
+    }
+
+    /// The interpolated colour at tangent-plane position `uv`.
+    ///
+    /// Defined for every finite `uv` (positions outside the hull take the closest hull point);
+    /// a non-finite `uv` gives the value at the origin's closest point, never a panic.
+    pub fn eval(&self, uv: [f64; 2]) -> Value3 {
+        let p = if uv[0].is_finite() && uv[1].is_finite() {
+            [flush(uv[0].clamp(-2.0, 2.0)), flush(uv[1].clamp(-2.0, 2.0))]
+        } else {
+            [0.0, 0.0]
+        };
+        match &self.inner {
+            Inner::Empty => [0.0; 3],
+            Inner::Constant(v) => *v,
+            Inner::Segment {
+                origin,
+                axis,
+                ts,
+                values,
+            } => {
+                let t = (p[0] - origin[0]) * axis[0] + (p[1] - origin[1]) * axis[1];
+                eval_segment(ts, values, t)
+            }
+            Inner::Delaunay { tri, hull } => eval_delaunay(tri, hull, p),
+        }
+    }
+}
+
+fn merge_duplicates(uv: &[[f64; 2]], values: &[Value3]) -> Vec<Site> {
+    let mut order: Vec<(u64, u64, usize)> = uv
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (flush(p[0]).to_bits(), flush(p[1]).to_bits(), i))
+        .collect();
+    order.sort_unstable();
+    let mut sites: Vec<Site> = Vec::with_capacity(uv.len());
+    let mut i = 0;
+    while i < order.len() {
+        let (ub, vb, _) = order[i];
+        let mut j = i;
+        let mut sum = [0.0f64; 3];
+        while j < order.len() && order[j].0 == ub && order[j].1 == vb {
+            let v = values[order[j].2];
+            for c in 0..3 {
+                sum[c] += v[c];
+            }
+            j += 1;
+        }
+        let n = (j - i) as f64;
+        sites.push(Site {
+            pos: Point2::new(f64::from_bits(ub), f64::from_bits(vb)),
+            value: sum.map(|s| s / n),
+        });
+        i = j;
+    }
+    sites
+}
+
+fn segment_of(sites: &[Site]) -> Inner {
+    // All sites on one line: parametrise along the direction from the first site to the one
+    // farthest from it.
+    let o = [sites[0].pos.x, sites[0].pos.y];
+    let far = sites
+        .iter()
+        .map(|s| {
+            let d = [s.pos.x - o[0], s.pos.y - o[1]];
+            (d[0] * d[0] + d[1] * d[1], d)
+        })
+        .fold((0.0, [1.0, 0.0]), |best, x| if x.0 > best.0 { x } else { best });
+    let len = far.0.sqrt();
+    let axis = [far.1[0] / len, far.1[1] / len];
+    let mut pairs: Vec<(f64, Value3)> = sites
+        .iter()
+        .map(|s| ((s.pos.x - o[0]) * axis[0] + (s.pos.y - o[1]) * axis[1], s.value))
+        .collect();
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (ts, values) = pairs.into_iter().unzip();
+    Inner::Segment {
+        origin: o,
+        axis,
+        ts,
+        values,
+    }
+}
+
+fn eval_segment(ts: &[f64], values: &[Value3], t: f64) -> Value3 {
+    let last = ts.len() - 1;
+    if t <= ts[0] {
+        return values[0];
+    }
+    if t >= ts[last] {
+        return values[last];
+    }
+    // First index with ts[k] > t; 1 <= k <= last.
+    let k = ts.partition_point(|&x| x <= t);
+    let w = (t - ts[k - 1]) / (ts[k] - ts[k - 1]);
+    lerp3(values[k - 1], values[k], w)
+}
+
+fn vertex_site(tri: &DelaunayTriangulation<Site>, h: FixedVertexHandle) -> Site {
+    *tri.vertex(h).data()
+}
+
+fn eval_delaunay(tri: &DelaunayTriangulation<Site>, hull: &[Site], p: [f64; 2]) -> Value3 {
+    match tri.locate(Point2::new(p[0], p[1])) {
+        PositionInTriangulation::OnVertex(h) => vertex_site(tri, h).value,
+        PositionInTriangulation::OnEdge(e) => {
+            let [a, b] = tri.directed_edge(e).vertices().map(|v| *v.data());
+            let (t, _) = closest_on_segment(p, [a.pos.x, a.pos.y], [b.pos.x, b.pos.y]);
+            lerp3(a.value, b.value, t)
+        }
+        PositionInTriangulation::OnFace(f) => {
+            let [a, b, c] = tri.face(f).vertices().map(|v| *v.data());
+            barycentric(p, &a, &b, &c)
+        }
+        PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
+            closest_on_hull(hull, p)
+        }
+    }
+}
+
+fn barycentric(p: [f64; 2], a: &Site, b: &Site, c: &Site) -> Value3 {
+    let (ax, ay) = (a.pos.x, a.pos.y);
+    let v0 = [b.pos.x - ax, b.pos.y - ay];
+    let v1 = [c.pos.x - ax, c.pos.y - ay];
+    let v2 = [p[0] - ax, p[1] - ay];
+    let det = v0[0] * v1[1] - v1[0] * v0[1];
+    if det == 0.0 {
+        // A face spade accepted is never flat; guard anyway by the nearest vertex.
+        return a.value;
+    }
+    let wb = ((v2[0] * v1[1] - v1[0] * v2[1]) / det).clamp(0.0, 1.0);
+    let wc = ((v0[0] * v2[1] - v2[0] * v0[1]) / det).clamp(0.0, 1.0 - wb);
+    let wa = 1.0 - wb - wc;
+    [0, 1, 2].map(|k| wa * a.value[k] + wb * b.value[k] + wc * c.value[k])
+}
+
+fn closest_on_hull(hull: &[Site], p: [f64; 2]) -> Value3 {
+    let mut best = (f64::INFINITY, hull[0].value);
+    for (i, a) in hull.iter().enumerate() {
+        let b = &hull[(i + 1) % hull.len()];
+        let (t, d2) = closest_on_segment(p, [a.pos.x, a.pos.y], [b.pos.x, b.pos.y]);
+        if d2 < best.0 {
+            best = (d2, lerp3(a.value, b.value, t));
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn affine(p: [f64; 2]) -> Value3 {
+        [
+            0.3 + 2.0 * p[0] - p[1],
+            -1.0 + 0.5 * p[1],
+            4.0 * p[0] + 3.0 * p[1] + 7.0,
+        ]
+    }
+
+    fn close(a: Value3, b: Value3, tol: f64) -> bool {
+        a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= tol)
+    }
+
+    fn disk_point() -> impl Strategy<Value = [f64; 2]> {
+        (0.0f64..=1.0, 0.0f64..std::f64::consts::TAU).prop_map(|(r, a)| {
+            let r = r.sqrt();
+            [r * a.cos(), r * a.sin()]
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn exact_for_affine_functions_inside_the_hull(
+            pts in prop::collection::vec(disk_point(), 3..60),
+            wts in prop::collection::vec(0.0f64..1.0, 3),
+        ) {
+            let vals: Vec<Value3> = pts.iter().map(|&p| affine(p)).collect();
+            let f = TangentInterpolant::new(&pts, &vals).unwrap();
+            prop_assume!(f.shape() == InterpolantShape::Triangulated);
+            // A convex combination of three sites lies inside the hull.
+            let s: f64 = wts.iter().sum::<f64>().max(1e-9);
+            let q = [0usize, 1, 2].iter().fold([0.0, 0.0], |acc, &k| {
+                [acc[0] + wts[k] / s * pts[k][0], acc[1] + wts[k] / s * pts[k][1]]
+            });
+            let tol = 64.0 * f64::EPSILON * 10.0;
+            prop_assert!(close(f.eval(q), affine(q), tol), "{:?} vs {:?}", f.eval(q), affine(q));
+            for p in &pts {
+                prop_assert!(close(f.eval(*p), affine(*p), tol));
+            }
+        }
+
+        #[test]
+        fn continuous_across_the_hull_boundary(
+            pts in prop::collection::vec(disk_point(), 3..40),
+            seed in 0usize..1000,
+            t in 0.0f64..1.0,
+        ) {
+            let vals: Vec<Value3> = pts.iter().map(|p| [p[0].sin(), p[1] * p[1], p[0] * p[1]]).collect();
+            let f = TangentInterpolant::new(&pts, &vals).unwrap();
+            prop_assume!(f.shape() == InterpolantShape::Triangulated);
+            let Inner::Delaunay { hull, .. } = &f.inner else { unreachable!() };
+            let a = hull[seed % hull.len()];
+            let b = hull[(seed + 1) % hull.len()];
+            let on = [a.pos.x + t * (b.pos.x - a.pos.x), a.pos.y + t * (b.pos.y - a.pos.y)];
+            // Outward normal of a counter-clockwise hull edge is (dy, -dx); spade's hull order
+            // may be either, so step both ways and keep the one outside.
+            let (dx, dy) = (b.pos.x - a.pos.x, b.pos.y - a.pos.y);
+            let len = (dx * dx + dy * dy).sqrt();
+            let h = 1e-9;
+            let v_on = f.eval(on);
+            for s in [1.0, -1.0] {
+                let q = [on[0] + s * h * dy / len, on[1] - s * h * dx / len];
+                prop_assert!(close(f.eval(q), v_on, 1e-6), "{:?} vs {:?}", f.eval(q), v_on);
+            }
+        }
+    }
+
+    #[test]
+    fn no_samples_give_zero() {
+        let f = TangentInterpolant::new(&[], &[]).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Empty);
+        assert_eq!(f.eval([0.3, 0.1]), [0.0; 3]);
+    }
+
+    #[test]
+    fn one_sample_gives_a_constant() {
+        let f = TangentInterpolant::new(&[[0.2, -0.1]], &[[1.0, 2.0, 3.0]]).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Single);
+        assert_eq!(f.eval([-0.9, 0.9]), [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn two_samples_are_linear_along_their_segment_and_clamped_beyond() {
+        let f = TangentInterpolant::new(&[[-0.5, 0.0], [0.5, 0.0]], &[[0.0; 3], [1.0; 3]]).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Collinear);
+        assert!(close(f.eval([0.0, 0.7]), [0.5; 3], 1e-15));
+        assert!(close(f.eval([0.25, -0.3]), [0.75; 3], 1e-15));
+        assert_eq!(f.eval([-1.0, 0.0]), [0.0; 3]);
+        assert_eq!(f.eval([0.9, 0.9]), [1.0; 3]);
+    }
+
+    #[test]
+    fn collinear_samples_give_the_closest_point_of_their_segment() {
+        let uv: Vec<[f64; 2]> = (0..7).map(|i| { let t = -0.6 + 0.2 * i as f64; [t, 0.5 * t] }).collect();
+        let vals: Vec<Value3> = uv.iter().map(|p| [p[0], p[0] * p[0], 1.0]).collect();
+        let f = TangentInterpolant::new(&uv, &vals).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Collinear);
+        // On the line between sites 2 (t=-0.2) and 3 (t=0): linear.
+        let q = [-0.1, -0.05];
+        assert!(close(f.eval(q), [-0.1, 0.02, 1.0], 1e-12), "{:?}", f.eval(q));
+        // Off the line, perpendicular offset: same value as its foot.
+        let n = [-0.5 / 1.25f64.sqrt(), 1.0 / 1.25f64.sqrt()];
+        let off = [q[0] + 0.3 * n[0], q[1] + 0.3 * n[1]];
+        assert!(close(f.eval(off), f.eval(q), 1e-12));
+        // Beyond the ends: the end values.
+        assert_eq!(f.eval([1.0, 0.5]), vals[6]);
+    }
+
+    #[test]
+    fn duplicates_are_averaged() {
+        let uv = [[0.1, 0.1], [0.1, 0.1], [0.1, 0.1], [-0.0, 0.5], [0.0, 0.5], [0.6, -0.2]];
+        let vals = [[1.0; 3], [2.0; 3], [6.0; 3], [0.0; 3], [2.0; 3], [5.0; 3]];
+        let f = TangentInterpolant::new(&uv, &vals).unwrap();
+        assert_eq!(f.site_count(), 3, "exact duplicates (and -0 / +0) merge");
+        assert!(close(f.eval([0.1, 0.1]), [3.0; 3], 1e-15));
+        assert!(close(f.eval([0.0, 0.5]), [1.0; 3], 1e-15));
+    }
+
+    #[test]
+    fn grazing_samples_near_the_unit_circle() {
+        // Directions with z ~ 1e-6 project to within 1e-12 of the unit circle.
+        let uv: Vec<[f64; 2]> = (0..16)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 16.0;
+                let r = (1.0 - 1e-12f64).sqrt();
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect();
+        let vals: Vec<Value3> = uv.iter().map(|&p| affine(p)).collect();
+        let f = TangentInterpolant::new(&uv, &vals).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Triangulated);
+        assert!(close(f.eval([0.1, 0.2]), affine([0.1, 0.2]), 1e-12));
+    }
+
+    #[test]
+    fn tiny_coordinates_are_flushed_not_refused() {
+        let uv = [[1e-25, 0.0], [0.5, 1e-30], [0.0, 0.5]];
+        let f = TangentInterpolant::new(&uv, &[[1.0; 3], [2.0; 3], [3.0; 3]]).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Triangulated);
+        assert!(close(f.eval([1e-200, -1e-200]), [1.0; 3], 1e-15));
+    }
+
+    #[test]
+    fn non_finite_input_is_an_error_not_a_panic() {
+        assert!(TangentInterpolant::new(&[[f64::NAN, 0.0]], &[[0.0; 3]]).is_err());
+        assert!(TangentInterpolant::new(&[[0.0, 0.0]], &[[f64::INFINITY, 0.0, 0.0]]).is_err());
+        assert!(TangentInterpolant::new(&[[3.0, 0.0]], &[[0.0; 3]]).is_err());
+        let f = TangentInterpolant::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[1.0; 3]; 3]).unwrap();
+        assert_eq!(f.eval([f64::NAN, 0.0]), [1.0; 3]);
+    }
+
+    #[test]
+    fn outside_the_hull_takes_the_closest_hull_edge() {
+        let uv = [[0.0, 0.0], [0.5, 0.0], [0.0, 0.5]];
+        let vals = [[0.0; 3], [1.0; 3], [2.0; 3]];
+        let f = TangentInterpolant::new(&uv, &vals).unwrap();
+        // Below the edge (0,0)-(0.5,0): foot at (0.25, 0), value 0.5.
+        assert!(close(f.eval([0.25, -0.8]), [0.5; 3], 1e-12));
+        // Beyond the hypotenuse: foot at its midpoint (0.25, 0.25), value 1.5.
+        assert!(close(f.eval([0.75, 0.75]), [1.5; 3], 1e-12));
+        // Past a corner: the corner's value.
+        assert!(close(f.eval([-0.5, -0.5]), [0.0; 3], 1e-12));
+    }
+}

@@ -1,0 +1,40 @@
+//! Core of the point light field workspace: types, local frames, tangent-plane interpolation,
+//! the backend traits and the registry.
+//!
+//! A *point light field* is the outgoing radiance of one surface point as a function of the view
+//! direction over the hemisphere above its tangent plane (Subr, Gopi, Pajarola, Sainz,
+//! UCI-ICS-03-28). This crate holds what every backend shares:
+//!
+//! - [`LocalFrame`]: the (t, b, n) frame of a normal (Duff et al. 2017), never stored;
+//! - [`PointCloud`] and [`SampleSet`]: validated inputs, struct of arrays;
+//! - [`TangentInterpolant`]: Delaunay interpolation on the tangent plane with defined results for
+//!   every degenerate input;
+//! - the traits [`Resampler`], [`Fitter`], [`Representation`] and [`Reconstructor`], and
+//!   [`encode`], the parallel per-point pipeline;
+//! - [`Registry`]: kind tag -> deserializer, filled from each backend's `const` [`Registration`].
+//!
+//! Conventions (directions, frames, the horizon rule) are those of `DESIGN.md` section 3.
+#![warn(missing_docs)]
+
+mod encode;
+mod error;
+pub mod frame;
+mod interpolant;
+mod points;
+mod registry;
+mod representation;
+mod samples;
+
+pub use encode::{EncodeReport, Fitter, encode};
+pub use error::{Error, Result};
+pub use frame::LocalFrame;
+pub use interpolant::{InterpolantShape, TangentInterpolant, Value3};
+pub use points::PointCloud;
+pub use registry::{DeserializeFn, Registration, Registry};
+pub use representation::{PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view};
+pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
+
+/// Re-exported so backends and callers use the same version.
+pub use erased_serde;
+/// Re-exported so backends and callers use the same version.
+pub use glam;

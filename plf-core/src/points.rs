@@ -1,0 +1,74 @@
+//! The point cloud: positions and unit normals, struct of arrays.
+
+use glam::Vec3;
+
+use crate::frame::{LocalFrame, unit_normal};
+use crate::{Error, Result};
+
+/// Positions and unit normals of a field's points, struct of arrays.
+///
+/// Built with [`PointCloud::new`], which validates every point; afterwards every normal is unit
+/// length and every position finite, so the frame of a point ([`PointCloud::frame`]) never fails.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointCloud {
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+}
+
+impl PointCloud {
+    /// A validated cloud. Normals are normalised.
+    ///
+    /// # Errors
+    /// [`Error::Layout`] when the two arrays differ in length; [`Error::InvalidPosition`] or
+    /// [`Error::InvalidNormal`] naming the first bad point.
+    pub fn new(positions: Vec<Vec3>, mut normals: Vec<Vec3>) -> Result<Self> {
+        if positions.len() != normals.len() {
+            return Err(Error::Layout(format!(
+                "{} positions but {} normals",
+                positions.len(),
+                normals.len()
+            )));
+        }
+        for (point, p) in positions.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(Error::InvalidPosition {
+                    point,
+                    position: p.to_array(),
+                });
+            }
+        }
+        for (point, n) in normals.iter_mut().enumerate() {
+            *n = unit_normal(point, *n)?;
+        }
+        Ok(Self { positions, normals })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// True when the cloud has no points.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Positions, world units.
+    pub fn positions(&self) -> &[Vec3] {
+        &self.positions
+    }
+
+    /// Unit normals.
+    pub fn normals(&self) -> &[Vec3] {
+        &self.normals
+    }
+
+    /// The local frame of point `i`.
+    ///
+    /// # Panics
+    /// When `i >= self.len()`.
+    #[inline]
+    pub fn frame(&self, i: usize) -> LocalFrame {
+        LocalFrame::from_unit_normal(self.normals[i])
+    }
+}

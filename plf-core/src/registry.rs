@@ -1,0 +1,133 @@
+//! The backend registry: stable lowercase kind tag -> deserializer.
+
+use crate::representation::Representation;
+use crate::{Error, Result};
+
+/// Reads a representation of one kind from any serde deserializer (through erased-serde).
+pub type DeserializeFn =
+    fn(&mut dyn erased_serde::Deserializer<'_>) -> std::result::Result<Box<dyn Representation>, erased_serde::Error>;
+
+/// A backend's registration: each backend crate exports one as a `pub const`.
+///
+/// ```
+/// # use plf_core::{Registration, Registry};
+/// # fn read(_: &mut dyn erased_serde::Deserializer<'_>)
+/// #     -> Result<Box<dyn plf_core::Representation>, erased_serde::Error> { unimplemented!() }
+/// const MINE: Registration = Registration { kind: "mine", description: "an example", deserialize: read };
+/// let mut reg = Registry::new();
+/// reg.register(MINE).unwrap();
+/// assert!(reg.register(MINE).is_err()); // duplicate kind
+/// assert!(reg.get("other").is_err());   // unknown kind
+/// ```
+#[derive(Clone, Copy)]
+pub struct Registration {
+    /// The stable lowercase tag written into files (`"svd"`, `"sh"`).
+    pub kind: &'static str,
+    /// One line for `--help` and reports.
+    pub description: &'static str,
+    /// Reads this kind's representation.
+    pub deserialize: DeserializeFn,
+}
+
+impl std::fmt::Debug for Registration {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Registration")
+            .field("kind", &self.kind)
+            .field("description", &self.description)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The set of backends a program knows, by kind. Built explicitly from each backend's `const`
+/// registration: no inventory or link-time collection.
+#[derive(Debug, Clone, Default)]
+pub struct Registry {
+    entries: Vec<Registration>,
+}
+
+fn valid_kind(kind: &str) -> bool {
+    !kind.is_empty()
+        && kind.len() <= 32
+        && kind
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
+        && kind.as_bytes()[0].is_ascii_lowercase()
+}
+
+impl Registry {
+    /// An empty registry.
+    pub const fn new() -> Self {
+        Self {
+            entries: Vec::new(),
+        }
+    }
+
+    /// A registry of the given registrations.
+    ///
+    /// # Errors
+    /// As [`Registry::register`].
+    pub fn with(registrations: &[Registration]) -> Result<Self> {
+        let mut r = Self::new();
+        for reg in registrations {
+            r.register(*reg)?;
+        }
+        Ok(r)
+    }
+
+    /// Add a backend.
+    ///
+    /// # Errors
+    /// [`Error::DuplicateKind`] when the kind is registered already; [`Error::InvalidKind`] when
+    /// it is not a stable lowercase name (ASCII lowercase letter first, then lowercase letters,
+    /// digits, `-` or `_`, at most 32 bytes).
+    pub fn register(&mut self, registration: Registration) -> Result<()> {
+        if !valid_kind(registration.kind) {
+            return Err(Error::InvalidKind(registration.kind.to_owned()));
+        }
+        if self.entries.iter().any(|e| e.kind == registration.kind) {
+            return Err(Error::DuplicateKind(registration.kind.to_owned()));
+        }
+        self.entries.push(registration);
+        Ok(())
+    }
+
+    /// The registration of `kind`.
+    ///
+    /// # Errors
+    /// [`Error::UnknownKind`].
+    pub fn get(&self, kind: &str) -> Result<&Registration> {
+        self.entries
+            .iter()
+            .find(|e| e.kind == kind)
+            .ok_or_else(|| Error::UnknownKind(kind.to_owned()))
+    }
+
+    /// The registered kinds, in registration order.
+    pub fn kinds(&self) -> impl Iterator<Item = &'static str> + '_ {
+        self.entries.iter().map(|e| e.kind)
+    }
+
+    /// Read a representation of `kind` from a deserializer.
+    ///
+    /// # Errors
+    /// [`Error::UnknownKind`], or [`Error::Serialization`] with the deserializer's message. A
+    /// representation whose own kind differs from `kind` is an [`Error::Serialization`] too.
+    pub fn deserialize(
+        &self,
+        kind: &str,
+        deserializer: &mut dyn erased_serde::Deserializer<'_>,
+    ) -> Result<Box<dyn Representation>> {
+        let reg = self.get(kind)?;
+        let repr = (reg.deserialize)(deserializer).map_err(|e| Error::Serialization {
+            kind: kind.to_owned(),
+            message: e.to_string(),
+        })?;
+        if repr.kind() != kind {
+            return Err(Error::Serialization {
+                kind: kind.to_owned(),
+                message: format!("deserializer produced kind `{}`", repr.kind()),
+            });
+        }
+        Ok(repr)
+    }
+}

@@ -1,0 +1,254 @@
+//! The traits every backend implements: [`Resampler`], [`Representation`], [`Reconstructor`].
+
+use std::any::Any;
+use std::fmt::Debug;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::frame::{LocalFrame, direction_to_eye, view_direction};
+use crate::points::PointCloud;
+use crate::{Error, Result};
+
+/// A backend's target domain on the tangent plane: where the shared interpolant is evaluated
+/// before the fit.
+///
+/// # Note to implementors
+/// `targets` is called once per encode and then shared by every point; it must be cheap to
+/// borrow. Positions lie in [-1, 1]^2 (grid cell centres may lie outside the unit disk; the
+/// interpolant is defined there too).
+pub trait Resampler: Sync {
+    /// Tangent-plane positions (u, v) at which each point's interpolant is evaluated.
+    fn targets(&self) -> &[[f64; 2]];
+
+    /// Quadrature weights, one per target, where the fit uses them (`None` for a plain grid).
+    fn weights(&self) -> Option<&[f64]> {
+        None
+    }
+}
+
+/// Reconstruction of colour from a fitted field: one direction of one point, and the batch call a
+/// renderer makes every frame.
+///
+/// Colours are RGB, `f32`, in the units of the input samples. Directions are world unit vectors
+/// from the point toward the eye. Directions at or below a point's horizon, and an eye exactly at
+/// the point, follow [`view_direction`].
+///
+/// # Note to implementors
+/// Implement [`Reconstructor::reconstruct_local`] (the reference path) and
+/// [`Reconstructor::reconstruct_range`] (the batch kernel, monomorphised, no allocation and no
+/// dynamic dispatch per point); [`for_each_view`] does the per-point frame transform for the
+/// kernel. The other methods have defaults built on those two.
+pub trait Reconstructor: Sync {
+    /// Number of points the field holds.
+    fn point_count(&self) -> usize;
+
+    /// RGB colour of point `point` toward a local view direction (as [`view_direction`] returns:
+    /// unit, z >= 0) in the point's frame.
+    ///
+    /// # Panics
+    /// When `point >= self.point_count()`.
+    fn reconstruct_local(&self, point: usize, local: Vec3) -> [f32; 3];
+
+    /// Batch: the colours of points `start .. start + out.len()` for one eye position (world).
+    ///
+    /// # Errors
+    /// [`Error::IndexOutOfRange`] when the range passes the end of the field or of `cloud`,
+    /// [`Error::NonFiniteQuery`] for a non-finite eye.
+    fn reconstruct_range(
+        &self,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()>;
+
+    /// Batch over an index list: `out[k]` = colour of point `indices[k]` for one eye position.
+    ///
+    /// # Errors
+    /// [`Error::BufferLength`] when `out` and `indices` differ in length,
+    /// [`Error::IndexOutOfRange`] for an index past the end, [`Error::NonFiniteQuery`] for a
+    /// non-finite eye.
+    fn reconstruct_indices(
+        &self,
+        cloud: &PointCloud,
+        eye: Vec3,
+        indices: &[u32],
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        check_query(cloud, self.point_count(), eye)?;
+        if indices.len() != out.len() {
+            return Err(Error::BufferLength {
+                expected: indices.len(),
+                got: out.len(),
+            });
+        }
+        let n = self.point_count();
+        for (slot, &i) in out.iter_mut().zip(indices) {
+            let i = i as usize;
+            if i >= n {
+                return Err(Error::IndexOutOfRange { index: i, len: n });
+            }
+            let local = local_view(cloud, i, eye);
+            *slot = self.reconstruct_local(i, local);
+        }
+        Ok(())
+    }
+
+    /// Batch over every point, on the calling thread. `out` must hold `point_count()` colours.
+    ///
+    /// # Errors
+    /// As [`Reconstructor::reconstruct_range`], and [`Error::BufferLength`].
+    fn reconstruct_all(&self, cloud: &PointCloud, eye: Vec3, out: &mut [[f32; 3]]) -> Result<()> {
+        if out.len() != self.point_count() {
+            return Err(Error::BufferLength {
+                expected: self.point_count(),
+                got: out.len(),
+            });
+        }
+        self.reconstruct_range(cloud, eye, 0, out)
+    }
+
+    /// Batch over every point on the rayon thread pool, in chunks of [`PAR_CHUNK`] points.
+    ///
+    /// # Errors
+    /// As [`Reconstructor::reconstruct_all`].
+    fn par_reconstruct_all(
+        &self,
+        cloud: &PointCloud,
+        eye: Vec3,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        if out.len() != self.point_count() {
+            return Err(Error::BufferLength {
+                expected: self.point_count(),
+                got: out.len(),
+            });
+        }
+        out.par_chunks_mut(PAR_CHUNK)
+            .enumerate()
+            .try_for_each(|(c, chunk)| self.reconstruct_range(cloud, eye, c * PAR_CHUNK, chunk))
+    }
+
+    /// Colour of one point toward a world direction (point to eye; need not be unit length).
+    ///
+    /// # Errors
+    /// [`Error::IndexOutOfRange`], or [`Error::NonFiniteQuery`] for a non-finite direction.
+    fn reconstruct_direction(
+        &self,
+        cloud: &PointCloud,
+        point: usize,
+        direction: Vec3,
+    ) -> Result<[f32; 3]> {
+        if point >= self.point_count() || point >= cloud.len() {
+            return Err(Error::IndexOutOfRange {
+                index: point,
+                len: self.point_count().min(cloud.len()),
+            });
+        }
+        if !direction.is_finite() {
+            return Err(Error::NonFiniteQuery {
+                what: "direction",
+                value: direction.to_array(),
+            });
+        }
+        let d = direction.normalize_or_zero();
+        Ok(self.reconstruct_local(point, view_direction(cloud.frame(point).to_local(d))))
+    }
+}
+
+/// Points per parallel task in [`Reconstructor::par_reconstruct_all`]: large enough that task
+/// overhead is negligible, small enough to balance two to many cores.
+pub const PAR_CHUNK: usize = 8192;
+
+fn check_query(cloud: &PointCloud, n: usize, eye: Vec3) -> Result<()> {
+    if !eye.is_finite() {
+        return Err(Error::NonFiniteQuery {
+            what: "eye position",
+            value: eye.to_array(),
+        });
+    }
+    if cloud.len() < n {
+        return Err(Error::IndexOutOfRange {
+            index: n.saturating_sub(1),
+            len: cloud.len(),
+        });
+    }
+    Ok(())
+}
+
+#[inline]
+fn local_view(cloud: &PointCloud, i: usize, eye: Vec3) -> Vec3 {
+    let p = cloud.positions()[i];
+    match direction_to_eye(p, eye) {
+        Some(d) => view_direction(LocalFrame::from_unit_normal(cloud.normals()[i]).to_local(d)),
+        None => Vec3::Z,
+    }
+}
+
+/// The batch driver a backend's [`Reconstructor::reconstruct_range`] calls: checks the query,
+/// then for each point `i` in `start .. start + out.len()` computes the local view direction (frame
+/// built from the normal, eye direction, horizon rule) and stores `kernel(i, local)`.
+///
+/// Generic over the kernel, so it is inlined and monomorphised per backend: no dynamic dispatch
+/// and no allocation per point.
+///
+/// # Errors
+/// [`Error::NonFiniteQuery`] for a non-finite eye; [`Error::IndexOutOfRange`] when the range
+/// passes `n` (the field's point count) or the cloud's end.
+#[inline]
+pub fn for_each_view<K>(
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    out: &mut [[f32; 3]],
+    mut kernel: K,
+) -> Result<()>
+where
+    K: FnMut(usize, Vec3) -> [f32; 3],
+{
+    check_query(cloud, n, eye)?;
+    let end = start + out.len();
+    if end > n {
+        return Err(Error::IndexOutOfRange {
+            index: end - 1,
+            len: n,
+        });
+    }
+    let positions = &cloud.positions()[start..end];
+    let normals = &cloud.normals()[start..end];
+    for (k, ((slot, &p), &nrm)) in out.iter_mut().zip(positions).zip(normals).enumerate() {
+        let local = match direction_to_eye(p, eye) {
+            Some(d) => view_direction(LocalFrame::from_unit_normal(nrm).to_local(d)),
+            None => Vec3::Z,
+        };
+        *slot = kernel(start + k, local);
+    }
+    Ok(())
+}
+
+/// The fitted, serialisable data of a whole field for one backend (struct of arrays, not a box
+/// per point), serialisable as a trait object through erased-serde.
+///
+/// # Note to implementors
+/// `kind` is the stable lowercase tag under which the backend registers its deserializer
+/// ([`crate::Registration`]), never a Rust type name; it is written into files, so it must never
+/// change once released.
+pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug + Any {
+    /// The stable lowercase kind tag (`"svd"`, `"sh"`).
+    fn kind(&self) -> &'static str;
+
+    /// Bytes of fitted data this representation stores: every stored number at its stored width
+    /// (f32 = 4, u16 = 2), parameters included. The `.plf` file adds its fixed header, the point
+    /// table and length prefixes around this.
+    fn stored_bytes(&self) -> u64;
+
+    /// Human-readable parameters (`"svd 40x40 tau=20% nearest, plan rgb k<=40"`), for reports.
+    fn describe(&self) -> String;
+
+    /// Upcast for downcasting to the concrete type.
+    fn as_any(&self) -> &dyn Any;
+}
+
+erased_serde::serialize_trait_object!(Representation);
