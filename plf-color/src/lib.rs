@@ -1,0 +1,271 @@
+//! Colour models of the point light field workspace: RGB <-> YIQ with the exact FCC NTSC
+//! matrices of `DESIGN.md` section 3, and [`ChannelPlan`], the per-channel budget of a fit.
+//!
+//! ```
+//! use plf_color::{rgb_to_yiq, yiq_to_rgb, ChannelPlan, ColorSpace};
+//! let yiq = rgb_to_yiq([1.0, 0.5, 0.25]);
+//! let back = yiq_to_rgb(yiq);
+//! assert!((back[0] - 1.0).abs() < 1e-6);
+//! let plan = ChannelPlan::paper_yiq(40);
+//! assert_eq!(plan.budgets(), [40, 0, 0]);
+//! assert_eq!(plan.space(), ColorSpace::Yiq);
+//! ```
+#![warn(missing_docs)]
+
+use std::fmt;
+use std::str::FromStr;
+
+use plf_core::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// RGB -> YIQ, FCC NTSC (rows Y, I, Q).
+pub const RGB_TO_YIQ: [[f64; 3]; 3] = [
+    [0.299, 0.587, 0.114],
+    [0.5959, -0.2746, -0.3213],
+    [0.2115, -0.5227, 0.3112],
+];
+
+/// YIQ -> RGB: the exact inverse of [`RGB_TO_YIQ`], computed in `f64` at compile time.
+pub const YIQ_TO_RGB: [[f64; 3]; 3] = inverse3(RGB_TO_YIQ);
+
+const fn inverse3(m: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let c00 = m[1][1] * m[2][2] - m[1][2] * m[2][1];
+    let c01 = m[1][2] * m[2][0] - m[1][0] * m[2][2];
+    let c02 = m[1][0] * m[2][1] - m[1][1] * m[2][0];
+    let det = m[0][0] * c00 + m[0][1] * c01 + m[0][2] * c02;
+    let r = 1.0 / det;
+    [
+        [
+            c00 * r,
+            (m[0][2] * m[2][1] - m[0][1] * m[2][2]) * r,
+            (m[0][1] * m[1][2] - m[0][2] * m[1][1]) * r,
+        ],
+        [
+            c01 * r,
+            (m[0][0] * m[2][2] - m[0][2] * m[2][0]) * r,
+            (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * r,
+        ],
+        [
+            c02 * r,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) * r,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * r,
+        ],
+    ]
+}
+
+#[inline]
+fn mul(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+        m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+        m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+    ]
+}
+
+/// RGB -> YIQ in `f32` (computed in `f64`).
+#[inline]
+pub fn rgb_to_yiq(rgb: [f32; 3]) -> [f32; 3] {
+    mul(&RGB_TO_YIQ, rgb.map(f64::from)).map(|c| c as f32)
+}
+
+/// YIQ -> RGB in `f32` (computed in `f64`).
+#[inline]
+pub fn yiq_to_rgb(yiq: [f32; 3]) -> [f32; 3] {
+    mul(&YIQ_TO_RGB, yiq.map(f64::from)).map(|c| c as f32)
+}
+
+/// The colour model in which a field's channels are fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ColorSpace {
+    /// Red, green, blue, as the samples are given.
+    Rgb,
+    /// FCC NTSC luminance Y and chrominance I, Q.
+    Yiq,
+}
+
+impl ColorSpace {
+    /// Channel names, for reports (`["R", "G", "B"]` or `["Y", "I", "Q"]`).
+    pub fn channel_names(self) -> [&'static str; 3] {
+        match self {
+            Self::Rgb => ["R", "G", "B"],
+            Self::Yiq => ["Y", "I", "Q"],
+        }
+    }
+
+    /// Convert an RGB triple (f64) into this space.
+    #[inline]
+    pub fn from_rgb(self, rgb: [f64; 3]) -> [f64; 3] {
+        match self {
+            Self::Rgb => rgb,
+            Self::Yiq => mul(&RGB_TO_YIQ, rgb),
+        }
+    }
+
+    /// The 3 x 3 matrix taking this space back to RGB (`f32`, for reconstruction kernels).
+    pub fn to_rgb_matrix(self) -> [[f32; 3]; 3] {
+        match self {
+            Self::Rgb => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            Self::Yiq => YIQ_TO_RGB.map(|r| r.map(|c| c as f32)),
+        }
+    }
+
+    /// Convert a triple in this space back to RGB (`f32`).
+    #[inline]
+    pub fn to_rgb(self, c: [f32; 3]) -> [f32; 3] {
+        match self {
+            Self::Rgb => c,
+            Self::Yiq => yiq_to_rgb(c),
+        }
+    }
+}
+
+impl fmt::Display for ColorSpace {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Rgb => "rgb",
+            Self::Yiq => "yiq",
+        })
+    }
+}
+
+impl FromStr for ColorSpace {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "rgb" => Ok(Self::Rgb),
+            "yiq" => Ok(Self::Yiq),
+            _ => Err(Error::InvalidParameter {
+                name: "color",
+                reason: format!("`{s}` is not a colour space (allowed: rgb, yiq)"),
+            }),
+        }
+    }
+}
+
+/// A budget per channel: the rank cap k for SVD, the order L for SH; the backend says which.
+///
+/// RGB plans give R, G and B the same budget. The paper's YIQ plan gives Y the full budget and I,
+/// Q a budget of 0 (mean only for SVD, order 0 for SH). Any other per-channel budget is allowed
+/// through [`ChannelPlan::new`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ChannelPlan {
+    space: ColorSpace,
+    budgets: [u32; 3],
+}
+
+impl ChannelPlan {
+    /// A budget that imposes no cap (for SVD under a threshold: keep whatever passes it).
+    pub const UNLIMITED: u32 = u32::MAX;
+
+    /// Any colour space with any budget per channel.
+    pub const fn new(space: ColorSpace, budgets: [u32; 3]) -> Self {
+        Self { space, budgets }
+    }
+
+    /// RGB with the same budget for R, G and B.
+    pub const fn rgb(budget: u32) -> Self {
+        Self::new(ColorSpace::Rgb, [budget; 3])
+    }
+
+    /// The paper's YIQ plan: `budget` for Y, 0 (mean only) for I and Q.
+    pub const fn paper_yiq(budget: u32) -> Self {
+        Self::new(ColorSpace::Yiq, [budget, 0, 0])
+    }
+
+    /// The plan for a colour space with the paper's rule: RGB equal budgets, YIQ luminance only.
+    pub const fn paper(space: ColorSpace, budget: u32) -> Self {
+        match space {
+            ColorSpace::Rgb => Self::rgb(budget),
+            ColorSpace::Yiq => Self::paper_yiq(budget),
+        }
+    }
+
+    /// The colour space the channels are fitted in.
+    pub const fn space(&self) -> ColorSpace {
+        self.space
+    }
+
+    /// The budget of each channel.
+    pub const fn budgets(&self) -> [u32; 3] {
+        self.budgets
+    }
+}
+
+impl fmt::Display for ChannelPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names = self.space.channel_names();
+        write!(f, "{}", self.space)?;
+        for (n, b) in names.iter().zip(self.budgets) {
+            if b == Self::UNLIMITED {
+                write!(f, " {n}:*")?;
+            } else {
+                write!(f, " {n}:{b}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn matrices_are_the_fcc_ones_and_exact_inverses() {
+        assert_eq!(RGB_TO_YIQ[0], [0.299, 0.587, 0.114]);
+        for i in 0..3 {
+            for j in 0..3 {
+                let p: f64 = (0..3).map(|k| YIQ_TO_RGB[i][k] * RGB_TO_YIQ[k][j]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((p - want).abs() < 8.0 * f64::EPSILON, "({i},{j}) = {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn white_has_luminance_one_and_no_chrominance() {
+        let w = rgb_to_yiq([1.0; 3]);
+        assert!((w[0] - 1.0).abs() < 1e-6);
+        assert!(w[1].abs() < 1e-6 && w[2].abs() < 1e-6);
+    }
+
+    proptest! {
+        #[test]
+        fn rgb_yiq_round_trip_within_1e6(r in 0.0f32..=1.0, g in 0.0f32..=1.0, b in 0.0f32..=1.0) {
+            let back = yiq_to_rgb(rgb_to_yiq([r, g, b]));
+            for (x, y) in back.iter().zip([r, g, b]) {
+                prop_assert!((x - y).abs() <= 1e-6, "{back:?} vs {:?}", [r, g, b]);
+            }
+        }
+
+        #[test]
+        fn space_conversion_matches_the_f32_functions(r in -2.0f64..2.0, g in -2.0f64..2.0, b in -2.0f64..2.0) {
+            let a = ColorSpace::Yiq.from_rgb([r, g, b]);
+            let f = rgb_to_yiq([r as f32, g as f32, b as f32]);
+            for (x, y) in a.iter().zip(f) {
+                prop_assert!((*x as f32 - y).abs() <= 1e-5);
+            }
+            let m = ColorSpace::Yiq.to_rgb_matrix();
+            let back: Vec<f64> = (0..3).map(|i| (0..3).map(|k| f64::from(m[i][k]) * a[k]).sum()).collect();
+            for (x, y) in back.iter().zip([r, g, b]) {
+                prop_assert!((x - y).abs() <= 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn plans() {
+        assert_eq!(ChannelPlan::rgb(3).budgets(), [3; 3]);
+        assert_eq!(ChannelPlan::paper(ColorSpace::Yiq, 4).budgets(), [4, 0, 0]);
+        assert_eq!(ChannelPlan::paper_yiq(2).to_string(), "yiq Y:2 I:0 Q:0");
+        assert_eq!(
+            ChannelPlan::rgb(ChannelPlan::UNLIMITED).to_string(),
+            "rgb R:* G:* B:*"
+        );
+        assert_eq!("YIQ".parse::<ColorSpace>().unwrap(), ColorSpace::Yiq);
+        let err = "hsv".parse::<ColorSpace>().unwrap_err();
+        assert!(err.to_string().contains("color"));
+    }
+}

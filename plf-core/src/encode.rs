@@ -147,7 +147,8 @@ fn resample_point(
         reason: e.to_string(),
     })?;
     bufs.resampled.clear();
-    bufs.resampled.extend(targets.iter().map(|&t| interp.eval(t)));
+    bufs.resampled
+        .extend(targets.iter().map(|&t| interp.eval(t)));
     Ok(PointStats {
         shape: interp.shape(),
         merged: dirs.len() - interp.site_count(),

@@ -47,7 +47,9 @@ pub enum Error {
         value: [f32; 3],
     },
     /// A colour value is finite but so large that the fit would overflow `f32` storage.
-    #[error("point {point}: value magnitude {magnitude:e} exceeds the storable range (|v| <= {limit:e})")]
+    #[error(
+        "point {point}: value magnitude {magnitude:e} exceeds the storable range (|v| <= {limit:e})"
+    )]
     ValueOutOfRange {
         /// Index of the point.
         point: usize,

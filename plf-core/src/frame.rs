@@ -177,7 +177,10 @@ mod tests {
     fn frame_matches_duff_and_glam() {
         // glam implements the same construction; the two must agree, so the binding rule of
         // DESIGN 3 is pinned against an independent implementation.
-        for n in [Vec3::new(0.3, -0.4, 0.866).normalize(), Vec3::new(-0.2, 0.1, -0.97).normalize()] {
+        for n in [
+            Vec3::new(0.3, -0.4, 0.866).normalize(),
+            Vec3::new(-0.2, 0.1, -0.97).normalize(),
+        ] {
             let f = LocalFrame::from_unit_normal(n);
             let (t, b) = n.any_orthonormal_pair();
             assert!((f.t - t).length() < 4.0 * f32::EPSILON);
@@ -189,9 +192,16 @@ mod tests {
 
     #[test]
     fn zero_or_non_finite_normal_is_an_error_naming_the_point() {
-        for bad in [Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0), Vec3::new(0.0, f32::INFINITY, 0.0)] {
+        for bad in [
+            Vec3::ZERO,
+            Vec3::new(f32::NAN, 0.0, 1.0),
+            Vec3::new(0.0, f32::INFINITY, 0.0),
+        ] {
             let err = LocalFrame::try_new(17, bad).unwrap_err();
-            assert!(matches!(err, Error::InvalidNormal { point: 17, .. }), "{err}");
+            assert!(
+                matches!(err, Error::InvalidNormal { point: 17, .. }),
+                "{err}"
+            );
             assert!(err.to_string().contains("point 17"));
         }
         let ok = LocalFrame::try_new(0, Vec3::new(0.0, 0.0, 5.0)).unwrap();

@@ -255,12 +255,20 @@ fn segment_of(sites: &[Site]) -> Inner {
             let d = [s.pos.x - o[0], s.pos.y - o[1]];
             (d[0] * d[0] + d[1] * d[1], d)
         })
-        .fold((0.0, [1.0, 0.0]), |best, x| if x.0 > best.0 { x } else { best });
+        .fold(
+            (0.0, [1.0, 0.0]),
+            |best, x| if x.0 > best.0 { x } else { best },
+        );
     let len = far.0.sqrt();
     let axis = [far.1[0] / len, far.1[1] / len];
     let mut pairs: Vec<(f64, Value3)> = sites
         .iter()
-        .map(|s| ((s.pos.x - o[0]) * axis[0] + (s.pos.y - o[1]) * axis[1], s.value))
+        .map(|s| {
+            (
+                (s.pos.x - o[0]) * axis[0] + (s.pos.y - o[1]) * axis[1],
+                s.value,
+            )
+        })
         .collect();
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (ts, values) = pairs.into_iter().unzip();
@@ -302,9 +310,8 @@ fn eval_delaunay(tri: &DelaunayTriangulation<Site>, hull: &[Site], p: [f64; 2]) 
             let [a, b, c] = tri.face(f).vertices().map(|v| *v.data());
             barycentric(p, &a, &b, &c)
         }
-        PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
-            closest_on_hull(hull, p)
-        }
+        PositionInTriangulation::OutsideOfConvexHull(_)
+        | PositionInTriangulation::NoTriangulation => closest_on_hull(hull, p),
     }
 }
 
@@ -435,13 +442,22 @@ mod tests {
 
     #[test]
     fn collinear_samples_give_the_closest_point_of_their_segment() {
-        let uv: Vec<[f64; 2]> = (0..7).map(|i| { let t = -0.6 + 0.2 * i as f64; [t, 0.5 * t] }).collect();
+        let uv: Vec<[f64; 2]> = (0..7)
+            .map(|i| {
+                let t = -0.6 + 0.2 * i as f64;
+                [t, 0.5 * t]
+            })
+            .collect();
         let vals: Vec<Value3> = uv.iter().map(|p| [p[0], p[0] * p[0], 1.0]).collect();
         let f = TangentInterpolant::new(&uv, &vals).unwrap();
         assert_eq!(f.shape(), InterpolantShape::Collinear);
         // On the line between sites 2 (t=-0.2) and 3 (t=0): linear.
         let q = [-0.1, -0.05];
-        assert!(close(f.eval(q), [-0.1, 0.02, 1.0], 1e-12), "{:?}", f.eval(q));
+        assert!(
+            close(f.eval(q), [-0.1, 0.02, 1.0], 1e-12),
+            "{:?}",
+            f.eval(q)
+        );
         // Off the line, perpendicular offset: same value as its foot.
         let n = [-0.5 / 1.25f64.sqrt(), 1.0 / 1.25f64.sqrt()];
         let off = [q[0] + 0.3 * n[0], q[1] + 0.3 * n[1]];
@@ -452,7 +468,14 @@ mod tests {
 
     #[test]
     fn duplicates_are_averaged() {
-        let uv = [[0.1, 0.1], [0.1, 0.1], [0.1, 0.1], [-0.0, 0.5], [0.0, 0.5], [0.6, -0.2]];
+        let uv = [
+            [0.1, 0.1],
+            [0.1, 0.1],
+            [0.1, 0.1],
+            [-0.0, 0.5],
+            [0.0, 0.5],
+            [0.6, -0.2],
+        ];
         let vals = [[1.0; 3], [2.0; 3], [6.0; 3], [0.0; 3], [2.0; 3], [5.0; 3]];
         let f = TangentInterpolant::new(&uv, &vals).unwrap();
         assert_eq!(f.site_count(), 3, "exact duplicates (and -0 / +0) merge");
@@ -489,7 +512,8 @@ mod tests {
         assert!(TangentInterpolant::new(&[[f64::NAN, 0.0]], &[[0.0; 3]]).is_err());
         assert!(TangentInterpolant::new(&[[0.0, 0.0]], &[[f64::INFINITY, 0.0, 0.0]]).is_err());
         assert!(TangentInterpolant::new(&[[3.0, 0.0]], &[[0.0; 3]]).is_err());
-        let f = TangentInterpolant::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[1.0; 3]; 3]).unwrap();
+        let f =
+            TangentInterpolant::new(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[1.0; 3]; 3]).unwrap();
         assert_eq!(f.eval([f64::NAN, 0.0]), [1.0; 3]);
     }
 

@@ -4,8 +4,9 @@ use crate::representation::Representation;
 use crate::{Error, Result};
 
 /// Reads a representation of one kind from any serde deserializer (through erased-serde).
-pub type DeserializeFn =
-    fn(&mut dyn erased_serde::Deserializer<'_>) -> std::result::Result<Box<dyn Representation>, erased_serde::Error>;
+pub type DeserializeFn = fn(
+    &mut dyn erased_serde::Deserializer<'_>,
+) -> std::result::Result<Box<dyn Representation>, erased_serde::Error>;
 
 /// A backend's registration: each backend crate exports one as a `pub const`.
 ///

@@ -251,7 +251,12 @@ mod tests {
     #[test]
     fn samples_below_the_horizon_are_dropped_and_counted() {
         let set = one_point(
-            &[Vec3::Z, Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, -0.1), Vec3::new(0.2, 0.0, 1.0)],
+            &[
+                Vec3::Z,
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(0.0, 1.0, -0.1),
+                Vec3::new(0.2, 0.0, 1.0),
+            ],
             &[[1.0; 3], [2.0; 3], [3.0; 3], [4.0; 3]],
         )
         .unwrap();
@@ -259,7 +264,10 @@ mod tests {
         assert_eq!(set.dropped_below_horizon(), &[2]);
         let (d, v) = set.point_samples(0);
         assert_eq!(v, &[[1.0; 3], [4.0; 3]]);
-        assert!((d[1].length() - 1.0).abs() < 1e-6, "directions are normalised");
+        assert!(
+            (d[1].length() - 1.0).abs() < 1e-6,
+            "directions are normalised"
+        );
     }
 
     #[test]
@@ -277,16 +285,43 @@ mod tests {
         b.push_sample(Vec3::Z, [0.0; 3]);
         b.push_sample(Vec3::Z, [0.0, f32::NAN, 0.0]);
         let err = b.build().unwrap_err();
-        assert!(matches!(err, Error::NonFiniteValue { point: 1, sample: 1, .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                Error::NonFiniteValue {
+                    point: 1,
+                    sample: 1,
+                    ..
+                }
+            ),
+            "{err}"
+        );
         let err = one_point(&[Vec3::Z], &[[f32::INFINITY, 0.0, 0.0]]).unwrap_err();
-        assert!(matches!(err, Error::NonFiniteValue { point: 0, sample: 0, .. }));
+        assert!(matches!(
+            err,
+            Error::NonFiniteValue {
+                point: 0,
+                sample: 0,
+                ..
+            }
+        ));
     }
 
     #[test]
     fn zero_or_nan_direction_is_an_error_naming_point_and_sample() {
         for bad in [Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)] {
             let err = one_point(&[Vec3::Z, bad], &[[0.0; 3]; 2]).unwrap_err();
-            assert!(matches!(err, Error::InvalidDirection { point: 0, sample: 1, .. }), "{err}");
+            assert!(
+                matches!(
+                    err,
+                    Error::InvalidDirection {
+                        point: 0,
+                        sample: 1,
+                        ..
+                    }
+                ),
+                "{err}"
+            );
         }
     }
 
@@ -295,7 +330,10 @@ mod tests {
         let mut b = SampleSetBuilder::new();
         b.push_point(Vec3::ZERO, Vec3::Z);
         b.push_point(Vec3::ZERO, Vec3::ZERO);
-        assert!(matches!(b.build().unwrap_err(), Error::InvalidNormal { point: 1, .. }));
+        assert!(matches!(
+            b.build().unwrap_err(),
+            Error::InvalidNormal { point: 1, .. }
+        ));
     }
 
     #[test]

@@ -1,0 +1,39 @@
+//! The SVD backend of the point light field workspace, exactly as the paper describes it.
+//!
+//! Each point's samples are resampled on an m x n grid of the tangent plane ([`GridResampler`]);
+//! per colour channel the grid minus its mean is decomposed by a thin SVD (faer) and truncated
+//! at a threshold relative to sigma_1 ([`TruncatedSvd`]); the field stores mu, U_k and
+//! (Sigma V^T)_k in `f32`, struct of arrays ([`SvdField`]). Reconstruction snaps the view to the
+//! nearest cell (the paper) or interpolates bilinearly (an option).
+//!
+//! A renderer links plf-core and this crate, registers [`REGISTRATION`], and calls the batch
+//! reconstruction of [`plf_core::Reconstructor`] each frame.
+#![warn(missing_docs)]
+
+mod field;
+mod fitter;
+mod grid;
+mod params;
+mod truncated;
+
+pub use field::{KIND, PARAM_BYTES, SvdField};
+pub use fitter::{PointSvd, SvdFitter, SvdScratch};
+pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, nearest_cell};
+pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};
+pub use truncated::{SvdWorkspace, TruncatedSvd, keep_count};
+
+use plf_core::{Registration, Representation};
+
+fn deserialize(
+    de: &mut dyn erased_serde::Deserializer<'_>,
+) -> Result<Box<dyn Representation>, erased_serde::Error> {
+    let field: SvdField = erased_serde::deserialize(de)?;
+    Ok(Box::new(field))
+}
+
+/// The registration of this backend, kind `"svd"`.
+pub const REGISTRATION: Registration = Registration {
+    kind: KIND,
+    description: "truncated SVD of a tangent-plane grid (paper section 3.1)",
+    deserialize,
+};

@@ -1,0 +1,143 @@
+//! The SVD backend's [`Fitter`]: per point and channel, a [`TruncatedSvd`] of the grid.
+
+use plf_core::{Fitter, Resampler, Result, Value3};
+
+use crate::field::SvdField;
+use crate::grid::GridResampler;
+use crate::params::ValidSvdParams;
+use crate::truncated::{SvdWorkspace, TruncatedSvd};
+
+/// Fits an [`SvdField`] from resampled grids.
+///
+/// ```
+/// use plf_core::{encode, glam::Vec3, SampleSetBuilder};
+/// use plf_svd::{SvdFitter, SvdParams};
+/// use plf_color::ColorSpace;
+///
+/// let mut b = SampleSetBuilder::new();
+/// b.push_point(Vec3::ZERO, Vec3::Z);
+/// for (x, y) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (-0.4, -0.4)] {
+///     b.push_sample(Vec3::new(x, y, 1.0), [x + 0.5, 0.5, y + 0.5]);
+/// }
+/// let samples = b.build().unwrap();
+/// let fitter = SvdFitter::new(SvdParams::paper(20, 20, 10.0, ColorSpace::Rgb).check().unwrap()).unwrap();
+/// let (field, report) = encode(&samples, &fitter, &|_| {}).unwrap();
+/// assert_eq!(report.points, 1);
+/// assert_eq!(field.rows(), 20);
+/// ```
+#[derive(Debug, Clone)]
+pub struct SvdFitter {
+    params: ValidSvdParams,
+    grid: GridResampler,
+}
+
+impl SvdFitter {
+    /// A fitter for checked parameters.
+    ///
+    /// # Errors
+    /// As [`GridResampler::new`] (cannot fail for checked parameters).
+    pub fn new(params: ValidSvdParams) -> Result<Self> {
+        let grid = GridResampler::new(params.rows(), params.cols())?;
+        Ok(Self { params, grid })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ValidSvdParams {
+        &self.params
+    }
+}
+
+/// Per-worker scratch of the SVD fitter.
+#[derive(Debug)]
+pub struct SvdScratch {
+    ws: SvdWorkspace,
+    channel: Vec<f64>,
+}
+
+/// One point's fit.
+#[derive(Debug)]
+pub struct PointSvd {
+    mean: [f32; 3],
+    ranks: [u16; 3],
+    data: Vec<f32>,
+    fallbacks: u32,
+}
+
+impl Fitter for SvdFitter {
+    type Output = SvdField;
+    type Scratch = SvdScratch;
+    type PointFit = PointSvd;
+
+    fn resampler(&self) -> &dyn Resampler {
+        &self.grid
+    }
+
+    fn new_scratch(&self) -> SvdScratch {
+        SvdScratch {
+            ws: SvdWorkspace::new(self.params.rows(), self.params.cols()),
+            channel: Vec::with_capacity(self.params.rows() * self.params.cols()),
+        }
+    }
+
+    fn fit_point(
+        &self,
+        _point: usize,
+        resampled: &[Value3],
+        s: &mut SvdScratch,
+    ) -> Result<PointSvd> {
+        let (m, n) = (self.params.rows(), self.params.cols());
+        let space = self.params.plan().space();
+        let caps = self.params.caps();
+        let mut out = PointSvd {
+            mean: [0.0; 3],
+            ranks: [0; 3],
+            data: Vec::new(),
+            fallbacks: 0,
+        };
+        for c in 0..3 {
+            s.channel.clear();
+            s.channel
+                .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            let fit = TruncatedSvd::fit(
+                &s.channel,
+                m,
+                n,
+                self.params.truncation(),
+                caps[c],
+                &mut s.ws,
+            );
+            out.mean[c] = fit.mean as f32;
+            // k <= min(m, n) <= 1024 fits u16.
+            out.ranks[c] = fit.k as u16;
+            out.fallbacks += u32::from(fit.fallback);
+            out.data.extend(fit.u.iter().map(|&x| x as f32));
+            out.data.extend(fit.svt.iter().map(|&x| x as f32));
+        }
+        Ok(out)
+    }
+
+    fn assemble(&self, fits: Vec<PointSvd>) -> Result<SvdField> {
+        let total: usize = fits.iter().map(|f| f.data.len()).sum();
+        let mut means = Vec::with_capacity(fits.len());
+        let mut ranks = Vec::with_capacity(fits.len());
+        let mut data = Vec::with_capacity(total);
+        let mut fallbacks = 0u32;
+        for f in fits {
+            means.push(f.mean);
+            ranks.push(f.ranks);
+            data.extend_from_slice(&f.data);
+            fallbacks = fallbacks.saturating_add(f.fallbacks);
+        }
+        SvdField::from_parts(
+            self.params.rows() as u32,
+            self.params.cols() as u32,
+            self.params.truncation(),
+            self.params.lookup(),
+            self.params.plan(),
+            means,
+            ranks,
+            data,
+            fallbacks,
+        )
+    }
+}

@@ -1,0 +1,148 @@
+//! Parameters of the SVD backend: unchecked [`SvdParams`], checked once into [`ValidSvdParams`].
+
+use plf_color::{ChannelPlan, ColorSpace};
+use plf_core::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::grid::MAX_GRID_SIDE;
+
+/// How many singular triplets each channel keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Truncation {
+    /// The paper's rule: keep sigma_r >= tau * sigma_1 (tau = 0.10 for "10 %"), ties within
+    /// rounding included; tau = 0 keeps every numerically non-zero singular value.
+    Threshold {
+        /// Relative threshold in [0, 1].
+        tau: f64,
+    },
+    /// Keep the `k` leading non-zero singular triplets.
+    Fixed {
+        /// Number kept (at most min(m, n)).
+        k: u32,
+    },
+}
+
+/// How a view direction picks grid values at reconstruction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Lookup {
+    /// The paper: snap (u, v) to the nearest cell centre. The default.
+    Nearest,
+    /// Bilinear between the four nearest cell centres (an option, never the silent default).
+    Bilinear,
+}
+
+impl std::fmt::Display for Lookup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Nearest => "nearest",
+            Self::Bilinear => "bilinear",
+        })
+    }
+}
+
+/// Unchecked parameters of the SVD backend. Call [`SvdParams::check`] to use them.
+///
+/// ```
+/// use plf_svd::{SvdParams, Truncation};
+/// use plf_color::ColorSpace;
+/// let p = SvdParams::paper(40, 40, 20.0, ColorSpace::Yiq).check().unwrap();
+/// assert_eq!(p.truncation(), Truncation::Threshold { tau: 0.2 });
+/// assert!(SvdParams::paper(40, 40, 120.0, ColorSpace::Rgb).check().is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SvdParams {
+    /// Grid rows m (v axis), 1..=1024.
+    pub rows: usize,
+    /// Grid columns n (u axis), 1..=1024.
+    pub cols: usize,
+    /// The truncation rule.
+    pub truncation: Truncation,
+    /// Optional cap on k applied to every channel, on top of the plan's budgets.
+    pub k_max: Option<u32>,
+    /// Reconstruction lookup.
+    pub lookup: Lookup,
+    /// Colour space and per-channel rank caps ([`ChannelPlan::UNLIMITED`] for none).
+    pub plan: ChannelPlan,
+}
+
+impl SvdParams {
+    /// The paper's configuration: `rows` x `cols` grid, threshold `percent` % of sigma_1, nearest
+    /// lookup; RGB keeps whatever passes the threshold on every channel, YIQ keeps it on Y and the
+    /// mean only on I and Q.
+    pub fn paper(rows: usize, cols: usize, percent: f64, space: ColorSpace) -> Self {
+        Self {
+            rows,
+            cols,
+            truncation: Truncation::Threshold {
+                tau: percent / 100.0,
+            },
+            k_max: None,
+            lookup: Lookup::Nearest,
+            plan: ChannelPlan::paper(space, ChannelPlan::UNLIMITED),
+        }
+    }
+
+    /// Validate.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `rows`, `cols` (1..=1024), `tau` (finite, in [0, 1]).
+    pub fn check(self) -> Result<ValidSvdParams> {
+        for (name, v) in [("rows", self.rows), ("cols", self.cols)] {
+            if v == 0 || v > MAX_GRID_SIDE {
+                return Err(Error::InvalidParameter {
+                    name,
+                    reason: format!("{v} is outside 1..={MAX_GRID_SIDE}"),
+                });
+            }
+        }
+        if let Truncation::Threshold { tau } = self.truncation
+            && !(tau.is_finite() && (0.0..=1.0).contains(&tau))
+        {
+            return Err(Error::InvalidParameter {
+                name: "tau",
+                reason: format!(
+                    "threshold {tau} ({}%) is outside [0, 1] (0 % to 100 %)",
+                    tau * 100.0
+                ),
+            });
+        }
+        Ok(ValidSvdParams(self))
+    }
+}
+
+/// Parameters that passed [`SvdParams::check`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidSvdParams(SvdParams);
+
+impl ValidSvdParams {
+    /// Grid rows m.
+    pub fn rows(&self) -> usize {
+        self.0.rows
+    }
+    /// Grid columns n.
+    pub fn cols(&self) -> usize {
+        self.0.cols
+    }
+    /// The truncation rule.
+    pub fn truncation(&self) -> Truncation {
+        self.0.truncation
+    }
+    /// Reconstruction lookup.
+    pub fn lookup(&self) -> Lookup {
+        self.0.lookup
+    }
+    /// The channel plan.
+    pub fn plan(&self) -> ChannelPlan {
+        self.0.plan
+    }
+    /// The effective rank cap of each channel: min(plan budget, k_max, min(m, n)).
+    pub fn caps(&self) -> [usize; 3] {
+        let full = self.rows().min(self.cols());
+        self.0.plan.budgets().map(|b| {
+            let b = (b as usize).min(full);
+            self.0.k_max.map_or(b, |k| b.min(k as usize))
+        })
+    }
+}
