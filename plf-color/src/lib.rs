@@ -215,10 +215,10 @@ mod tests {
     #[test]
     fn matrices_are_the_fcc_ones_and_exact_inverses() {
         assert_eq!(RGB_TO_YIQ[0], [0.299, 0.587, 0.114]);
-        for i in 0..3 {
-            for j in 0..3 {
-                let p: f64 = (0..3).map(|k| YIQ_TO_RGB[i][k] * RGB_TO_YIQ[k][j]).sum();
-                let want = if i == j { 1.0 } else { 0.0 };
+        for (i, row) in YIQ_TO_RGB.iter().enumerate() {
+            for (j, want_one) in [0usize, 1, 2].map(|j| i == j).iter().enumerate() {
+                let p: f64 = (0..3).map(|k| row[k] * RGB_TO_YIQ[k][j]).sum();
+                let want = if *want_one { 1.0 } else { 0.0 };
                 assert!((p - want).abs() < 8.0 * f64::EPSILON, "({i},{j}) = {p}");
             }
         }

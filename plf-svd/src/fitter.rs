@@ -94,18 +94,11 @@ impl Fitter for SvdFitter {
             data: Vec::new(),
             fallbacks: 0,
         };
-        for c in 0..3 {
+        for (c, &cap) in caps.iter().enumerate() {
             s.channel.clear();
             s.channel
                 .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
-            let fit = TruncatedSvd::fit(
-                &s.channel,
-                m,
-                n,
-                self.params.truncation(),
-                caps[c],
-                &mut s.ws,
-            );
+            let fit = TruncatedSvd::fit(&s.channel, m, n, self.params.truncation(), cap, &mut s.ws);
             out.mean[c] = fit.mean as f32;
             // k <= min(m, n) <= 1024 fits u16.
             out.ranks[c] = fit.k as u16;

@@ -1,4 +1,5 @@
 //! The SVD field end to end through the shared encode pipeline.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use plf_color::{ChannelPlan, ColorSpace};
 use plf_core::glam::Vec3;

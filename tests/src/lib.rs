@@ -1,5 +1,10 @@
 //! Shared support for the workspace tests: synthetic sample sets with a known colour function.
-#![allow(missing_docs)]
+#![allow(missing_docs, clippy::expect_used)]
+
+/// The README's examples, run as doctests.
+#[doc = include_str!("../../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
 
 use plf_core::glam::Vec3;
 use plf_core::{SampleSet, SampleSetBuilder};
