@@ -1,0 +1,96 @@
+//! Criterion benches of the SH backend: basis evaluation per direction (batches of 4096, one
+//! thread, f32 and f64, orders 2 to 32) and full reconstruction (basis + three channels).
+//!
+//! Run: `cargo bench -p plf-sh --bench sh_basis`. `benches/compare_sphericart.py` runs the f64
+//! group beside sphericart on the same machine and prints the ratios.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::hint::black_box;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{PointCloud, Reconstructor, SampleSetBuilder, encode};
+use plf_sh::{Real, ShBasis, ShFitter, ShParams, sh_count};
+
+const BATCH: usize = 4096;
+const ORDERS: [usize; 6] = [2, 3, 4, 8, 16, 32];
+
+fn directions<T: Real>() -> Vec<[T; 3]> {
+    let golden = std::f64::consts::PI * (3.0 - 5.0f64.sqrt());
+    (0..BATCH)
+        .map(|i| {
+            let z = 1.0 - (2.0 * i as f64 + 1.0) / BATCH as f64;
+            let r = (1.0 - z * z).sqrt();
+            let a = golden * i as f64;
+            [
+                T::from_f64(r * a.cos()),
+                T::from_f64(r * a.sin()),
+                T::from_f64(z),
+            ]
+        })
+        .collect()
+}
+
+fn basis_group<T: Real + Default>(c: &mut Criterion, name: &str) {
+    let dirs = directions::<T>();
+    let mut group = c.benchmark_group(name);
+    group.throughput(Throughput::Elements(BATCH as u64));
+    for order in ORDERS {
+        let basis = ShBasis::<T>::new(order);
+        let n = sh_count(order);
+        let mut out = vec![T::default(); BATCH * n];
+        group.bench_function(BenchmarkId::from_parameter(order), |b| {
+            b.iter(|| {
+                for (d, o) in dirs.iter().zip(out.chunks_exact_mut(n)) {
+                    basis.eval(black_box(*d), o);
+                }
+                black_box(&out);
+            })
+        });
+    }
+    group.finish();
+}
+
+fn basis_f64(c: &mut Criterion) {
+    basis_group::<f64>(c, "sh_basis_f64");
+}
+
+fn basis_f32(c: &mut Criterion) {
+    basis_group::<f32>(c, "sh_basis_f32");
+}
+
+fn reconstruct(c: &mut Criterion) {
+    let dirs = directions::<f32>();
+    let mut b = SampleSetBuilder::new();
+    for d in &dirs {
+        let p = Vec3::from_array(*d);
+        b.push_point(p, p);
+        for s in 0..12 {
+            let a = s as f32 * 0.52;
+            let v = (p + 0.6 * Vec3::new(a.cos(), a.sin(), 0.2)).normalize();
+            b.push_sample(v, [0.4 + 0.3 * v.x, 0.5, 0.3 + 0.2 * v.y]);
+        }
+    }
+    let set = b.build().unwrap();
+    let cloud: &PointCloud = set.points();
+    let mut group = c.benchmark_group("sh_reconstruct_rgb");
+    group.throughput(Throughput::Elements(BATCH as u64));
+    for order in [2u32, 4] {
+        let f = ShFitter::new(
+            ShParams::paper(order, 320, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap();
+        let (field, _) = encode(&set, &f, &|_| {}).unwrap();
+        let mut out = vec![[0.0f32; 3]; BATCH];
+        group.bench_function(BenchmarkId::from_parameter(order), |bch| {
+            bch.iter(|| field.reconstruct_all(cloud, black_box(Vec3::new(3.0, 2.0, 1.0)), &mut out))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, basis_f64, basis_f32, reconstruct);
+criterion_main!(benches);

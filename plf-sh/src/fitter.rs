@@ -1,0 +1,254 @@
+//! The SH backend's resampler and [`Fitter`].
+
+use std::collections::HashMap;
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use plf_core::{Error, Fitter, Resampler, Result, Value3};
+
+use crate::basis::{ShBasis, sh_count};
+use crate::field::ShField;
+use crate::params::{ShFit, ValidShParams};
+use crate::sphere::SphereSampling;
+
+/// Sphere directions (local frame) and their tangent-plane targets.
+///
+/// Each direction takes the interpolated value at its projection (u, v) = (x, y), so the lower
+/// hemisphere mirrors the upper one (DESIGN 3). Mirrored pairs project to the same (u, v) bit for
+/// bit, so the targets are the distinct projections (about half the directions) and each
+/// direction maps to one target.
+#[derive(Debug, Clone)]
+pub struct SphereResampler {
+    sampling: SphereSampling,
+    targets: Vec<[f64; 2]>,
+    target_of: Vec<u32>,
+}
+
+impl SphereResampler {
+    /// The resampler of a sphere sampling.
+    pub fn new(sampling: SphereSampling) -> Self {
+        let mut index: HashMap<(u64, u64), u32> = HashMap::new();
+        let mut targets = Vec::new();
+        let target_of = sampling
+            .directions()
+            .iter()
+            .map(|d| {
+                // +0.0 folds -0.0 into +0.0 so that the two share a target.
+                let key = ((d[0] + 0.0).to_bits(), (d[1] + 0.0).to_bits());
+                *index.entry(key).or_insert_with(|| {
+                    targets.push([d[0], d[1]]);
+                    (targets.len() - 1) as u32
+                })
+            })
+            .collect();
+        Self {
+            sampling,
+            targets,
+            target_of,
+        }
+    }
+
+    /// The sphere sampling.
+    pub fn sampling(&self) -> &SphereSampling {
+        &self.sampling
+    }
+
+    /// For each direction, the index of its target.
+    pub fn target_of(&self) -> &[u32] {
+        &self.target_of
+    }
+}
+
+impl Resampler for SphereResampler {
+    fn targets(&self) -> &[[f64; 2]] {
+        &self.targets
+    }
+}
+
+/// A fit as a linear map from target values to coefficients: C = P f, P row-major
+/// (coefficients x targets). Every fit of this crate is linear in the data, so it is computed
+/// once per encode and applied to every point as one matrix-vector product.
+#[derive(Debug, Clone)]
+struct FitMatrix {
+    order: usize,
+    rows: usize,
+    cols: usize,
+    p: Vec<f64>,
+}
+
+/// Fits an [`ShField`] from resampled sphere values.
+///
+/// ```
+/// use plf_core::{encode, glam::Vec3, SampleSetBuilder};
+/// use plf_sh::{ShFitter, ShParams};
+/// use plf_color::ColorSpace;
+///
+/// let mut b = SampleSetBuilder::new();
+/// b.push_point(Vec3::ZERO, Vec3::Z);
+/// for (x, y) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (-0.4, -0.4)] {
+///     b.push_sample(Vec3::new(x, y, 1.0), [x + 0.5, 0.5, y + 0.5]);
+/// }
+/// let fitter = ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap();
+/// let (field, _) = encode(&b.build().unwrap(), &fitter, &|_| {}).unwrap();
+/// assert_eq!(field.directions(), 320);
+/// ```
+#[derive(Debug, Clone)]
+pub struct ShFitter {
+    params: ValidShParams,
+    resampler: SphereResampler,
+    /// One matrix per distinct channel order.
+    matrices: Vec<FitMatrix>,
+    /// Index into `matrices` per channel.
+    channel_matrix: [usize; 3],
+}
+
+impl ShFitter {
+    /// A fitter for checked parameters: builds the sphere and the fit matrices.
+    ///
+    /// # Errors
+    /// [`Error::Numerical`] when an undamped least-squares system is singular (too few
+    /// directions for the order).
+    pub fn new(params: ValidShParams) -> Result<Self> {
+        let sampling = SphereSampling::new(params.layout(), params.level())?;
+        let resampler = SphereResampler::new(sampling);
+        let mut matrices: Vec<FitMatrix> = Vec::new();
+        let mut channel_matrix = [0; 3];
+        for (c, &order) in params.orders().iter().enumerate() {
+            channel_matrix[c] = match matrices.iter().position(|m| m.order == order) {
+                Some(i) => i,
+                None => {
+                    matrices.push(fit_matrix(&params, &resampler, order)?);
+                    matrices.len() - 1
+                }
+            };
+        }
+        Ok(Self {
+            params,
+            resampler,
+            matrices,
+            channel_matrix,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ValidShParams {
+        &self.params
+    }
+
+    /// The resampler (sphere directions and targets).
+    pub fn sphere(&self) -> &SphereResampler {
+        &self.resampler
+    }
+}
+
+fn fit_matrix(params: &ValidShParams, rs: &SphereResampler, order: usize) -> Result<FitMatrix> {
+    let dirs = rs.sampling().directions();
+    let n = dirs.len();
+    let nc = sh_count(order);
+    let basis = ShBasis::<f64>::new(order);
+    // Y: n x nc, row s = basis at direction s.
+    let mut y = vec![0.0; n * nc];
+    for (s, d) in dirs.iter().enumerate() {
+        basis.eval(*d, &mut y[s * nc..(s + 1) * nc]);
+    }
+    let weights: Vec<f64> = match params.fit() {
+        ShFit::Projection => vec![4.0 * std::f64::consts::PI / n as f64; n],
+        ShFit::Quadrature | ShFit::LeastSquares { .. } => rs.sampling().areas().to_vec(),
+    };
+    // Direction-space map M (nc x n): projection M = Y^T W; least squares
+    // M = (Y^T W Y + damping D^2)^-1 Y^T W.
+    let mut m = Mat::<f64>::from_fn(nc, n, |i, s| weights[s] * y[s * nc + i]);
+    if let ShFit::LeastSquares { damping } = params.fit() {
+        let ymat = Mat::<f64>::from_fn(n, nc, |s, i| y[s * nc + i]);
+        let mut g = &m * &ymat;
+        for l in 0..=order {
+            let lap = (l * (l + 1)) as f64;
+            for i in l * l..(l + 1) * (l + 1) {
+                g[(i, i)] += damping * lap * lap;
+            }
+        }
+        let llt = g.llt(Side::Lower).map_err(|e| Error::Numerical {
+            point: usize::MAX,
+            reason: format!(
+                "least-squares normal matrix of order {order} on {n} directions is not positive definite ({e:?}); use more directions or damping > 0"
+            ),
+        })?;
+        m = llt.solve(&m);
+    }
+    // Band window, then fold directions onto their targets (mirrored pairs share one).
+    let targets = rs.targets().len();
+    let mut p = vec![0.0; nc * targets];
+    for l in 0..=order {
+        let w = params.window().factor(l, order);
+        for i in l * l..(l + 1) * (l + 1) {
+            for (s, &t) in rs.target_of().iter().enumerate() {
+                p[i * targets + t as usize] += w * m[(i, s)];
+            }
+        }
+    }
+    Ok(FitMatrix {
+        order,
+        rows: nc,
+        cols: targets,
+        p,
+    })
+}
+
+/// Per-worker scratch of the SH fitter.
+#[derive(Debug, Default)]
+pub struct ShScratch {
+    channel: Vec<f64>,
+}
+
+/// One point's coefficients, channel after channel.
+#[derive(Debug)]
+pub struct PointSh {
+    coeffs: Vec<f32>,
+}
+
+impl Fitter for ShFitter {
+    type Output = ShField;
+    type Scratch = ShScratch;
+    type PointFit = PointSh;
+
+    fn resampler(&self) -> &dyn Resampler {
+        &self.resampler
+    }
+
+    fn new_scratch(&self) -> ShScratch {
+        ShScratch::default()
+    }
+
+    fn fit_point(&self, _point: usize, resampled: &[Value3], s: &mut ShScratch) -> Result<PointSh> {
+        let space = self.params.plan().space();
+        let total: usize = self.params.orders().iter().map(|&o| sh_count(o)).sum();
+        let mut coeffs = Vec::with_capacity(total);
+        for (c, &mi) in self.channel_matrix.iter().enumerate() {
+            let fm = &self.matrices[mi];
+            s.channel.clear();
+            s.channel
+                .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            for row in fm.p.chunks_exact(fm.cols).take(fm.rows) {
+                let acc: f64 = row.iter().zip(&s.channel).map(|(a, b)| a * b).sum();
+                coeffs.push(acc as f32);
+            }
+        }
+        Ok(PointSh { coeffs })
+    }
+
+    fn assemble(&self, fits: Vec<PointSh>) -> Result<ShField> {
+        let stride: usize = self.params.orders().iter().map(|&o| sh_count(o)).sum();
+        let mut coeffs = Vec::with_capacity(stride * fits.len());
+        for f in fits {
+            coeffs.extend_from_slice(&f.coeffs);
+        }
+        ShField::from_parts(
+            self.params.plan(),
+            self.params.fit(),
+            self.params.window(),
+            self.params.layout(),
+            self.params.level(),
+            coeffs,
+        )
+    }
+}

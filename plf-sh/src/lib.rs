@@ -1,0 +1,42 @@
+//! The spherical-harmonics backend of the point light field workspace: real SH of any order.
+//!
+//! - [`eval_basis`], [`eval_basis_batch`], [`ShBasis`]: the real SH basis (DESIGN 3 convention)
+//!   in `f32` or `f64`, by a normalised recurrence with no trigonometric call, closed forms up to
+//!   order 4; usable on its own by any renderer.
+//! - [`SphereSampling`]: near-uniform directions from a subdivided icosahedron (vertices, or face
+//!   centres = the dual dodecahedral subdivision) with exact cell areas.
+//! - [`ShFitter`]: resampling by the mirror rule and the fits `projection` (the paper),
+//!   `quadrature` and damped `least-squares`, with an optional band window.
+//! - [`ShField`]: the fitted field, struct of arrays, with batch reconstruction.
+#![warn(missing_docs)]
+
+mod basis;
+mod field;
+mod fitter;
+mod params;
+mod sphere;
+
+pub use basis::{
+    CLOSED_FORM_MAX_ORDER, COLUMN_MAX_ORDER, Real, ShBasis, closed_form, eval_basis, eval_basis_batch, sh_count,
+    sh_index,
+};
+pub use field::{KIND, PARAM_BYTES, ShField};
+pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
+pub use params::{BandWindow, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
+pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
+
+use plf_core::{Registration, Representation};
+
+fn deserialize(
+    de: &mut dyn erased_serde::Deserializer<'_>,
+) -> Result<Box<dyn Representation>, erased_serde::Error> {
+    let field: ShField = erased_serde::deserialize(de)?;
+    Ok(Box::new(field))
+}
+
+/// The registration of this backend, kind `"sh"`.
+pub const REGISTRATION: Registration = Registration {
+    kind: KIND,
+    description: "real spherical harmonics of any order (paper section 3.2)",
+    deserialize,
+};

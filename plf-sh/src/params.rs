@@ -1,0 +1,208 @@
+//! Parameters of the SH backend: unchecked [`ShParams`], checked once into [`ValidShParams`].
+
+use plf_color::{ChannelPlan, ColorSpace};
+use plf_core::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::basis::sh_count;
+use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
+
+/// Highest SH order a field may store (u16 in the file; 65,536 coefficients per channel).
+pub const MAX_FIELD_ORDER: u32 = 255;
+
+/// How the coefficients are computed from the resampled sphere values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShFit {
+    /// The paper: C_i = sum_s W f_s Y_i(d_s) with W = 4 pi / n.
+    Projection,
+    /// Projection with W_s = the area of each direction's cell (spherical Voronoi cell of a
+    /// vertex, or the face of a face centre): exact weights for the non-uniform subdivision.
+    Quadrature,
+    /// Weighted least squares with Laplacian damping: minimise
+    /// sum_s W_s (f_s - C . Y(d_s))^2 + damping sum_i (l_i (l_i + 1))^2 C_i^2, with W_s the cell
+    /// areas. Damping 0 is plain least squares (exact for band-limited input); about 1e-4 to
+    /// 1e-3 cures the ringing the paper reports at higher orders.
+    LeastSquares {
+        /// The Laplacian damping weight, >= 0.
+        damping: f64,
+    },
+}
+
+impl ShFit {
+    /// The default damping of [`ShFit::LeastSquares`] when none is given.
+    pub const DEFAULT_DAMPING: f64 = 1e-4;
+
+    /// A short name for reports (`projection`, `quadrature`, `least-squares`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Projection => "projection",
+            Self::Quadrature => "quadrature",
+            Self::LeastSquares { .. } => "least-squares",
+        }
+    }
+}
+
+/// Optional per-band attenuation sigma_l applied after any fit (band l of order L).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BandWindow {
+    /// sigma_l = 1.
+    None,
+    /// sigma_l = (1 + cos(pi l / (L + 1))) / 2.
+    Hann,
+    /// sigma_l = sinc(l / (L + 1)) = sin(pi l / (L + 1)) / (pi l / (L + 1)).
+    Lanczos,
+}
+
+impl BandWindow {
+    /// The factor of band `l` in a fit of order `order`.
+    pub fn factor(self, l: usize, order: usize) -> f64 {
+        let t = std::f64::consts::PI * l as f64 / (order as f64 + 1.0);
+        match self {
+            Self::None => 1.0,
+            Self::Hann => 0.5 * (1.0 + t.cos()),
+            Self::Lanczos => {
+                if l == 0 {
+                    1.0
+                } else {
+                    t.sin() / t
+                }
+            }
+        }
+    }
+}
+
+/// Unchecked parameters of the SH backend. Call [`ShParams::check`] to use them.
+///
+/// ```
+/// use plf_sh::{ShParams, SphereLayout};
+/// use plf_color::ColorSpace;
+/// let p = ShParams::paper(4, 2560, ColorSpace::Rgb).check().unwrap();
+/// assert_eq!(p.directions(), 2562); // the nearest subdivision level
+/// assert_eq!(p.layout(), SphereLayout::Vertices);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShParams {
+    /// Colour space and SH order per channel.
+    pub plan: ChannelPlan,
+    /// About how many sphere directions to resample at; the nearest subdivision level is used.
+    pub directions: usize,
+    /// The fit.
+    pub fit: ShFit,
+    /// The band window.
+    pub window: BandWindow,
+}
+
+impl ShParams {
+    /// The paper's configuration: order `order` (RGB: every channel; YIQ: Y, with I and Q at
+    /// order 0), about `directions` sphere directions, projection fit, no window.
+    pub fn paper(order: u32, directions: usize, space: ColorSpace) -> Self {
+        Self {
+            plan: ChannelPlan::paper(space, order),
+            directions,
+            fit: ShFit::Projection,
+            window: BandWindow::None,
+        }
+    }
+
+    /// Validate.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `order` (each channel's, at most [`MAX_FIELD_ORDER`]),
+    /// `directions` (1 to the largest level; for least squares at least (L + 1)^2), or
+    /// `damping` (finite, >= 0).
+    pub fn check(self) -> Result<ValidShParams> {
+        for (c, &b) in self.plan.budgets().iter().enumerate() {
+            if b > MAX_FIELD_ORDER {
+                return Err(Error::InvalidParameter {
+                    name: "order",
+                    reason: format!(
+                        "channel {} order {} exceeds {MAX_FIELD_ORDER}",
+                        self.plan.space().channel_names()[c],
+                        if b == ChannelPlan::UNLIMITED {
+                            "unlimited".to_owned()
+                        } else {
+                            b.to_string()
+                        }
+                    ),
+                });
+            }
+        }
+        let largest = SphereSampling::count(SphereLayout::FaceCentres, MAX_LEVEL);
+        if self.directions == 0 || self.directions > largest {
+            return Err(Error::InvalidParameter {
+                name: "directions",
+                reason: format!("{} is outside 1..={largest}", self.directions),
+            });
+        }
+        let (layout, level) = SphereSampling::nearest(self.directions);
+        let n = SphereSampling::count(layout, level);
+        let max_order = self.plan.budgets().into_iter().max().unwrap_or(0) as usize;
+        if let ShFit::LeastSquares { damping } = self.fit {
+            if !(damping.is_finite() && damping >= 0.0) {
+                return Err(Error::InvalidParameter {
+                    name: "damping",
+                    reason: format!("{damping} is not a finite value >= 0"),
+                });
+            }
+            if damping == 0.0 && n < sh_count(max_order) {
+                return Err(Error::InvalidParameter {
+                    name: "directions",
+                    reason: format!(
+                        "undamped least squares of order {max_order} needs at least {} directions, got {n}",
+                        sh_count(max_order)
+                    ),
+                });
+            }
+        }
+        Ok(ValidShParams {
+            params: self,
+            layout,
+            level,
+        })
+    }
+}
+
+/// Parameters that passed [`ShParams::check`], with the sphere level resolved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidShParams {
+    params: ShParams,
+    layout: SphereLayout,
+    level: u32,
+}
+
+impl ValidShParams {
+    /// The channel plan (orders per channel).
+    pub fn plan(&self) -> ChannelPlan {
+        self.params.plan
+    }
+    /// Orders per channel.
+    pub fn orders(&self) -> [usize; 3] {
+        self.params.plan.budgets().map(|b| b as usize)
+    }
+    /// The fit.
+    pub fn fit(&self) -> ShFit {
+        self.params.fit
+    }
+    /// The band window.
+    pub fn window(&self) -> BandWindow {
+        self.params.window
+    }
+    /// The sphere layout chosen.
+    pub fn layout(&self) -> SphereLayout {
+        self.layout
+    }
+    /// The subdivision level chosen.
+    pub fn level(&self) -> u32 {
+        self.level
+    }
+    /// The actual number of sphere directions.
+    pub fn directions(&self) -> usize {
+        SphereSampling::count(self.layout, self.level)
+    }
+    /// The number asked for.
+    pub fn requested_directions(&self) -> usize {
+        self.params.directions
+    }
+}

@@ -1,0 +1,254 @@
+//! The SH fits: band-limited reproduction, projection of a basis function, rotation invariance,
+//! orders 0, 1 and >= 64, and the horizon.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use plf_color::{ChannelPlan, ColorSpace};
+use plf_core::glam::Vec3;
+use plf_core::{Fitter, Reconstructor, Representation, SampleSetBuilder, Value3, encode};
+use plf_sh::{BandWindow, ShBasis, ShField, ShFit, ShFitter, ShParams, sh_count, sh_index};
+use proptest::prelude::*;
+
+fn fitter(order: u32, dirs: usize, fit: ShFit) -> ShFitter {
+    let mut p = ShParams::paper(order, dirs, ColorSpace::Rgb);
+    p.fit = fit;
+    ShFitter::new(p.check().unwrap()).unwrap()
+}
+
+/// Fit values given per target (upper-hemisphere direction with the target's (u, v)).
+fn fit_function(f: &ShFitter, g: impl Fn([f64; 3]) -> f64) -> ShField {
+    let targets = plf_core::Resampler::targets(f.sphere());
+    let vals: Vec<Value3> = targets
+        .iter()
+        .map(|&[u, v]| {
+            let z = (1.0 - u * u - v * v).max(0.0).sqrt();
+            [g([u, v, z]); 3]
+        })
+        .collect();
+    let mut scratch = f.new_scratch();
+    let one = f.fit_point(0, &vals, &mut scratch).unwrap();
+    f.assemble(vec![one]).unwrap()
+}
+
+/// An even-in-z band-limited function (only l + m even), as the mirror rule produces.
+fn even_coeffs(order: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..sh_count(order))
+        .map(|i| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let l = (i as f64).sqrt() as usize;
+            let m = i as i64 - (l * l + l) as i64;
+            if (l as i64 + m) % 2 == 0 {
+                ((s >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+fn eval_sum(order: usize, c: &[f64], d: [f64; 3]) -> f64 {
+    let mut y = vec![0.0; sh_count(order)];
+    ShBasis::<f64>::new(order).recurrence(d, &mut y);
+    y.iter().zip(c).map(|(a, b)| a * b).sum()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+
+    /// A band-limited function of order L is reproduced by an undamped least-squares fit of
+    /// order L' >= L, to f32 storage precision.
+    #[test]
+    fn band_limited_function_is_reproduced(l in 0usize..=5, extra in 0usize..=2, seed in any::<u64>()) {
+        let c = even_coeffs(l, seed);
+        let fit_order = l + extra;
+        let f = fitter(fit_order as u32, 642, ShFit::LeastSquares { damping: 0.0 });
+        let field = fit_function(&f, |d| eval_sum(l, &c, d));
+        let got = field.point_channel(0, 0);
+        let scale = c.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-3);
+        let tol = 64.0 * f64::from(f32::EPSILON) * scale * (sh_count(fit_order) as f64).sqrt();
+        for (i, g) in got.iter().enumerate() {
+            let want = c.get(i).copied().unwrap_or(0.0);
+            prop_assert!((f64::from(*g) - want).abs() <= tol, "coefficient {}: {} vs {}", i, g, want);
+        }
+    }
+}
+
+#[test]
+fn projection_of_a_basis_function_is_its_unit_vector() {
+    // Y_i with l + m even is its own mirror image, so the fit of Y_i must be e_i: exactly for
+    // least squares; up to the quadrature error of the weights for the projections.
+    for (fit, tol) in [
+        (ShFit::LeastSquares { damping: 0.0 }, 1e-6),
+        // Cell-area weights on 2562 directions: measured worst 5.4e-4 at order 4.
+        (ShFit::Quadrature, 2e-3),
+        // The paper's equal weights alias Y(2,-2) into Y(4,-4) by 0.027 on 2562 directions of
+        // the subdivided icosahedron (its cells vary in area by about 20 %).
+        (ShFit::Projection, 3e-2),
+    ] {
+        let order = 4usize;
+        let f = fitter(order as u32, 2562, fit);
+        let mut worst = 0.0f64;
+        for (l, m) in [
+            (0usize, 0i64),
+            (1, 1),
+            (2, -2),
+            (2, 0),
+            (3, 1),
+            (4, 4),
+            (4, -2),
+        ] {
+            let i = sh_index(l, m);
+            let mut e = vec![0.0; sh_count(order)];
+            e[i] = 1.0;
+            let field = fit_function(&f, |d| eval_sum(order, &e, d));
+            for (k, g) in field.point_channel(0, 0).iter().enumerate() {
+                let want = if k == i { 1.0 } else { 0.0 };
+                worst = worst.max((f64::from(*g) - want).abs());
+            }
+        }
+        println!("{}: worst |fit(Y_i) - e_i| = {worst:.2e}", fit.name());
+        assert!(worst <= tol, "{fit:?}: {worst}");
+    }
+}
+
+#[test]
+fn rotating_the_input_about_the_normal_keeps_the_band_energies() {
+    let order = 5usize;
+    let c = even_coeffs(order, 42);
+    let f = fitter(order as u32, 2562, ShFit::LeastSquares { damping: 0.0 });
+    let a = fit_function(&f, |d| eval_sum(order, &c, d));
+    let t = 0.83f64;
+    let rot = |d: [f64; 3]| {
+        [
+            t.cos() * d[0] - t.sin() * d[1],
+            t.sin() * d[0] + t.cos() * d[1],
+            d[2],
+        ]
+    };
+    let b = fit_function(&f, |d| eval_sum(order, &c, rot(d)));
+    for l in 0..=order {
+        let band = |fl: &ShField| {
+            fl.point_channel(0, 0)[l * l..(l + 1) * (l + 1)]
+                .iter()
+                .map(|x| f64::from(*x).powi(2))
+                .sum::<f64>()
+        };
+        assert!(
+            (band(&a) - band(&b)).abs() < 1e-5,
+            "band {l}: {} vs {}",
+            band(&a),
+            band(&b)
+        );
+    }
+}
+
+fn smooth_samples() -> plf_core::SampleSet {
+    let mut b = SampleSetBuilder::new();
+    b.push_point(Vec3::ZERO, Vec3::Z);
+    for s in 0..300 {
+        let z = 0.02 + 0.98 * (s as f32 + 0.5) / 300.0;
+        let a = s as f32 * 2.399_963;
+        let r = (1.0 - z * z).sqrt();
+        let d = Vec3::new(r * a.cos(), r * a.sin(), z);
+        b.push_sample(d, [0.5 + 0.3 * d.x, 0.4 + 0.2 * d.y * d.x, 0.6]);
+    }
+    b.build().unwrap()
+}
+
+#[test]
+fn order_0_is_the_mean_and_order_1_is_linear() {
+    let set = smooth_samples();
+    let f0 = ShFitter::new(ShParams::paper(0, 642, ColorSpace::Rgb).check().unwrap()).unwrap();
+    let (field, _) = encode(&set, &f0, &|_| {}).unwrap();
+    assert_eq!(field.stride(), 3);
+    let a = field.reconstruct_local(0, Vec3::Z);
+    let b = field.reconstruct_local(0, Vec3::new(0.8, 0.0, 0.6));
+    assert_eq!(a, b, "order 0 does not depend on the direction");
+    let f1 = ShFitter::new(ShParams::paper(1, 642, ColorSpace::Rgb).check().unwrap()).unwrap();
+    let (field, _) = encode(&set, &f1, &|_| {}).unwrap();
+    assert_eq!(field.stride(), 12);
+    // Blue is constant: order 1 keeps it constant.
+    let c = field.reconstruct_local(0, Vec3::new(0.0, 0.6, 0.8));
+    assert!((c[2] - 0.6).abs() < 1e-5, "{c:?}");
+}
+
+#[test]
+fn high_order_64_fits_and_reconstructs_finite_values() {
+    let set = smooth_samples();
+    let mut p = ShParams::paper(64, 10242, ColorSpace::Yiq);
+    p.fit = ShFit::Quadrature;
+    p.window = BandWindow::Lanczos;
+    let f = ShFitter::new(p.check().unwrap()).unwrap();
+    let (field, _) = encode(&set, &f, &|_| {}).unwrap();
+    assert_eq!(field.max_order(), 64);
+    assert_eq!(
+        field.stride(),
+        sh_count(64) + 2,
+        "paper YIQ: I and Q at order 0"
+    );
+    for d in [
+        Vec3::Z,
+        Vec3::new(0.6, 0.0, 0.8),
+        Vec3::new(-0.99, 0.1, 0.05),
+    ] {
+        let c = field.reconstruct_local(0, d.normalize());
+        assert!(c.iter().all(|x| x.is_finite()), "{c:?}");
+        // A smooth field stays close to its samples even at order 64 (windowed).
+        let want = [
+            0.5 + 0.3 * d.normalize().x,
+            0.4 + 0.2 * d.normalize().y * d.normalize().x,
+            0.6,
+        ];
+        let y = |v: [f32; 3]| plf_color::rgb_to_yiq(v)[0];
+        assert!((y(c) - y(want)).abs() < 0.05, "{c:?} vs {want:?}");
+    }
+}
+
+#[test]
+fn sphere_directions_exactly_on_the_horizon_are_resampled_once() {
+    let f = fitter(2, 642, ShFit::Projection);
+    let dirs = f.sphere().sampling().directions();
+    let on = dirs.iter().filter(|d| d[2] == 0.0).count();
+    assert!(on > 0);
+    let targets = plf_core::Resampler::targets(f.sphere()).len();
+    assert_eq!(
+        targets,
+        (dirs.len() + on) / 2,
+        "mirrored pairs share a target"
+    );
+}
+
+#[test]
+fn parameters_are_checked_by_name() {
+    let e = ShParams::paper(300, 642, ColorSpace::Rgb)
+        .check()
+        .unwrap_err();
+    assert!(e.to_string().contains("order"), "{e}");
+    let e = ShParams::paper(2, 0, ColorSpace::Rgb).check().unwrap_err();
+    assert!(e.to_string().contains("directions"), "{e}");
+    let mut p = ShParams::paper(8, 42, ColorSpace::Rgb);
+    p.fit = ShFit::LeastSquares { damping: 0.0 };
+    let e = p.check().unwrap_err();
+    assert!(e.to_string().contains("directions"), "{e}");
+    p.fit = ShFit::LeastSquares { damping: -1.0 };
+    assert!(p.check().unwrap_err().to_string().contains("damping"));
+    let mut p = ShParams::paper(2, 642, ColorSpace::Rgb);
+    p.plan = ChannelPlan::rgb(ChannelPlan::UNLIMITED);
+    assert!(p.check().is_err(), "SH needs an explicit order");
+}
+
+#[test]
+fn size_does_not_depend_on_the_resampling_and_grows_as_l_plus_1_squared() {
+    let set = smooth_samples();
+    let bytes = |l: u32, n: usize| {
+        let f = ShFitter::new(ShParams::paper(l, n, ColorSpace::Rgb).check().unwrap()).unwrap();
+        encode(&set, &f, &|_| {}).unwrap().0.stored_bytes()
+    };
+    assert_eq!(bytes(2, 320), bytes(2, 2560));
+    let base = plf_sh::PARAM_BYTES;
+    for l in 0..=4u32 {
+        assert_eq!(bytes(l, 320) - base, 3 * 4 * u64::from((l + 1) * (l + 1)));
+    }
+}
