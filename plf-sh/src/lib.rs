@@ -17,8 +17,8 @@ mod params;
 mod sphere;
 
 pub use basis::{
-    CLOSED_FORM_MAX_ORDER, COLUMN_MAX_ORDER, Real, ShBasis, closed_form, eval_basis, eval_basis_batch, sh_count,
-    sh_index,
+    CLOSED_FORM_MAX_ORDER, COLUMN_MAX_ORDER, Real, ShBasis, closed_form, eval_basis,
+    eval_basis_batch, sh_count, sh_index,
 };
 pub use field::{KIND, PARAM_BYTES, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};

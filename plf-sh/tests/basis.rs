@@ -127,8 +127,10 @@ proptest! {
         let mut a = vec![0.0f32; sh_count(32)];
         ShBasis::<f32>::new(32).eval(d.map(|c| c as f32), &mut a);
         let b = eval(32, d);
+        // Rounding in f32 grows about linearly with the order along the recurrence.
         for (x, y) in a.iter().zip(&b) {
-            prop_assert!((f64::from(*x) - y).abs() < 2e-5, "{} vs {}", x, y);
+            let tol = 8.0 * f64::from(f32::EPSILON) * 32.0 * y.abs().max(1.0);
+            prop_assert!((f64::from(*x) - y).abs() < tol, "{} vs {}", x, y);
         }
     }
 }
