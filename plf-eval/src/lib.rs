@@ -1,1 +1,7 @@
-//! x
+//! The evaluation side of the point light field workspace: scenes and the simulator (the
+//! ground truth), the dataset writer, and the `plf-eval` command line.
+#![warn(missing_docs)]
+
+pub mod dataset;
+pub mod scene;
+pub mod simulate;

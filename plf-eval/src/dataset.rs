@@ -1,0 +1,166 @@
+//! Writing a simulated scene as a capture dataset in the NeRF-synthetic layout (DESIGN 5):
+//! `points.ply`, `mesh.ply` where there is one, `transforms_{train,test}.json` and 8-bit sRGB
+//! RGBA PNG images rendered by casting a ray per pixel and shading with the scene's radiance.
+
+use std::io::Write;
+use std::path::Path;
+
+use image::{ImageEncoder, RgbaImage};
+use plf_core::glam::Vec3;
+use plf_io::ply::{PlyData, PlyEncoding, write_ply};
+use plf_io::{IoError, write_atomically};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::scene::{Camera, Occluder, Scene};
+
+/// Linear [0, 1] to 8-bit sRGB.
+pub fn linear_to_srgb8(c: f32) -> u8 {
+    let c = c.clamp(0.0, 1.0);
+    let s = if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0 + 0.5) as u8
+}
+
+/// 8-bit sRGB to linear [0, 1].
+pub fn srgb8_to_linear(v: u8) -> f32 {
+    let s = f32::from(v) / 255.0;
+    if s <= 0.040_45 {
+        s / 12.92
+    } else {
+        ((s + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Render one camera's image: per pixel, the first hit of the ray through its centre, shaded by
+/// [`Scene::radiance`]; background pixels have alpha 0.
+pub fn render_truth(scene: &Scene, cam: &Camera) -> RgbaImage {
+    let (w, h) = (cam.width, cam.height);
+    let far = 4.0 * (cam.position.length() + 2.0);
+    let mut img = RgbaImage::new(w, h);
+    for (y, row) in img.rows_mut().enumerate() {
+        for (x, px) in row.enumerate() {
+            let dir = cam.ray(x as f32 + 0.5, y as f32 + 0.5);
+            let Some(hit) = scene.occluder.first_hit(cam.position, dir, far) else {
+                continue;
+            };
+            let p = cam.position + dir * hit.t;
+            let (n, geo) = match (&scene.occluder, &scene.mesh, hit.face) {
+                (Occluder::Sphere { center, .. }, _, _) => {
+                    let n = (p - *center).normalize();
+                    (n, n)
+                }
+                (_, Some(mesh), Some(f)) => {
+                    let n = mesh.normal_at(f, p);
+                    let g = mesh.face_normal(f);
+                    (n, if g.dot(n) < 0.0 { -g } else { g })
+                }
+                _ => (-dir, -dir),
+            };
+            let c = scene.radiance(p, n, geo, -dir);
+            px.0 = [
+                linear_to_srgb8(c[0]),
+                linear_to_srgb8(c[1]),
+                linear_to_srgb8(c[2]),
+                255,
+            ];
+        }
+    }
+    img
+}
+
+#[derive(Serialize)]
+struct Frame {
+    file_path: String,
+    transform_matrix: [[f32; 4]; 4],
+}
+
+#[derive(Serialize)]
+struct Transforms {
+    camera_angle_x: f32,
+    frames: Vec<Frame>,
+}
+
+fn write_split(scene: &Scene, dir: &Path, split: &str, cams: &[Camera]) -> Result<(), IoError> {
+    let sub = dir.join(split);
+    std::fs::create_dir_all(&sub).map_err(|e| IoError::io(&sub, e))?;
+    cams.par_iter().enumerate().try_for_each(|(i, cam)| {
+        let img = render_truth(scene, cam);
+        let path = sub.join(format!("r_{i:03}.png"));
+        write_atomically(&path, |w: &mut dyn Write| {
+            image::codecs::png::PngEncoder::new(w)
+                .write_image(
+                    img.as_raw(),
+                    img.width(),
+                    img.height(),
+                    image::ExtendedColorType::Rgba8,
+                )
+                .map_err(|e| IoError::format(&path, e.to_string()))
+        })
+    })?;
+    let t = Transforms {
+        camera_angle_x: scene.file.cameras.fov_deg.to_radians(),
+        frames: (0..cams.len())
+            .map(|i| Frame {
+                file_path: format!("./{split}/r_{i:03}"),
+                transform_matrix: cams[i].transform_matrix(),
+            })
+            .collect(),
+    };
+    let path = dir.join(format!("transforms_{split}.json"));
+    write_atomically(&path, |w: &mut dyn Write| {
+        serde_json::to_writer_pretty(&mut *w, &t).map_err(|e| IoError::format(&path, e.to_string()))
+    })
+}
+
+/// Write the scene as a dataset folder (created if needed).
+///
+/// # Errors
+/// [`IoError`] naming the file that could not be written.
+pub fn write_dataset(scene: &Scene, dir: &Path) -> Result<(), IoError> {
+    std::fs::create_dir_all(dir).map_err(|e| IoError::io(dir, e))?;
+    let points = PlyData {
+        positions: scene.positions.clone(),
+        normals: Some(scene.normals.clone()),
+        faces: Vec::new(),
+    };
+    write_ply(
+        &dir.join("points.ply"),
+        &points,
+        PlyEncoding::BinaryLittleEndian,
+    )?;
+    if let Some(m) = &scene.mesh {
+        let mesh = PlyData {
+            positions: m.vertices.clone(),
+            normals: Some(m.normals.clone()),
+            faces: m.faces.clone(),
+        };
+        write_ply(
+            &dir.join("mesh.ply"),
+            &mesh,
+            PlyEncoding::BinaryLittleEndian,
+        )?;
+    }
+    write_split(scene, dir, "train", &scene.cameras)?;
+    write_split(scene, dir, "test", &scene.test_cameras)?;
+    Ok(())
+}
+
+/// Mean colour over an image's foreground, for quick checks and reports.
+pub fn foreground_mean(img: &RgbaImage) -> Option<Vec3> {
+    let (mut s, mut n) = (Vec3::ZERO, 0u32);
+    for p in img.pixels() {
+        if p.0[3] >= 128 {
+            s += Vec3::new(
+                srgb8_to_linear(p.0[0]),
+                srgb8_to_linear(p.0[1]),
+                srgb8_to_linear(p.0[2]),
+            );
+            n += 1;
+        }
+    }
+    (n > 0).then(|| s / n as f32)
+}
