@@ -68,7 +68,15 @@ impl LocalFrame {
 /// # Errors
 /// When the normal is zero, has a length that does not normalise to a finite unit vector, or
 /// has a NaN or infinite component.
+///
+/// A normal that is already unit length to rounding (|n|^2 within 4 eps of 1) is returned as it
+/// is, so that normalising is idempotent: a cloud written to a file and read back has bit-identical
+/// normals, frames and reconstructions.
 pub fn unit_normal(point: usize, normal: Vec3) -> Result<Vec3> {
+    let len2 = normal.length_squared();
+    if normal.is_finite() && (len2 - 1.0).abs() <= 4.0 * f32::EPSILON {
+        return Ok(normal);
+    }
     normal.try_normalize().ok_or(Error::InvalidNormal {
         point,
         normal: normal.to_array(),
@@ -206,6 +214,14 @@ mod tests {
         }
         let ok = LocalFrame::try_new(0, Vec3::new(0.0, 0.0, 5.0)).unwrap();
         assert_eq!(ok.n, Vec3::Z);
+    }
+
+    proptest! {
+        #[test]
+        fn normalising_is_idempotent(n in unit_vector(), scale in 0.01f32..100.0) {
+            let once = unit_normal(0, n * scale).unwrap();
+            prop_assert_eq!(unit_normal(0, once).unwrap(), once);
+        }
     }
 
     #[test]

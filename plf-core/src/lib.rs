@@ -31,7 +31,9 @@ pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, Value3};
 pub use points::PointCloud;
 pub use registry::{DeserializeFn, Registration, Registry};
-pub use representation::{PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view};
+pub use representation::{
+    PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, payload_bytes,
+};
 pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
 
 /// Re-exported so backends and callers use the same version.

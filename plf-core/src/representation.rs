@@ -239,9 +239,9 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
     /// The stable lowercase kind tag (`"svd"`, `"sh"`).
     fn kind(&self) -> &'static str;
 
-    /// Bytes of fitted data this representation stores: every stored number at its stored width
-    /// (f32 = 4, u16 = 2), parameters included. The `.plf` file adds its fixed header, the point
-    /// table and length prefixes around this.
+    /// Exact bytes of this representation's payload in a `.plf` file: its postcard encoding
+    /// (implement as [`payload_bytes`]`(self)`). The file adds its fixed header, the point table
+    /// and the checksum around it.
     fn stored_bytes(&self) -> u64;
 
     /// Human-readable parameters (`"svd 40x40 tau=20% nearest, plan rgb k<=40"`), for reports.
@@ -252,3 +252,13 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
 }
 
 erased_serde::serialize_trait_object!(Representation);
+
+/// The exact length of a representation's payload encoding (postcard, the `.plf` payload
+/// format), counted without allocating the bytes.
+pub fn payload_bytes(repr: &dyn Representation) -> u64 {
+    postcard::serialize_with_flavor::<dyn Representation, _, usize>(
+        repr,
+        postcard::ser_flavors::Size::default(),
+    )
+    .map_or(0, |n| n as u64)
+}

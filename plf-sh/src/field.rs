@@ -223,17 +223,13 @@ impl Reconstructor for ShField {
     }
 }
 
-/// Bytes of the stored parameters: plan (u8 space + 3 u32 orders), fit (u8 tag + f64 damping),
-/// window (u8), layout (u8), level (u32).
-pub const PARAM_BYTES: u64 = 13 + 9 + 1 + 1 + 4;
-
 impl Representation for ShField {
     fn kind(&self) -> &'static str {
         KIND
     }
 
     fn stored_bytes(&self) -> u64 {
-        PARAM_BYTES + self.coeffs.len() as u64 * 4
+        plf_core::payload_bytes(self)
     }
 
     fn describe(&self) -> String {

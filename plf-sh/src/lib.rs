@@ -20,7 +20,7 @@ pub use basis::{
     CLOSED_FORM_MAX_ORDER, COLUMN_MAX_ORDER, Real, ShBasis, closed_form, eval_basis,
     eval_basis_batch, sh_count, sh_index,
 };
-pub use field::{KIND, PARAM_BYTES, ShField};
+pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
 pub use params::{BandWindow, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};

@@ -247,8 +247,10 @@ fn size_does_not_depend_on_the_resampling_and_grows_as_l_plus_1_squared() {
         encode(&set, &f, &|_| {}).unwrap().0.stored_bytes()
     };
     assert_eq!(bytes(2, 320), bytes(2, 2560));
-    let base = plf_sh::PARAM_BYTES;
-    for l in 0..=4u32 {
-        assert_eq!(bytes(l, 320) - base, 3 * 4 * u64::from((l + 1) * (l + 1)));
-    }
+    // Bytes minus 12 (l + 1)^2 (three channels of f32) is the same fixed overhead for every order.
+    let overhead: Vec<u64> = (0..=4u32)
+        .map(|l| bytes(l, 320) - 12 * u64::from((l + 1) * (l + 1)))
+        .collect();
+    assert!(overhead.windows(2).all(|w| w[0] == w[1]), "{overhead:?}");
+    assert!(overhead[0] < 64);
 }

@@ -293,17 +293,13 @@ impl Reconstructor for SvdField {
     }
 }
 
-/// Bytes of the stored parameters: rows, cols (u32 each), truncation (u8 tag + f64 or u32, counted
-/// as 8), lookup (u8), plan (u8 space + 3 u32 budgets), fallbacks (u32).
-pub const PARAM_BYTES: u64 = 4 + 4 + 1 + 8 + 1 + 1 + 12 + 4;
-
 impl Representation for SvdField {
     fn kind(&self) -> &'static str {
         KIND
     }
 
     fn stored_bytes(&self) -> u64 {
-        PARAM_BYTES + self.means.len() as u64 * (3 * 4 + 3 * 2) + self.data.len() as u64 * 4
+        plf_core::payload_bytes(self)
     }
 
     fn describe(&self) -> String {

@@ -16,7 +16,7 @@ mod grid;
 mod params;
 mod truncated;
 
-pub use field::{KIND, PARAM_BYTES, SvdField};
+pub use field::{KIND, SvdField};
 pub use fitter::{PointSvd, SvdFitter, SvdScratch};
 pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, nearest_cell};
 pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};

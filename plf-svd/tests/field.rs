@@ -4,7 +4,7 @@
 use plf_color::{ChannelPlan, ColorSpace};
 use plf_core::glam::Vec3;
 use plf_core::{Reconstructor, Representation, SampleSet, SampleSetBuilder, encode};
-use plf_svd::{Lookup, PARAM_BYTES, SvdField, SvdFitter, SvdParams, Truncation, cell_centre};
+use plf_svd::{Lookup, SvdField, SvdFitter, SvdParams, Truncation, cell_centre};
 
 fn samples(colour: impl Fn(Vec3) -> [f32; 3]) -> SampleSet {
     // Three points with different normals, 200 view directions on the upper hemisphere of each.
@@ -122,8 +122,22 @@ fn stored_bytes_count_every_stored_number() {
         .iter()
         .map(|r| r.iter().map(|&k| (20 + 30) * k as usize).sum::<usize>())
         .sum();
-    let want = PARAM_BYTES + 3 * (12 + 6) + 4 * floats as u64;
-    assert_eq!(field.stored_bytes(), want);
+    // Exactly the payload's encoding...
+    let encoded = postcard::to_allocvec::<dyn Representation>(&field).unwrap();
+    assert_eq!(field.stored_bytes(), encoded.len() as u64);
+    // ...which holds every float at 4 bytes, 3 means per point, and small varint overheads
+    // (ranks, lengths, parameters).
+    let numbers = 4 * (floats as u64 + 3 * 3);
+    assert!(
+        field.stored_bytes() >= numbers,
+        "{} < {numbers}",
+        field.stored_bytes()
+    );
+    assert!(
+        field.stored_bytes() <= numbers + 3 * 3 + 64,
+        "{} vs {numbers}",
+        field.stored_bytes()
+    );
 }
 
 #[test]

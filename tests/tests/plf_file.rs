@@ -1,0 +1,260 @@
+//! The .plf file: round trips for every backend and colour plan, and every damage refused by
+//! its own error, never a panic.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::Write;
+
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{Fitter, Registry, encode};
+use plf_io::plf::{Field, MAGIC, PlfError, from_bytes, header_from_bytes, to_bytes};
+use plf_io::{IoError, read_field, write_atomically, write_field};
+use plf_sh::{ShFit, ShFitter, ShParams};
+use plf_svd::{Lookup, SvdFitter, SvdParams};
+use plf_tests::sphere_samples;
+
+fn registry() -> Registry {
+    Registry::with(&[plf_svd::REGISTRATION, plf_sh::REGISTRATION]).unwrap()
+}
+
+fn colour(i: usize, d: Vec3) -> [f32; 3] {
+    [
+        0.4 + 0.3 * d.x,
+        0.5 + 0.1 * (i % 5) as f32 * d.y,
+        (0.2 + d.z * d.z).min(1.0),
+    ]
+}
+
+fn field_of<F: Fitter>(f: &F) -> Field
+where
+    F::Output: 'static,
+{
+    let set = sphere_samples(40, 80, colour);
+    let (repr, _) = encode(&set, f, &|_| {}).unwrap();
+    Field {
+        points: set.points().clone(),
+        representation: Box::new(repr),
+        source: "test sphere".into(),
+    }
+}
+
+fn fields() -> Vec<Field> {
+    let mut out = Vec::new();
+    for space in [ColorSpace::Rgb, ColorSpace::Yiq] {
+        out.push(field_of(
+            &SvdFitter::new(SvdParams::paper(20, 20, 10.0, space).check().unwrap()).unwrap(),
+        ));
+        let mut p = SvdParams::paper(16, 24, 20.0, space);
+        p.lookup = Lookup::Bilinear;
+        out.push(field_of(&SvdFitter::new(p.check().unwrap()).unwrap()));
+        out.push(field_of(
+            &ShFitter::new(ShParams::paper(3, 320, space).check().unwrap()).unwrap(),
+        ));
+        let mut p = ShParams::paper(4, 642, space);
+        p.fit = ShFit::LeastSquares { damping: 1e-4 };
+        out.push(field_of(&ShFitter::new(p.check().unwrap()).unwrap()));
+    }
+    out
+}
+
+fn colours(f: &Field) -> Vec<u32> {
+    let mut out = vec![[0.0f32; 3]; f.points.len()];
+    f.representation
+        .reconstruct_all(&f.points, Vec3::new(1.0, 2.0, 3.0), &mut out)
+        .unwrap();
+    out.iter().flatten().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn round_trip_is_bit_identical_for_every_backend_and_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    for (i, f) in fields().iter().enumerate() {
+        let path = dir.path().join(format!("f{i}.plf"));
+        write_field(&path, f).unwrap();
+        let back = read_field(&path, &registry()).unwrap();
+        assert_eq!(back.representation.describe(), f.representation.describe());
+        assert_eq!(back.points, f.points);
+        assert_eq!(
+            colours(&back),
+            colours(f),
+            "{}",
+            f.representation.describe()
+        );
+        // The size on disk is the header, the points, the payload and the fixed parts.
+        let head = plf_io::read_header(&path).unwrap();
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), head.file_bytes);
+        assert!(
+            head.payload_bytes >= f.representation.stored_bytes() - 64,
+            "payload holds every stored number"
+        );
+    }
+}
+
+#[test]
+fn a_reader_with_one_backend_refuses_the_other_kind_by_name() {
+    let svd_only = Registry::with(&[plf_svd::REGISTRATION]).unwrap();
+    let sh = field_of(
+        &ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap(),
+    );
+    let bytes = to_bytes(&sh, "sh.plf".as_ref()).unwrap();
+    let err = from_bytes(&bytes, &svd_only).unwrap_err();
+    assert!(
+        matches!(err, PlfError::UnknownKind(ref k, _) if k == "sh"),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("svd"),
+        "names what it knows: {err}"
+    );
+}
+
+#[test]
+fn every_truncation_is_an_error() {
+    let f = field_of(
+        &SvdFitter::new(
+            SvdParams::paper(20, 20, 10.0, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap(),
+    );
+    let bytes = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    assert!(bytes.len() > 4096);
+    let cuts = (0..4096).chain((4096..bytes.len()).step_by(37));
+    for cut in cuts {
+        let err = from_bytes(&bytes[..cut], &registry()).unwrap_err();
+        assert!(
+            matches!(err, PlfError::Truncated { .. } | PlfError::BadMagic),
+            "cut {cut}: {err}"
+        );
+    }
+}
+
+#[test]
+fn flipped_bits_are_errors() {
+    let f = field_of(
+        &ShFitter::new(ShParams::paper(3, 320, ColorSpace::Yiq).check().unwrap()).unwrap(),
+    );
+    let bytes = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    let n = bytes.len();
+    for k in 0..1000 {
+        let pos = (k * 7919) % n;
+        let mut b = bytes.clone();
+        b[pos] ^= 1 << (k % 8);
+        assert!(
+            from_bytes(&b, &registry()).is_err(),
+            "bit {} of byte {pos}",
+            k % 8
+        );
+    }
+}
+
+#[test]
+fn each_damage_has_its_own_error() {
+    let f = field_of(
+        &SvdFitter::new(
+            SvdParams::paper(20, 20, 10.0, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap(),
+    );
+    let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    let mut b = good.clone();
+    b[0] = b'Q';
+    assert_eq!(from_bytes(&b, &registry()).unwrap_err(), PlfError::BadMagic);
+    let mut b = good.clone();
+    b[8..12].copy_from_slice(&99u32.to_le_bytes());
+    assert_eq!(
+        from_bytes(&b, &registry()).unwrap_err(),
+        PlfError::UnsupportedVersion(99)
+    );
+    // An absurd point count: the check happens before anything is allocated.
+    let mut b = good.clone();
+    b[16..24].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    let e = from_bytes(&b, &registry()).unwrap_err();
+    assert!(
+        matches!(e, PlfError::Header(_) | PlfError::Truncated { .. }),
+        "{e}"
+    );
+    let mut b = good.clone();
+    b.push(0);
+    assert_eq!(
+        from_bytes(&b, &registry()).unwrap_err(),
+        PlfError::TrailingBytes(1)
+    );
+    let mut b = good.clone();
+    let mid = b.len() / 2;
+    b[mid] ^= 0x10;
+    assert!(matches!(
+        from_bytes(&b, &registry()).unwrap_err(),
+        PlfError::Checksum { .. }
+    ));
+    assert_eq!(&good[..8], &MAGIC);
+    assert_eq!(header_from_bytes(&good).unwrap().kind, "svd");
+}
+
+/// A writer that fails after `limit` bytes, as a crash or a full disk would.
+struct FailAfter<'a> {
+    inner: &'a mut dyn Write,
+    limit: usize,
+}
+
+impl Write for FailAfter<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if self.limit == 0 {
+            return Err(std::io::Error::other("simulated failure"));
+        }
+        let n = buf.len().min(self.limit);
+        self.limit -= n;
+        self.inner.write(&buf[..n])
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+#[test]
+fn a_failed_write_leaves_the_earlier_file_intact() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("field.plf");
+    let old = field_of(
+        &SvdFitter::new(
+            SvdParams::paper(20, 20, 10.0, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap(),
+    );
+    write_field(&path, &old).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let new = field_of(
+        &ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap(),
+    );
+    let bytes = to_bytes(&new, &path).unwrap();
+    for limit in (0..bytes.len()).step_by(bytes.len() / 50 + 1) {
+        let r = write_atomically(&path, |w: &mut dyn Write| {
+            let mut f = FailAfter { inner: w, limit };
+            f.write_all(&bytes).map_err(|e| IoError::io(&path, e))
+        });
+        assert!(r.is_err(), "limit {limit}");
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            before,
+            "earlier file intact after failing at byte {limit}"
+        );
+    }
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "no temporary file left behind: {names:?}");
+    write_field(&path, &new).unwrap();
+    assert_eq!(
+        read_field(&path, &registry())
+            .unwrap()
+            .representation
+            .kind(),
+        "sh"
+    );
+}
