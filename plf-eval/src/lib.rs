@@ -3,5 +3,7 @@
 #![warn(missing_docs)]
 
 pub mod dataset;
+pub mod export;
 pub mod scene;
 pub mod simulate;
+pub mod spec;

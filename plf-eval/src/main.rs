@@ -1,26 +1,84 @@
-//! `plf-eval`: simulate scenes (and, as the workspace grows, encode, render, score, compare).
+//! `plf-eval`: simulate scenes, capture datasets, encode, inspect and export point light fields.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use plf_color::ColorSpace;
+use plf_core::SampleSet;
 use plf_eval::dataset::write_dataset;
+use plf_eval::export::{to_splats, write_splats};
 use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
+use plf_eval::spec::{BackendSpec, SpecOptions, registry};
+use plf_io::capture::Dataset;
+use plf_io::plf::Field;
+use plf_io::samples::{read_samples, write_samples};
+use plf_sh::{BandWindow, ShField, ShFit};
+use plf_svd::{Lookup, SvdField};
 
-/// Point light fields: simulate scenes, and compare representations.
+/// Point light fields: per-point, view-dependent colour for point renderers.
+///
+/// A typical path: simulate a scene (or photograph one), encode it with a backend, inspect the
+/// file, export it.
+///
+///   plf-eval simulate scenes/bunny.toml -o /tmp/b
+///   plf-eval encode /tmp/b --backend svd:40x40:20% --color rgb -o /tmp/b.plf
+///   plf-eval inspect /tmp/b.plf
 #[derive(Parser)]
-#[command(name = "plf-eval", version, about, long_about = None)]
+#[command(name = "plf-eval", version, about, verbatim_doc_comment)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ColorArg {
+    /// R, G and B with the same budget.
+    Rgb,
+    /// The paper's YIQ: the budget for Y, the mean (k = 0, L = 0) for I and Q.
+    Yiq,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FitArg {
+    /// The paper: C = sum W f Y with W = 4 pi / n.
+    Projection,
+    /// Projection with each direction's cell area as its weight.
+    Quadrature,
+    /// Damped least squares (see --damping).
+    LeastSquares,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum WindowArg {
+    None,
+    Hann,
+    Lanczos,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum LookupArg {
+    /// The paper: snap to the nearest grid cell.
+    Nearest,
+    /// Bilinear between the four nearest cells.
+    Bilinear,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FormatArg {
+    /// Gaussian-splatting PLY (SH fields of order <= 3).
+    #[value(name = "3dgs")]
+    Gs,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate a scene file: per point and camera, the colour seen, computing only the effects
-    /// the scene lists. Prints the per-effect report (evaluations and time); with `-o`, also
-    /// writes the scene as a capture dataset (points.ply, mesh.ply, transforms_*.json, images).
+    /// the scene lists. Prints the per-effect report; with -o, also writes the scene as a capture
+    /// dataset (points.ply, mesh.ply, transforms_*.json, images).
     Simulate {
         /// The scene file (TOML; see scenes/README.md).
         scene: PathBuf,
@@ -34,6 +92,172 @@ enum Command {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Capture samples from a dataset folder (NeRF-synthetic layout): per point and camera,
+    /// projection, facing, alpha and depth tests, bilinear sample. Prints what each test removed.
+    Capture {
+        /// The dataset folder.
+        dataset: PathBuf,
+        /// Which transforms file: train, val or test.
+        #[arg(long, default_value = "train")]
+        split: String,
+        /// The samples file to write (.plfs), for `encode`.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Encode samples into a .plf file with one backend.
+    Encode {
+        /// A scene file (.toml, simulated on the fly), a dataset folder (its train split is
+        /// captured) or a samples file (.plfs, from `capture`).
+        input: PathBuf,
+        /// svd:MxN:T% (e.g. svd:40x40:20%), svd:MxN:k=K, or sh:L:N (order L, about N sphere
+        /// directions; the nearest subdivision level is used).
+        #[arg(long)]
+        backend: String,
+        /// Colour model.
+        #[arg(long, value_enum, default_value = "rgb")]
+        color: ColorArg,
+        /// SVD reconstruction lookup.
+        #[arg(long, value_enum, default_value = "nearest")]
+        lookup: LookupArg,
+        /// SVD: cap the rank of every channel.
+        #[arg(long)]
+        k_max: Option<u32>,
+        /// SH fit.
+        #[arg(long, value_enum, default_value = "projection")]
+        fit: FitArg,
+        /// SH least-squares Laplacian damping.
+        #[arg(long, default_value_t = ShFit::DEFAULT_DAMPING)]
+        damping: f64,
+        /// SH band window.
+        #[arg(long, value_enum, default_value = "none")]
+        window: WindowArg,
+        /// The .plf file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Show a .plf file: header, kind, parameters, size, and per-channel rank or order.
+    Inspect {
+        /// The .plf file.
+        field: PathBuf,
+        /// JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Export a field for other tools.
+    Export {
+        /// The .plf file.
+        field: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum)]
+        format: FormatArg,
+        /// The file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
+fn load_samples(input: &Path, quiet: bool) -> Result<(SampleSet, String), String> {
+    if input.is_dir() {
+        let d = Dataset::load(input, "train").map_err(|e| e.to_string())?;
+        let (set, _, r) = d.capture().map_err(|e| e.to_string())?;
+        if !quiet {
+            eprintln!(
+                "captured {} samples ({} facing, {} frame, {} alpha, {} depth removed)",
+                r.samples, r.facing, r.frame, r.alpha, r.depth
+            );
+        }
+        Ok((set, format!("dataset {} (train)", input.display())))
+    } else if input.extension().is_some_and(|e| e == "toml") {
+        let s = Scene::load(input).map_err(|e| e.to_string())?;
+        let sim = simulate(&s, quiet);
+        for w in &sim.report.warnings {
+            eprintln!("warning: {w}");
+        }
+        Ok((
+            sim.samples,
+            format!("scene {} ({})", s.file.name, input.display()),
+        ))
+    } else {
+        read_samples(input).map_err(|e| e.to_string())
+    }
+}
+
+fn bar(len: usize, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len as u64);
+    if let Ok(s) =
+        ProgressStyle::with_template("encode [{bar:40}] {pos}/{len} points {elapsed} (eta {eta})")
+    {
+        b.set_style(s.progress_chars("=> "));
+    }
+    b
+}
+
+fn inspect(path: &Path, json: bool) -> Result<(), String> {
+    let head = plf_io::read_header(path).map_err(|e| e.to_string())?;
+    let field = plf_io::read_field(path, &registry()).map_err(|e| e.to_string())?;
+    let repr = field.representation.as_ref();
+    let mut channels: Vec<serde_json::Value> = Vec::new();
+    if let Some(svd) = repr.as_any().downcast_ref::<SvdField>() {
+        let names = svd.plan().space().channel_names();
+        for (c, name) in names.iter().enumerate() {
+            let ranks: Vec<u16> = svd.ranks().iter().map(|r| r[c]).collect();
+            let mean = ranks.iter().map(|&k| f64::from(k)).sum::<f64>() / ranks.len().max(1) as f64;
+            let max = ranks.iter().copied().max().unwrap_or(0);
+            channels.push(serde_json::json!({"channel": name, "mean_rank": mean, "max_rank": max}));
+        }
+    } else if let Some(sh) = repr.as_any().downcast_ref::<ShField>() {
+        let names = sh.plan().space().channel_names();
+        for (c, name) in names.iter().enumerate() {
+            channels.push(serde_json::json!({"channel": name, "order": sh.plan().budgets()[c], "coefficients": (sh.plan().budgets()[c] + 1).pow(2)}));
+        }
+    }
+    let n = head.points.max(1);
+    let v = serde_json::json!({
+        "file": path.display().to_string(),
+        "format_version": head.version,
+        "kind": head.kind,
+        "parameters": head.parameters,
+        "source": head.source,
+        "points": head.points,
+        "file_bytes": head.file_bytes,
+        "file_kib": head.file_bytes as f64 / 1024.0,
+        "bytes_per_point": head.file_bytes as f64 / n as f64,
+        "payload_bytes": head.payload_bytes,
+        "channels": channels,
+    });
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{}: .plf version {}, kind `{}`",
+            path.display(),
+            head.version,
+            head.kind
+        );
+        println!("  parameters: {}", head.parameters);
+        println!("  source:     {}", head.source);
+        println!("  points:     {}", head.points);
+        println!(
+            "  size:       {} bytes = {:.1} KiB, {:.1} bytes per point (payload {} bytes)",
+            head.file_bytes,
+            head.file_bytes as f64 / 1024.0,
+            head.file_bytes as f64 / n as f64,
+            head.payload_bytes
+        );
+        for c in &channels {
+            println!("  channel:    {c}");
+        }
+    }
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -58,7 +282,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 print!("{}", sim.report.to_markdown());
             }
             if let Some(dir) = output {
-                let t = std::time::Instant::now();
+                let t = Instant::now();
                 write_dataset(&s, &dir).map_err(|e| e.to_string())?;
                 eprintln!(
                     "wrote {} ({} train and {} test images) in {:.2} s",
@@ -67,6 +291,113 @@ fn run(cli: Cli) -> Result<(), String> {
                     s.test_cameras.len(),
                     t.elapsed().as_secs_f64()
                 );
+            }
+            Ok(())
+        }
+        Command::Capture {
+            dataset,
+            split,
+            output,
+        } => {
+            let d = Dataset::load(&dataset, &split).map_err(|e| e.to_string())?;
+            let (set, _, r) = d.capture().map_err(|e| e.to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?
+            );
+            write_samples(
+                &output,
+                &set,
+                &format!("dataset {} ({split})", dataset.display()),
+            )
+            .map_err(|e| e.to_string())
+        }
+        Command::Encode {
+            input,
+            backend,
+            color,
+            lookup,
+            k_max,
+            fit,
+            damping,
+            window,
+            output,
+            quiet,
+        } => {
+            let space = match color {
+                ColorArg::Rgb => ColorSpace::Rgb,
+                ColorArg::Yiq => ColorSpace::Yiq,
+            };
+            let opts = SpecOptions {
+                lookup: match lookup {
+                    LookupArg::Nearest => Lookup::Nearest,
+                    LookupArg::Bilinear => Lookup::Bilinear,
+                },
+                k_max,
+                fit: match fit {
+                    FitArg::Projection => ShFit::Projection,
+                    FitArg::Quadrature => ShFit::Quadrature,
+                    FitArg::LeastSquares => ShFit::LeastSquares { damping },
+                },
+                window: match window {
+                    WindowArg::None => BandWindow::None,
+                    WindowArg::Hann => BandWindow::Hann,
+                    WindowArg::Lanczos => BandWindow::Lanczos,
+                },
+            };
+            let spec = BackendSpec::parse(&backend, space, opts)?;
+            let (samples, source) = load_samples(&input, quiet)?;
+            let b = bar(samples.point_count(), quiet);
+            let t = Instant::now();
+            let (repr, report) = spec
+                .encode(&samples, &|k| b.inc(k as u64))
+                .map_err(|e| e.to_string())?;
+            b.finish_and_clear();
+            let secs = t.elapsed().as_secs_f64();
+            let field = Field {
+                points: samples.points().clone(),
+                representation: repr,
+                source,
+            };
+            plf_io::write_field(&output, &field).map_err(|e| e.to_string())?;
+            let bytes = std::fs::metadata(&output).map_err(|e| e.to_string())?.len();
+            eprintln!(
+                "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
+                report.points,
+                report.samples,
+                report.dropped_below_horizon,
+                report.points_without_samples,
+                field.representation.describe(),
+                bytes as f64 / 1024.0,
+                bytes as f64 / report.points.max(1) as f64
+            );
+            Ok(())
+        }
+        Command::Inspect { field, json } => inspect(&field, json),
+        Command::Export {
+            field,
+            format,
+            output,
+        } => {
+            let f = plf_io::read_field(&field, &registry()).map_err(|e| e.to_string())?;
+            match format {
+                FormatArg::Gs => {
+                    let sh = f
+                        .representation
+                        .as_any()
+                        .downcast_ref::<ShField>()
+                        .ok_or_else(|| {
+                            format!(
+                                "{}: 3DGS export needs an SH field, this one is `{}`",
+                                field.display(),
+                                f.representation.kind()
+                            )
+                        })?;
+                    let splats = to_splats(sh, &f.points)
+                        .map_err(|e| format!("{}: {e}", field.display()))?;
+                    write_splats(&output, &splats).map_err(|e| e.to_string())?;
+                    eprintln!("wrote {} Gaussians to {}", splats.len(), output.display());
+                }
             }
             Ok(())
         }

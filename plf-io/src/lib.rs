@@ -6,9 +6,11 @@
 #![warn(missing_docs)]
 
 mod atomic;
+pub mod capture;
 mod error;
 pub mod plf;
 pub mod ply;
+pub mod samples;
 
 pub use atomic::write_atomically;
 pub use error::{IoError, Result};

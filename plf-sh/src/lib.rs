@@ -14,6 +14,7 @@ mod basis;
 mod field;
 mod fitter;
 mod params;
+mod rotate;
 mod sphere;
 
 pub use basis::{
@@ -23,6 +24,7 @@ pub use basis::{
 pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
 pub use params::{BandWindow, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
+pub use rotate::{ShRotation, gauss_legendre};
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
 
 use plf_core::{Registration, Representation};

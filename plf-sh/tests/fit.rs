@@ -254,3 +254,32 @@ fn size_does_not_depend_on_the_resampling_and_grows_as_l_plus_1_squared() {
     assert!(overhead.windows(2).all(|w| w[0] == w[1]), "{overhead:?}");
     assert!(overhead[0] < 64);
 }
+
+#[test]
+fn rotation_to_another_frame_is_exact() {
+    use plf_sh::ShRotation;
+    let order = 3usize;
+    let c: Vec<f64> = (0..sh_count(order))
+        .map(|i| ((i * 37) % 11) as f64 / 11.0 - 0.4)
+        .collect();
+    // A frame: t, b, n orthonormal.
+    let frame = plf_core::LocalFrame::try_new(0, Vec3::new(0.3, -0.5, 0.8)).unwrap();
+    let to_local = |d: [f64; 3]| {
+        let v = Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32);
+        let l = frame.to_local(v);
+        [f64::from(l.x), f64::from(l.y), f64::from(l.z)]
+    };
+    let world = ShRotation::new(order).rotate(&c, to_local);
+    for k in 0..50 {
+        let d = plf_core::glam::Vec3::new(
+            (k as f32 * 0.7).cos(),
+            (k as f32 * 1.3).sin(),
+            0.3 - k as f32 * 0.01,
+        )
+        .normalize();
+        let dd = [f64::from(d.x), f64::from(d.y), f64::from(d.z)];
+        let a = eval_sum(order, &world, dd);
+        let b = eval_sum(order, &c, to_local(dd));
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
+}

@@ -1,7 +1,7 @@
 //! The object's geometry: sample points with normals, and ray casting against it (parry3d).
 
 use parry3d::query::{Ray, RayCast};
-use parry3d::shape::{FeatureId, TriMesh};
+use parry3d::shape::TriMesh;
 use plf_core::glam::Vec3;
 
 /// SplitMix64: the seeded generator behind every random choice of a scene.
@@ -265,13 +265,11 @@ impl Occluder {
             }
             Self::Mesh(tri) => {
                 let ray = Ray::new(origin, dir);
+                // parry reports the triangle hit as the intersection's sub-shape.
                 tri.cast_local_ray_and_get_normal(&ray, max_t, false)
                     .map(|h| Hit {
                         t: h.time_of_impact,
-                        face: match h.feature {
-                            FeatureId::Face(f) => Some(f as usize % tri.indices().len()),
-                            _ => None,
-                        },
+                        face: Some(h.subshape as usize).filter(|&f| f < tri.indices().len()),
                     })
             }
         }

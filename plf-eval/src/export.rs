@@ -1,0 +1,213 @@
+//! Export of an SH field as a Gaussian-splatting PLY (SH degree <= 3), so that 3DGS viewers show
+//! the view-dependent colour (DESIGN 3).
+//!
+//! Per point: the coefficients are converted to RGB, rotated from the local frame to world axes
+//! ([`plf_sh::ShRotation`], exact), then to the 3DGS convention: their real basis carries
+//! (-1)^m, their direction points from the camera to the point, their colour is 0.5 + sum; so
+//! c' = (-1)^(l+m) c, f_dc = c'_0 - 0.5 / C0, and f_rest is channel-major (R for coefficients 1 to
+//! 15, then G, then B), zero-padded to degree 3.
+
+use std::io::Write;
+use std::path::Path;
+
+use plf_core::glam::{Quat, Vec3};
+use plf_core::{LocalFrame, PointCloud};
+use plf_io::{IoError, write_atomically};
+use plf_sh::{ShField, ShRotation, sh_count};
+
+/// The zeroth 3DGS SH constant, 1 / (2 sqrt(pi)).
+pub const C0: f64 = 0.282_094_791_773_878_14;
+
+/// One exported Gaussian.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Splat {
+    /// Position.
+    pub position: Vec3,
+    /// Normal.
+    pub normal: Vec3,
+    /// f_dc_0..2.
+    pub f_dc: [f32; 3],
+    /// f_rest_0..44, channel-major.
+    pub f_rest: [f32; 45],
+    /// Opacity (logit).
+    pub opacity: f32,
+    /// Log scales.
+    pub scale: [f32; 3],
+    /// Rotation quaternion (w, x, y, z).
+    pub rot: [f32; 4],
+}
+
+/// Convert an SH field (order <= 3) to Gaussians.
+///
+/// # Errors
+/// A message when the field's order exceeds 3 (the 3DGS format's limit).
+pub fn to_splats(field: &ShField, points: &PointCloud) -> Result<Vec<Splat>, String> {
+    let order = field.max_order();
+    if order > 3 {
+        return Err(format!(
+            "3DGS stores SH degree <= 3; this field has order {order}"
+        ));
+    }
+    let rot = ShRotation::new(3);
+    let nc = sh_count(3);
+    let space = field.plan().space();
+    let m = space.to_rgb_matrix();
+    let (lo, hi) = points.positions().iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let spacing = ((hi - lo).length() / (points.len().max(1) as f32).sqrt()).max(1e-6);
+    let mut out = Vec::with_capacity(points.len());
+    for p in 0..points.len() {
+        // Plan space, zero-padded to order 3, then RGB.
+        let mut plan = [[0.0f64; 16]; 3];
+        for (c, row) in plan.iter_mut().enumerate() {
+            for (i, v) in field.point_channel(p, c).iter().enumerate() {
+                row[i] = f64::from(*v);
+            }
+        }
+        let rgb: Vec<Vec<f64>> = (0..3)
+            .map(|r| {
+                (0..nc)
+                    .map(|i| (0..3).map(|c| f64::from(m[r][c]) * plan[c][i]).sum())
+                    .collect()
+            })
+            .collect();
+        let frame = LocalFrame::from_unit_normal(points.normals()[p]);
+        let to_local = |d: [f64; 3]| {
+            let t = frame.t.as_dvec3();
+            let b = frame.b.as_dvec3();
+            let n = frame.n.as_dvec3();
+            let v = plf_core::glam::DVec3::from_array(d);
+            [v.dot(t), v.dot(b), v.dot(n)]
+        };
+        let world: Vec<Vec<f64>> = rgb.iter().map(|c| rot.rotate(c, to_local)).collect();
+        let conv = |i: usize| {
+            let l = (i as f64).sqrt() as usize;
+            let mm = i as i64 - (l * l + l) as i64;
+            if (l as i64 + mm).rem_euclid(2) == 0 {
+                1.0
+            } else {
+                -1.0
+            }
+        };
+        let mut f_rest = [0.0f32; 45];
+        for (c, w) in world.iter().enumerate() {
+            for i in 1..nc {
+                f_rest[c * 15 + i - 1] = (conv(i) * w[i]) as f32;
+            }
+        }
+        let f_dc = [0, 1, 2].map(|c| (world[c][0] - 0.5 / C0) as f32);
+        let n = points.normals()[p];
+        let q = Quat::from_rotation_arc(Vec3::Z, n);
+        out.push(Splat {
+            position: points.positions()[p],
+            normal: n,
+            f_dc,
+            f_rest,
+            opacity: 8.0,
+            scale: [
+                (0.5 * spacing).ln(),
+                (0.5 * spacing).ln(),
+                (0.05 * spacing).ln(),
+            ],
+            rot: [q.w, q.x, q.y, q.z],
+        });
+    }
+    Ok(out)
+}
+
+/// The 3DGS colour of a splat toward a world view direction `dir` (camera to point), from the
+/// published constants of the Gaussian-splatting reference implementation, evaluated in `f64`
+/// on the exported `f32` values (so that it serves as a reference).
+pub fn gaussian_splatting_colour(s: &Splat, dir: Vec3) -> [f32; 3] {
+    const C1: f64 = 0.488_602_511_902_919_9;
+    const C2: [f64; 5] = [
+        1.092_548_430_592_079_2,
+        -1.092_548_430_592_079_2,
+        0.315_391_565_252_520_05,
+        -1.092_548_430_592_079_2,
+        0.546_274_215_296_039_6,
+    ];
+    const C3: [f64; 7] = [
+        -0.590_043_589_926_643_5,
+        2.890_611_442_640_554,
+        -0.457_045_799_464_465_8,
+        0.373_176_332_590_115_4,
+        -0.457_045_799_464_465_8,
+        1.445_305_721_320_277,
+        -0.590_043_589_926_643_5,
+    ];
+    let d = dir.as_dvec3().normalize();
+    let (x, y, z) = (d.x, d.y, d.z);
+    let (xx, yy, zz, xy, yz, xz) = (x * x, y * y, z * z, x * y, y * z, x * z);
+    let mut out = [0.0f32; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let sh = |i: usize| {
+            f64::from(if i == 0 {
+                s.f_dc[c]
+            } else {
+                s.f_rest[c * 15 + i - 1]
+            })
+        };
+        let mut r = C0 * sh(0);
+        r += -C1 * y * sh(1) + C1 * z * sh(2) - C1 * x * sh(3);
+        r += C2[0] * xy * sh(4)
+            + C2[1] * yz * sh(5)
+            + C2[2] * (2.0 * zz - xx - yy) * sh(6)
+            + C2[3] * xz * sh(7)
+            + C2[4] * (xx - yy) * sh(8);
+        r += C3[0] * y * (3.0 * xx - yy) * sh(9)
+            + C3[1] * xy * z * sh(10)
+            + C3[2] * y * (4.0 * zz - xx - yy) * sh(11)
+            + C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy) * sh(12)
+            + C3[4] * x * (4.0 * zz - xx - yy) * sh(13)
+            + C3[5] * z * (xx - yy) * sh(14)
+            + C3[6] * x * (xx - 3.0 * yy) * sh(15);
+        *o = (r + 0.5) as f32;
+    }
+    out
+}
+
+/// Write splats as a binary little-endian Gaussian-splatting PLY, atomically.
+///
+/// # Errors
+/// [`IoError`] naming the file.
+pub fn write_splats(path: &Path, splats: &[Splat]) -> Result<(), IoError> {
+    let mut header = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\n",
+        splats.len()
+    );
+    let mut names: Vec<String> = ["x", "y", "z", "nx", "ny", "nz"]
+        .iter()
+        .map(|s| (*s).to_owned())
+        .collect();
+    names.extend((0..3).map(|i| format!("f_dc_{i}")));
+    names.extend((0..45).map(|i| format!("f_rest_{i}")));
+    names.push("opacity".into());
+    names.extend((0..3).map(|i| format!("scale_{i}")));
+    names.extend((0..4).map(|i| format!("rot_{i}")));
+    for n in &names {
+        header.push_str(&format!("property float {n}\n"));
+    }
+    header.push_str("end_header\n");
+    let mut bytes = header.into_bytes();
+    for s in splats {
+        let vals = s
+            .position
+            .to_array()
+            .into_iter()
+            .chain(s.normal.to_array())
+            .chain(s.f_dc)
+            .chain(s.f_rest)
+            .chain([s.opacity])
+            .chain(s.scale)
+            .chain(s.rot);
+        for v in vals {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    write_atomically(path, |w: &mut dyn Write| {
+        w.write_all(&bytes).map_err(|e| IoError::io(path, e))
+    })
+}

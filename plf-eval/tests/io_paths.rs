@@ -1,0 +1,259 @@
+//! The program's edge end to end: capture of a simulated dataset against the simulator's own
+//! samples, the 3DGS export against the Gaussian-splatting formula, and the CLI path.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::Command;
+
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{Reconstructor, encode};
+use plf_eval::dataset::write_dataset;
+use plf_eval::export::{gaussian_splatting_colour, to_splats};
+use plf_eval::scene::{Scene, SceneFile};
+use plf_eval::simulate::simulate;
+use plf_io::capture::Dataset;
+use plf_sh::{ShFitter, ShParams};
+
+fn scenes_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes"))
+}
+
+fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
+    let path = scenes_dir().join(format!("{name}.toml"));
+    let mut f = SceneFile::load(&path).unwrap();
+    match &mut f.geometry {
+        plf_eval::scene::GeometrySpec::Sphere { points: p, .. }
+        | plf_eval::scene::GeometrySpec::Mesh { points: p, .. }
+        | plf_eval::scene::GeometrySpec::Cup { points: p, .. } => *p = points,
+    }
+    f.cameras.count = cameras;
+    f.cameras.width = size;
+    f.cameras.height = size;
+    Scene::build(f, scenes_dir(), &path).unwrap()
+}
+
+/// Compare a capture with the simulation: the fraction of simulated samples the capture kept,
+/// and the mean and 95th-percentile colour difference over the pairs both have.
+fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::CaptureReport) {
+    let sim = simulate(scene, true);
+    let d = Dataset::load(dir, "train").unwrap();
+    let (cap, cap_views, report) = d.capture().unwrap();
+    let (mut ks, mut kc) = (0, 0);
+    let (mut both, mut diffs) = (0usize, Vec::new());
+    for p in 0..scene.len() {
+        let (_, sv) = sim.samples.point_samples(p);
+        let (_, cv) = cap.point_samples(p);
+        let scam = &sim.sample_cameras[ks..ks + sv.len()];
+        let ccam = &cap_views[kc..kc + cv.len()];
+        ks += sv.len();
+        kc += cv.len();
+        for (i, c) in scam.iter().enumerate() {
+            if let Some(j) = ccam.iter().position(|x| x == c) {
+                both += 1;
+                let a = sv[i].map(|x| x.clamp(0.0, 1.0));
+                diffs.push(
+                    (0..3)
+                        .map(|k| (a[k] - cv[j][k]).abs())
+                        .fold(0.0f32, f32::max),
+                );
+            }
+        }
+    }
+    diffs.sort_by(f32::total_cmp);
+    let mean = diffs.iter().sum::<f32>() / diffs.len().max(1) as f32;
+    let p95 = diffs[(diffs.len() * 95 / 100).min(diffs.len().saturating_sub(1))];
+    (
+        both as f64 / sim.samples.sample_count().max(1) as f64,
+        mean,
+        p95,
+        report,
+    )
+}
+
+#[test]
+fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
+    let s = small("bunny", 1500, 24, 128);
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(&s, dir.path()).unwrap();
+    let (kept, mean, p95, r) = compare(&s, dir.path());
+    println!(
+        "mesh depth: kept {kept:.3} of the simulated samples, mean diff {mean:.4}, p95 {p95:.4}; {r:?}"
+    );
+    assert!(r.mesh_depth && r.depth > 0 && r.alpha > 0 && r.facing > 0);
+    assert!(kept > 0.9, "kept {kept}");
+    assert!(mean < 0.02 && p95 < 0.08, "mean {mean}, p95 {p95}");
+    // Without the mesh, the depth test uses a depth map splatted from the points.
+    std::fs::remove_file(dir.path().join("mesh.ply")).unwrap();
+    let (kept, mean, p95, r) = compare(&s, dir.path());
+    println!("splatted depth: kept {kept:.3}, mean diff {mean:.4}, p95 {p95:.4}; {r:?}");
+    assert!(!r.mesh_depth);
+    assert!(kept > 0.8, "kept {kept}");
+    assert!(mean < 0.03 && p95 < 0.1, "mean {mean}, p95 {p95}");
+}
+
+#[test]
+fn capture_errors_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = Dataset::load(dir.path(), "train").unwrap_err().to_string();
+    assert!(e.contains("points.ply"), "{e}");
+    let s = small("sphere", 200, 4, 16);
+    write_dataset(&s, dir.path()).unwrap();
+    let e = Dataset::load(dir.path(), "val").unwrap_err().to_string();
+    assert!(e.contains("transforms_val.json"), "{e}");
+    // Points without normals are refused by name.
+    let ply = plf_io::ply::PlyData {
+        positions: s.positions.clone(),
+        normals: None,
+        faces: vec![],
+    };
+    plf_io::ply::write_ply(
+        &dir.path().join("points.ply"),
+        &ply,
+        plf_io::ply::PlyEncoding::Ascii,
+    )
+    .unwrap();
+    let e = Dataset::load(dir.path(), "train").unwrap_err().to_string();
+    assert!(e.contains("points.ply") && e.contains("normals"), "{e}");
+}
+
+#[test]
+fn gaussian_splatting_export_matches_the_reconstructor() {
+    let s = small("sphere", 300, 48, 16);
+    let sim = simulate(&s, true);
+    for space in [ColorSpace::Rgb, ColorSpace::Yiq] {
+        for order in [1u32, 2, 3] {
+            let f = ShFitter::new(ShParams::paper(order, 642, space).check().unwrap()).unwrap();
+            let (field, _) = encode(&sim.samples, &f, &|_| {}).unwrap();
+            let cloud = sim.samples.points();
+            let splats = to_splats(&field, cloud).unwrap();
+            let mut worst = 0.0f32;
+            for p in (0..cloud.len()).step_by(7) {
+                let fr = cloud.frame(p);
+                for k in 0..12 {
+                    let a = k as f32 * 0.6;
+                    let d = fr.to_world(Vec3::new(0.7 * a.cos(), 0.7 * a.sin(), 0.714));
+                    let ours = field.reconstruct_direction(cloud, p, d).unwrap();
+                    // 3DGS looks from the camera to the point: the opposite direction.
+                    let theirs = gaussian_splatting_colour(&splats[p], -d);
+                    worst = worst.max(
+                        (0..3)
+                            .map(|c| (ours[c] - theirs[c]).abs())
+                            .fold(0.0, f32::max),
+                    );
+                }
+            }
+            assert!(worst < 1e-5, "{space} order {order}: {worst}");
+        }
+    }
+    let f = ShFitter::new(ShParams::paper(4, 642, ColorSpace::Rgb).check().unwrap()).unwrap();
+    let (field, _) = encode(&sim.samples, &f, &|_| {}).unwrap();
+    assert!(
+        to_splats(&field, sim.samples.points())
+            .unwrap_err()
+            .contains("order 4")
+    );
+}
+
+#[test]
+fn the_readme_path_runs_from_the_command_line() {
+    let exe = env!("CARGO_BIN_EXE_plf-eval");
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = d.join("s.toml");
+    let text = std::fs::read_to_string(scenes_dir().join("bunny.toml"))
+        .unwrap()
+        .replace("points = 8000", "points = 600")
+        .replace("count = 144", "count = 24")
+        .replace(
+            "../data/bunny.ply",
+            &scenes_dir().join("../data/bunny.ply").display().to_string(),
+        );
+    std::fs::write(&scene, text).unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(exe).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let ds = d.join("b");
+    let (ds, plf, plf_sh, gs, samples) = (
+        ds.to_str().unwrap(),
+        d.join("b.plf"),
+        d.join("b_sh.plf"),
+        d.join("b.ply"),
+        d.join("b.plfs"),
+    );
+    let report = run(&["simulate", scene.to_str().unwrap(), "-o", ds, "-q"]);
+    assert!(report.contains("| occlusion | yes |"), "{report}");
+    run(&[
+        "encode",
+        ds,
+        "--backend",
+        "svd:40x40:20%",
+        "--color",
+        "rgb",
+        "-o",
+        plf.to_str().unwrap(),
+        "-q",
+    ]);
+    let inspect = run(&["inspect", plf.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&inspect).unwrap();
+    assert_eq!(v["kind"], "svd");
+    assert_eq!(v["points"], 600);
+    assert_eq!(
+        v["file_bytes"].as_u64().unwrap(),
+        std::fs::metadata(&plf).unwrap().len()
+    );
+    run(&[
+        "encode",
+        ds,
+        "--backend",
+        "sh:3:320",
+        "--color",
+        "yiq",
+        "-o",
+        plf_sh.to_str().unwrap(),
+        "-q",
+    ]);
+    run(&[
+        "export",
+        plf_sh.to_str().unwrap(),
+        "--format",
+        "3dgs",
+        "-o",
+        gs.to_str().unwrap(),
+    ]);
+    assert!(
+        std::fs::read(&gs)
+            .unwrap()
+            .starts_with(b"ply\nformat binary_little_endian")
+    );
+    run(&[
+        "capture",
+        ds,
+        "--split",
+        "train",
+        "-o",
+        samples.to_str().unwrap(),
+    ]);
+    run(&[
+        "encode",
+        samples.to_str().unwrap(),
+        "--backend",
+        "svd:20x20:k=2",
+        "-o",
+        plf.to_str().unwrap(),
+        "-q",
+    ]);
+    // Bad input: a clear error, not a panic.
+    let out = Command::new(exe)
+        .args(["encode", ds, "--backend", "svd:40:20%", "-o", "x.plf"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("svd:40:20%"));
+}

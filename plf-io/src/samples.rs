@@ -1,0 +1,105 @@
+//! The samples file (`.plfs`): a captured or simulated sample set, checksummed, so that capture
+//! and encode can run as separate steps.
+//!
+//! Layout: magic `PLFSAMP\x1a`, u32 version, u64 payload length, the payload (postcard encoding
+//! of positions, normals, offsets, directions, colours and a source string), CRC-32 of all that
+//! precedes it.
+
+use std::io::Write;
+use std::path::Path;
+
+use plf_core::glam::Vec3;
+use plf_core::{PointCloud, SampleSet};
+use serde::{Deserialize, Serialize};
+
+use crate::atomic::write_atomically;
+use crate::error::{IoError, Result};
+
+/// Magic of a samples file.
+pub const SAMPLES_MAGIC: [u8; 8] = *b"PLFSAMP\x1a";
+const SAMPLES_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct SamplesData {
+    source: String,
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    offsets: Vec<u64>,
+    directions: Vec<[f32; 3]>,
+    values: Vec<[f32; 3]>,
+}
+
+/// Write a sample set (atomically).
+///
+/// # Errors
+/// [`IoError`] naming the file.
+pub fn write_samples(path: &Path, set: &SampleSet, source: &str) -> Result<()> {
+    let pts = set.points();
+    let data = SamplesData {
+        source: source.to_owned(),
+        positions: pts.positions().iter().map(|v| v.to_array()).collect(),
+        normals: pts.normals().iter().map(|v| v.to_array()).collect(),
+        offsets: set.offsets().iter().map(|&o| o as u64).collect(),
+        directions: (0..set.point_count())
+            .flat_map(|p| set.point_samples(p).0.iter().map(|d| d.to_array()))
+            .collect(),
+        values: (0..set.point_count())
+            .flat_map(|p| set.point_samples(p).1.iter().copied())
+            .collect(),
+    };
+    let payload = postcard::to_allocvec(&data).map_err(|e| IoError::format(path, e.to_string()))?;
+    let mut out = Vec::with_capacity(payload.len() + 24);
+    out.extend_from_slice(&SAMPLES_MAGIC);
+    out.extend_from_slice(&SAMPLES_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    write_atomically(path, |w: &mut dyn Write| {
+        w.write_all(&out).map_err(|e| IoError::io(path, e))
+    })
+}
+
+/// Read a sample set and its source description.
+///
+/// # Errors
+/// [`IoError::Format`] naming the file for a wrong magic, a newer version, a truncated or
+/// damaged file; [`IoError::Data`] for invalid samples (naming the point and sample).
+pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
+    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bad = |m: &str| IoError::format(path, m.to_owned());
+    if bytes.len() < 24 || bytes[..8] != SAMPLES_MAGIC {
+        return Err(bad("not a samples file (wrong magic or too short)"));
+    }
+    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if version != SAMPLES_VERSION {
+        return Err(bad(&format!(
+            "samples format version {version} is not {SAMPLES_VERSION}"
+        )));
+    }
+    let mut l = [0u8; 8];
+    l.copy_from_slice(&bytes[12..20]);
+    let len = u64::from_le_bytes(l);
+    if len != (bytes.len() - 24) as u64 {
+        return Err(bad(&format!(
+            "payload length {len} does not match the file ({} bytes)",
+            bytes.len()
+        )));
+    }
+    let end = bytes.len() - 4;
+    let stored = u32::from_le_bytes([bytes[end], bytes[end + 1], bytes[end + 2], bytes[end + 3]]);
+    if stored != crc32fast::hash(&bytes[..end]) {
+        return Err(bad("checksum mismatch: the file is damaged"));
+    }
+    let d: SamplesData =
+        postcard::from_bytes(&bytes[20..end]).map_err(|e| bad(&format!("payload: {e}")))?;
+    let v = |a: Vec<[f32; 3]>| a.into_iter().map(Vec3::from_array).collect::<Vec<_>>();
+    let data_err = |e| IoError::Data {
+        path: path.into(),
+        source: e,
+    };
+    let cloud = PointCloud::new(v(d.positions), v(d.normals)).map_err(data_err)?;
+    let offsets = d.offsets.into_iter().map(|o| o as usize).collect();
+    let set = SampleSet::new(cloud, offsets, v(d.directions), d.values).map_err(data_err)?;
+    Ok((set, d.source))
+}
