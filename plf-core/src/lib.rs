@@ -32,7 +32,7 @@ pub use interpolant::{InterpolantShape, TangentInterpolant, Value3};
 pub use points::PointCloud;
 pub use registry::{DeserializeFn, Registration, Registry};
 pub use representation::{
-    PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, payload_bytes,
+    PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk, payload_bytes,
 };
 pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
 

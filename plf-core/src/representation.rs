@@ -109,7 +109,8 @@ pub trait Reconstructor: Sync {
         self.reconstruct_range(cloud, eye, 0, out)
     }
 
-    /// Batch over every point on the rayon thread pool, in chunks of [`PAR_CHUNK`] points.
+    /// Batch over every point on the rayon thread pool, in chunks of at most [`PAR_CHUNK`]
+    /// points (smaller for small fields, so that every thread gets work).
     ///
     /// # Errors
     /// As [`Reconstructor::reconstruct_all`].
@@ -125,9 +126,10 @@ pub trait Reconstructor: Sync {
                 got: out.len(),
             });
         }
-        out.par_chunks_mut(PAR_CHUNK)
+        let chunk = par_chunk(out.len());
+        out.par_chunks_mut(chunk)
             .enumerate()
-            .try_for_each(|(c, chunk)| self.reconstruct_range(cloud, eye, c * PAR_CHUNK, chunk))
+            .try_for_each(|(c, part)| self.reconstruct_range(cloud, eye, c * chunk, part))
     }
 
     /// Colour of one point toward a world direction (point to eye; need not be unit length).
@@ -157,9 +159,14 @@ pub trait Reconstructor: Sync {
     }
 }
 
-/// Points per parallel task in [`Reconstructor::par_reconstruct_all`]: large enough that task
-/// overhead is negligible, small enough to balance two to many cores.
+/// Largest number of points per parallel task in [`Reconstructor::par_reconstruct_all`].
 pub const PAR_CHUNK: usize = 8192;
+
+/// Points per parallel task for `n` points: about four tasks per thread, at least 256 points
+/// (so that task overhead stays negligible) and at most [`PAR_CHUNK`].
+pub fn par_chunk(n: usize) -> usize {
+    (n / (4 * rayon::current_num_threads()).max(1)).clamp(256, PAR_CHUNK)
+}
 
 fn check_query(cloud: &PointCloud, n: usize, eye: Vec3) -> Result<()> {
     if !eye.is_finite() {

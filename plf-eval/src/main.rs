@@ -146,6 +146,53 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The accuracy, size and time matrix (the paper's Figure 3 with accuracy and time added)
+    /// over every backend combination. Writes matrix.md, matrix.csv, matrix.json, the plots
+    /// psnr_vs_time and psnr_vs_size (PNG and SVG) and, for a scene, comparison images from a
+    /// held-out camera; prints the Markdown table.
+    Matrix {
+        /// A scene file (.toml) or a dataset folder (train split fitted, test split scored).
+        /// Without it, the embedded reference sphere (scenes/sphere.toml).
+        input: Option<PathBuf>,
+        /// A MATRIX.toml choosing other rows ([[rows]] backend = "svd:40x40:20%", color = "rgb",
+        /// and optionally lookup, fit, damping, window).
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Output folder.
+        #[arg(short, long, default_value = "out/matrix")]
+        output: PathBuf,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Render a field with the CPU point renderer (visibility splatting, blending within
+    /// epsilon, normalisation) for every camera of a transforms file; one PNG per frame, named
+    /// after the frame's file_path.
+    Render {
+        /// The .plf file.
+        field: PathBuf,
+        /// A transforms_*.json (camera_angle_x and frames of camera-to-world matrices).
+        #[arg(long)]
+        cameras: PathBuf,
+        /// Image size, WxH.
+        #[arg(long, default_value = "256x256")]
+        size: String,
+        /// Output folder.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Score a field against ground truth: per-point PSNR and RMSE over every (point, view) pair
+    /// of a split where the point is seen (from the simulator for a scene, from the photographs
+    /// for a dataset), and image PSNR of rendered views within the foreground; JSON on stdout.
+    Score {
+        /// The .plf file.
+        field: PathBuf,
+        /// The scene file or dataset folder the field was encoded from.
+        input: PathBuf,
+        /// The split: test (held-out) or train.
+        #[arg(long, default_value = "test")]
+        split: String,
+    },
     /// Export a field for other tools.
     Export {
         /// The .plf file.
@@ -374,6 +421,23 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Inspect { field, json } => inspect(&field, json),
+        Command::Matrix {
+            input,
+            spec,
+            output,
+            quiet,
+        } => plf_eval::cli::matrix(input.as_deref(), spec.as_deref(), &output, quiet),
+        Command::Render {
+            field,
+            cameras,
+            size,
+            output,
+        } => plf_eval::cli::render(&field, &cameras, &size, &output),
+        Command::Score {
+            field,
+            input,
+            split,
+        } => plf_eval::cli::score(&field, &input, &split),
         Command::Export {
             field,
             format,

@@ -1,0 +1,538 @@
+//! The accuracy, size and time matrix of the paper's Figure 3, over every backend combination.
+
+use std::time::Instant;
+
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{EncodeReport, Representation};
+use plf_io::plf::{Field, to_bytes};
+use plf_sh::{BandWindow, ShField, ShFit};
+use plf_svd::{Lookup, SvdField};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::ErrorSums;
+use crate::simulate::HeldOut;
+use crate::spec::{BackendSpec, SpecOptions};
+
+/// One row of a matrix file (`MATRIX.toml`: `[[rows]]` tables with these fields).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RowSpec {
+    /// Backend specification (`svd:40x40:20%`, `svd:40x40:k=3`, `sh:4:2560`).
+    pub backend: String,
+    /// `rgb` or `yiq` (the paper's plan: I and Q mean only).
+    pub color: ColorSpace,
+    /// SVD lookup: `nearest` (default) or `bilinear`.
+    #[serde(default)]
+    pub lookup: Option<Lookup>,
+    /// SH fit: `projection` (default), `quadrature` or `least-squares`.
+    #[serde(default)]
+    pub fit: Option<String>,
+    /// SH least-squares damping (default 1e-4).
+    #[serde(default)]
+    pub damping: Option<f64>,
+    /// SH band window: `none` (default), `hann`, `lanczos`.
+    #[serde(default)]
+    pub window: Option<BandWindow>,
+}
+
+/// A matrix file: the rows to run.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatrixFile {
+    /// The rows.
+    pub rows: Vec<RowSpec>,
+}
+
+fn row(backend: &str, color: ColorSpace) -> RowSpec {
+    RowSpec {
+        backend: backend.into(),
+        color,
+        lookup: None,
+        fit: None,
+        damping: None,
+        window: None,
+    }
+}
+
+/// The paper's Figure 3 sizes in KB for the sphere (4,902 points, 144 viewpoints), by row.
+pub fn paper_kb(spec: &RowSpec) -> Option<f64> {
+    let plain = spec.lookup.is_none_or(|l| l == Lookup::Nearest)
+        && spec.fit.as_deref().is_none_or(|f| f == "projection")
+        && spec.window.is_none_or(|w| w == BandWindow::None);
+    if !plain {
+        return None;
+    }
+    let rgb = spec.color == ColorSpace::Rgb;
+    let kb = match spec.backend.as_str() {
+        "svd:20x20:10%" => {
+            if rgb {
+                6166.0
+            } else {
+                2454.0
+            }
+        }
+        "svd:20x20:20%" => {
+            if rgb {
+                4827.0
+            } else {
+                1700.0
+            }
+        }
+        "svd:20x20:30%" => {
+            if rgb {
+                3709.0
+            } else {
+                1366.0
+            }
+        }
+        "svd:30x30:10%" => {
+            if rgb {
+                10844.0
+            } else {
+                3530.0
+            }
+        }
+        "svd:30x30:20%" => {
+            if rgb {
+                7045.0
+            } else {
+                2384.0
+            }
+        }
+        "svd:30x30:30%" => {
+            if rgb {
+                5380.0
+            } else {
+                1878.0
+            }
+        }
+        "svd:40x40:20%" => {
+            if rgb {
+                9272.0
+            } else {
+                3064.0
+            }
+        }
+        "sh:2:320" | "sh:2:2560" if rgb => 805.0,
+        "sh:3:320" if rgb => 1207.0,
+        "sh:4:2560" if rgb => 1724.0,
+        _ => return None,
+    };
+    Some(kb)
+}
+
+/// The default matrix: every row of the paper's Figure 3, then SVD 60x60 and 80x80 (the paper's
+/// bunny), bilinear SVD, SH orders 2 to 8 with each fit, and YIQ for both backends.
+pub fn default_rows() -> Vec<RowSpec> {
+    use ColorSpace::{Rgb, Yiq};
+    let mut rows = Vec::new();
+    for (g, t) in [
+        (20, 10),
+        (20, 20),
+        (20, 30),
+        (30, 10),
+        (30, 20),
+        (30, 30),
+        (40, 20),
+    ] {
+        for c in [Rgb, Yiq] {
+            rows.push(row(&format!("svd:{g}x{g}:{t}%"), c));
+        }
+    }
+    for s in ["sh:2:320", "sh:2:2560", "sh:3:320", "sh:4:2560"] {
+        rows.push(row(s, Rgb));
+    }
+    for g in [60, 80] {
+        for c in [Rgb, Yiq] {
+            rows.push(row(&format!("svd:{g}x{g}:10%"), c));
+        }
+    }
+    for c in [Rgb, Yiq] {
+        rows.push(RowSpec {
+            lookup: Some(Lookup::Bilinear),
+            ..row("svd:40x40:20%", c)
+        });
+    }
+    for l in 2..=8 {
+        for fit in ["projection", "quadrature", "least-squares"] {
+            if fit == "projection" && (l == 2 || l == 4) {
+                continue; // already a paper row
+            }
+            rows.push(RowSpec {
+                fit: Some(fit.into()),
+                ..row(&format!("sh:{l}:2560"), Rgb)
+            });
+        }
+    }
+    for l in [2, 4, 8] {
+        rows.push(row(&format!("sh:{l}:2560"), Yiq));
+    }
+    rows
+}
+
+impl RowSpec {
+    /// The backend specification with its options.
+    ///
+    /// # Errors
+    /// A message naming the row's backend and what is wrong.
+    pub fn spec(&self) -> Result<BackendSpec, String> {
+        let fit = match self.fit.as_deref() {
+            None | Some("projection") => ShFit::Projection,
+            Some("quadrature") => ShFit::Quadrature,
+            Some("least-squares") => ShFit::LeastSquares {
+                damping: self.damping.unwrap_or(ShFit::DEFAULT_DAMPING),
+            },
+            Some(other) => {
+                return Err(format!(
+                    "row `{}`: fit `{other}` is not projection, quadrature or least-squares",
+                    self.backend
+                ));
+            }
+        };
+        let opts = SpecOptions {
+            lookup: self.lookup.unwrap_or(Lookup::Nearest),
+            k_max: None,
+            fit,
+            window: self.window.unwrap_or(BandWindow::None),
+        };
+        BackendSpec::parse(&self.backend, self.color, opts)
+    }
+
+    /// A short label: backend, colour and any non-default option.
+    pub fn label(&self) -> String {
+        let mut s = format!("{} {}", self.backend, self.color);
+        if let Some(Lookup::Bilinear) = self.lookup {
+            s.push_str(" bilinear");
+        }
+        if let Some(f) = &self.fit {
+            s.push(' ');
+            s.push_str(f);
+        }
+        if let Some(w) = self.window.filter(|w| *w != BandWindow::None) {
+            s.push_str(&format!(" {w:?}").to_lowercase());
+        }
+        s
+    }
+}
+
+/// One row's measurements.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RowResult {
+    /// Short label.
+    pub label: String,
+    /// Backend kind (`svd`, `sh`).
+    pub backend: String,
+    /// The specification as given.
+    pub spec: String,
+    /// The representation's parameters.
+    pub parameters: String,
+    /// Colour model (`rgb`, `yiq`).
+    pub color: String,
+    /// Resampling targets actually used: grid cells (SVD) or sphere directions (SH).
+    pub resampling_count: usize,
+    /// Bytes of the `.plf` file.
+    pub file_bytes: u64,
+    /// KiB of the `.plf` file.
+    pub file_kib: f64,
+    /// File bytes per point.
+    pub bytes_per_point: f64,
+    /// Mean rank over points and channels (SVD).
+    pub mean_rank: Option<f64>,
+    /// Largest rank (SVD).
+    pub max_rank: Option<u16>,
+    /// Wall time of the encode (resample and fit every point, all threads), seconds.
+    pub encode_s: f64,
+    /// Batch reconstruction of every point for one eye, one thread: median ns per point.
+    pub reconstruct_ns_per_point: f64,
+    /// The same on every thread of the pool.
+    pub reconstruct_ns_per_point_all_threads: f64,
+    /// PSNR at held-out directions (peak 1, clamped), dB.
+    pub psnr_heldout_db: f64,
+    /// RMSE at held-out directions (unclamped).
+    pub rmse_heldout: f64,
+    /// PSNR at the training directions, dB.
+    pub psnr_train_db: f64,
+    /// RMSE at the training directions.
+    pub rmse_train: f64,
+    /// RMSE at held-out directions of the worst point.
+    pub worst_point_rmse_heldout: f64,
+    /// Index of that point.
+    pub worst_point: usize,
+    /// The paper's size for this row (Figure 3, sphere only), KB.
+    pub paper_kb: Option<f64>,
+    /// Our KiB over the paper's KB.
+    pub ratio_to_paper: Option<f64>,
+    /// On the Pareto front of held-out PSNR against reconstruction time.
+    pub pareto_time: bool,
+    /// On the Pareto front of held-out PSNR against bytes per point.
+    pub pareto_size: bool,
+}
+
+/// Median seconds of repeated batch reconstructions over several eyes, after a warm-up.
+fn time_batch(
+    repr: &dyn Representation,
+    cloud: &plf_core::PointCloud,
+    eyes: &[Vec3],
+    parallel: bool,
+) -> f64 {
+    let mut out = vec![[0.0f32; 3]; cloud.len()];
+    let mut run = |eye: Vec3| {
+        if parallel {
+            repr.par_reconstruct_all(cloud, eye, &mut out)
+        } else {
+            repr.reconstruct_all(cloud, eye, &mut out)
+        }
+    };
+    for e in eyes {
+        let _ = run(*e);
+    }
+    let mut times = Vec::new();
+    for _ in 0..5 {
+        for e in eyes {
+            let t = Instant::now();
+            let _ = run(*e);
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+/// What a matrix runs on: training samples and ground truth at held-out directions.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Name (the scene's, or the dataset folder's).
+    pub name: String,
+    /// Training samples.
+    pub samples: plf_core::SampleSet,
+    /// Held-out ground truth, per point.
+    pub heldout: HeldOut,
+}
+
+/// Accuracy of a representation at held-out and training directions.
+fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> (ErrorSums, ErrorSums, f64, usize) {
+    let cloud = sim.samples.points();
+    let per_point: Vec<(ErrorSums, ErrorSums)> = (0..cloud.len())
+        .into_par_iter()
+        .map(|p| {
+            let (mut h, mut t) = (ErrorSums::default(), ErrorSums::default());
+            let (hd, hv) = sim.heldout.point(p);
+            for (d, v) in hd.iter().zip(hv) {
+                if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
+                    h.add(c, *v);
+                }
+            }
+            let (td, tv) = sim.samples.point_samples(p);
+            for (d, v) in td.iter().zip(tv) {
+                if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
+                    t.add(c, *v);
+                }
+            }
+            (h, t)
+        })
+        .collect();
+    let (mut h, mut t) = (ErrorSums::default(), ErrorSums::default());
+    let (mut worst, mut worst_p) = (0.0f64, 0usize);
+    for (p, (ph, pt)) in per_point.iter().enumerate() {
+        h.merge(ph);
+        t.merge(pt);
+        let r = ph.rmse();
+        if r.is_finite() && r > worst {
+            worst = r;
+            worst_p = p;
+        }
+    }
+    (h, t, worst, worst_p)
+}
+
+/// A fitted row: its measurements and its field (kept for the comparison images).
+pub struct FittedRow {
+    /// Measurements.
+    pub result: RowResult,
+    /// The fitted representation.
+    pub representation: Box<dyn Representation>,
+    /// What the encode saw.
+    pub report: EncodeReport,
+}
+
+/// Run one row.
+///
+/// # Errors
+/// A message naming the row when its specification is invalid or the encode fails.
+pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<FittedRow, String> {
+    let scene_name = sim.name.as_str();
+    let backend = spec.spec()?;
+    let t = Instant::now();
+    let (repr, report) = backend
+        .encode(&sim.samples, &|_| {})
+        .map_err(|e| format!("row `{}`: {e}", spec.label()))?;
+    let encode_s = t.elapsed().as_secs_f64();
+    let cloud = sim.samples.points();
+    let field = Field {
+        points: cloud.clone(),
+        representation: repr,
+        source: format!("scene {scene_name}"),
+    };
+    let file_bytes = to_bytes(&field, "matrix.plf".as_ref())
+        .map_err(|e| e.to_string())?
+        .len() as u64;
+    let repr = field.representation;
+    let n = cloud.len().max(1);
+    let (mean_rank, max_rank) = match repr.as_any().downcast_ref::<SvdField>() {
+        Some(svd) => {
+            let (mut sum, mut max) = (0u64, 0u16);
+            for r in svd.ranks() {
+                for &k in r {
+                    sum += u64::from(k);
+                    max = max.max(k);
+                }
+            }
+            (Some(sum as f64 / (3 * n) as f64), Some(max))
+        }
+        None => (None, None),
+    };
+    let resampling_count = match (&backend, repr.as_any().downcast_ref::<ShField>()) {
+        (BackendSpec::Svd(p), _) => p.rows * p.cols,
+        (BackendSpec::Sh(_), Some(sh)) => sh.directions(),
+        (BackendSpec::Sh(p), None) => p.directions,
+    };
+    let one = time_batch(repr.as_ref(), cloud, eyes, false);
+    let all = time_batch(repr.as_ref(), cloud, eyes, true);
+    let (h, tr, worst, worst_p) = accuracy(repr.as_ref(), sim);
+    let paper = if scene_name == "sphere" {
+        paper_kb(spec)
+    } else {
+        None
+    };
+    let kib = file_bytes as f64 / 1024.0;
+    Ok(FittedRow {
+        result: RowResult {
+            label: spec.label(),
+            backend: repr.kind().to_owned(),
+            spec: spec.backend.clone(),
+            parameters: repr.describe(),
+            color: spec.color.to_string(),
+            resampling_count,
+            file_bytes,
+            file_kib: kib,
+            bytes_per_point: file_bytes as f64 / n as f64,
+            mean_rank,
+            max_rank,
+            encode_s,
+            reconstruct_ns_per_point: one * 1e9 / n as f64,
+            reconstruct_ns_per_point_all_threads: all * 1e9 / n as f64,
+            psnr_heldout_db: h.psnr_db(),
+            rmse_heldout: h.rmse(),
+            psnr_train_db: tr.psnr_db(),
+            rmse_train: tr.rmse(),
+            worst_point_rmse_heldout: worst,
+            worst_point: worst_p,
+            paper_kb: paper,
+            ratio_to_paper: paper.map(|p| kib / p),
+            pareto_time: false,
+            pareto_size: false,
+        },
+        representation: repr,
+        report,
+    })
+}
+
+/// Mark the rows on the Pareto front (higher held-out PSNR for no more cost) of a cost.
+pub fn mark_pareto(rows: &mut [RowResult]) {
+    let front = |rows: &[RowResult], cost: &dyn Fn(&RowResult) -> f64| -> Vec<bool> {
+        rows.iter()
+            .map(|r| {
+                !rows.iter().any(|o| {
+                    cost(o) <= cost(r)
+                        && o.psnr_heldout_db >= r.psnr_heldout_db
+                        && (cost(o) < cost(r) || o.psnr_heldout_db > r.psnr_heldout_db)
+                })
+            })
+            .collect()
+    };
+    let t = front(rows, &|r| r.reconstruct_ns_per_point);
+    let s = front(rows, &|r| r.bytes_per_point);
+    for (i, r) in rows.iter_mut().enumerate() {
+        r.pareto_time = t[i];
+        r.pareto_size = s[i];
+    }
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or(String::new(), |x| format!("{x:.digits$}"))
+}
+
+/// The Markdown table.
+pub fn to_markdown(rows: &[RowResult]) -> String {
+    let mut s = String::from(
+        "| row | resampled | file KiB | B/point | mean rank | max rank | encode s | recon ns/pt (1 thread) | recon ns/pt (all) | PSNR held-out dB | PSNR train dB | RMSE held-out | worst point RMSE | paper KB | ours/paper | Pareto (time, size) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    for r in rows {
+        let pareto = match (r.pareto_time, r.pareto_size) {
+            (true, true) => "time, size",
+            (true, false) => "time",
+            (false, true) => "size",
+            (false, false) => "",
+        };
+        s.push_str(&format!(
+            "| {} | {} | {:.1} | {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {:.2} | {:.2} | {:.4} | {:.4} | {} | {} | {} |\n",
+            r.label,
+            r.resampling_count,
+            r.file_kib,
+            r.bytes_per_point,
+            opt(r.mean_rank, 2),
+            r.max_rank.map_or(String::new(), |k| k.to_string()),
+            r.encode_s,
+            r.reconstruct_ns_per_point,
+            r.reconstruct_ns_per_point_all_threads,
+            r.psnr_heldout_db,
+            r.psnr_train_db,
+            r.rmse_heldout,
+            r.worst_point_rmse_heldout,
+            opt(r.paper_kb, 0),
+            opt(r.ratio_to_paper, 2),
+            pareto
+        ));
+    }
+    s
+}
+
+/// The CSV table (one row per line, the JSON field names as header).
+pub fn to_csv(rows: &[RowResult]) -> String {
+    let mut s = String::from(
+        "label,backend,spec,parameters,color,resampling_count,file_bytes,file_kib,bytes_per_point,mean_rank,max_rank,encode_s,reconstruct_ns_per_point,reconstruct_ns_per_point_all_threads,psnr_heldout_db,rmse_heldout,psnr_train_db,rmse_train,worst_point_rmse_heldout,worst_point,paper_kb,ratio_to_paper,pareto_time,pareto_size\n",
+    );
+    let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.4},{:.3},{:.3},{:.4},{:.6},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
+            q(&r.label),
+            r.backend,
+            q(&r.spec),
+            q(&r.parameters),
+            r.color,
+            r.resampling_count,
+            r.file_bytes,
+            r.file_kib,
+            r.bytes_per_point,
+            opt(r.mean_rank, 4),
+            r.max_rank.map_or(String::new(), |k| k.to_string()),
+            r.encode_s,
+            r.reconstruct_ns_per_point,
+            r.reconstruct_ns_per_point_all_threads,
+            r.psnr_heldout_db,
+            r.rmse_heldout,
+            r.psnr_train_db,
+            r.rmse_train,
+            r.worst_point_rmse_heldout,
+            r.worst_point,
+            opt(r.paper_kb, 0),
+            opt(r.ratio_to_paper, 4),
+            r.pareto_time,
+            r.pareto_size
+        ));
+    }
+    s
+}

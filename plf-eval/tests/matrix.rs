@@ -1,0 +1,205 @@
+//! The matrix end to end on a small scene, its files and fields, and the Figure-3 size rules.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::Path;
+use std::process::Command;
+
+use plf_color::ColorSpace;
+use plf_eval::matrix::{Evaluation, RowSpec, default_rows, paper_kb, run_row};
+use plf_eval::scene::{Scene, SceneFile};
+use plf_eval::simulate::simulate;
+
+fn scenes_dir() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes"))
+}
+
+fn small_sphere(points: usize) -> Scene {
+    let path = scenes_dir().join("sphere.toml");
+    let mut f = SceneFile::load(&path).unwrap();
+    if let plf_eval::scene::GeometrySpec::Sphere { points: p, .. } = &mut f.geometry {
+        *p = points;
+    }
+    Scene::build(f, scenes_dir(), &path).unwrap()
+}
+
+#[test]
+fn the_matrix_runs_end_to_end_and_writes_every_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("small.toml");
+    let text = std::fs::read_to_string(scenes_dir().join("sphere.toml"))
+        .unwrap()
+        .replace("points = 4902", "points = 300");
+    std::fs::write(&scene, text).unwrap();
+    let spec = dir.path().join("m.toml");
+    std::fs::write(
+        &spec,
+        r#"
+        [[rows]]
+        backend = "svd:20x20:20%"
+        color = "rgb"
+        [[rows]]
+        backend = "svd:20x20:20%"
+        color = "yiq"
+        lookup = "bilinear"
+        [[rows]]
+        backend = "sh:2:320"
+        color = "rgb"
+        [[rows]]
+        backend = "sh:4:642"
+        color = "yiq"
+        fit = "least-squares"
+        damping = 0.001
+        window = "hann"
+        "#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
+        .args([
+            "matrix",
+            scene.to_str().unwrap(),
+            "--spec",
+            spec.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("| svd:20x20:20% rgb |"), "{stdout}");
+    for f in [
+        "matrix.md",
+        "matrix.csv",
+        "matrix.json",
+        "psnr_vs_time.png",
+        "psnr_vs_time.svg",
+        "psnr_vs_size.png",
+        "psnr_vs_size.svg",
+        "comparison.png",
+        "truth.png",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("matrix.json")).unwrap()).unwrap();
+    assert!(v["threads"].as_u64().unwrap() >= 1);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    for key in [
+        "label",
+        "backend",
+        "spec",
+        "parameters",
+        "color",
+        "resampling_count",
+        "file_bytes",
+        "file_kib",
+        "bytes_per_point",
+        "mean_rank",
+        "max_rank",
+        "encode_s",
+        "reconstruct_ns_per_point",
+        "reconstruct_ns_per_point_all_threads",
+        "psnr_heldout_db",
+        "rmse_heldout",
+        "psnr_train_db",
+        "rmse_train",
+        "worst_point_rmse_heldout",
+        "worst_point",
+        "paper_kb",
+        "ratio_to_paper",
+        "pareto_time",
+        "pareto_size",
+    ] {
+        for r in rows {
+            assert!(r.get(key).is_some(), "row {} lacks {key}", r["label"]);
+        }
+    }
+    assert_eq!(rows[2]["resampling_count"], 320);
+    assert!(rows.iter().any(|r| r["pareto_time"] == true));
+    let csv = std::fs::read_to_string(out.join("matrix.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+}
+
+#[test]
+fn file_bytes_and_accuracy_are_measured_not_assumed() {
+    let s = small_sphere(400);
+    let sim = simulate(&s, true);
+    let eval = Evaluation {
+        name: "sphere".into(),
+        samples: sim.samples,
+        heldout: sim.heldout,
+    };
+    let eyes = [s.test_cameras[0].position];
+    let row = |b: &str, c| {
+        run_row(
+            &RowSpec {
+                backend: b.into(),
+                color: c,
+                lookup: None,
+                fit: None,
+                damping: None,
+                window: None,
+            },
+            &eval,
+            &eyes,
+        )
+        .unwrap()
+    };
+    let a = row("svd:20x20:10%", ColorSpace::Rgb);
+    let file = plf_io::plf::to_bytes(
+        &plf_io::plf::Field {
+            points: eval.samples.points().clone(),
+            representation: a.representation,
+            source: "scene sphere".into(),
+        },
+        "x.plf".as_ref(),
+    )
+    .unwrap();
+    assert_eq!(a.result.file_bytes, file.len() as u64);
+    assert!(a.result.psnr_heldout_db > 30.0 && a.result.psnr_heldout_db.is_finite());
+    assert!(a.result.psnr_train_db >= a.result.psnr_heldout_db - 1.0);
+    assert_eq!(a.result.paper_kb, Some(6166.0), "the sphere's Figure-3 row");
+    // A constant field is reproduced exactly: infinite PSNR.
+    let mut s2 = small_sphere(100);
+    s2.file.effects = vec![plf_eval::scene::Effect::Ambient];
+    s2.effects = plf_eval::scene::Effects::of(&s2.file.effects);
+    let sim2 = simulate(&s2, true);
+    let e2 = Evaluation {
+        name: "flat".into(),
+        samples: sim2.samples,
+        heldout: sim2.heldout,
+    };
+    let r = run_row(
+        &RowSpec {
+            backend: "sh:2:320".into(),
+            color: ColorSpace::Rgb,
+            lookup: None,
+            fit: None,
+            damping: None,
+            window: None,
+        },
+        &e2,
+        &eyes,
+    )
+    .unwrap();
+    assert!(
+        r.result.psnr_heldout_db > 120.0,
+        "{}",
+        r.result.psnr_heldout_db
+    );
+}
+
+#[test]
+fn the_default_matrix_holds_every_figure_3_row() {
+    let rows = default_rows();
+    let paper: Vec<_> = rows.iter().filter(|r| paper_kb(r).is_some()).collect();
+    assert_eq!(paper.len(), 18, "14 SVD rows and 4 SH rows");
+    for r in &rows {
+        r.spec().unwrap();
+    }
+    let labels: std::collections::HashSet<String> = rows.iter().map(RowSpec::label).collect();
+    assert_eq!(labels.len(), rows.len(), "no duplicate rows");
+}
