@@ -2,6 +2,7 @@
 //! ground truth), the dataset writer, and the `plf-eval` command line.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod cli;
 pub mod dataset;
 pub mod export;

@@ -193,6 +193,25 @@ enum Command {
         #[arg(long, default_value = "test")]
         split: String,
     },
+    /// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for SH l = 2,
+    /// 3, 4, 8 and SVD 40x40 20 % (RGB); one thread and all threads, median of repeated runs
+    /// after a warm-up, beside this machine's streaming read bandwidth. With --scale: the sphere
+    /// scene simulated and encoded (SH l = 2) at 100,000, 300,000 and 1,000,000 points, with time
+    /// and peak memory of each (each size in its own process).
+    Bench {
+        /// Points per field.
+        #[arg(long, default_value_t = 1_000_000)]
+        points: usize,
+        /// JSON instead of a Markdown table.
+        #[arg(long)]
+        json: bool,
+        /// Run the end-to-end scale bench instead.
+        #[arg(long)]
+        scale: bool,
+        /// Internal: one size of the scale bench, in this process.
+        #[arg(long, hide = true)]
+        scale_one: Option<usize>,
+    },
     /// Export a field for other tools.
     Export {
         /// The .plf file.
@@ -303,6 +322,77 @@ fn inspect(path: &Path, json: bool) -> Result<(), String> {
         for c in &channels {
             println!("  channel:    {c}");
         }
+    }
+    Ok(())
+}
+
+fn bench_cmd(
+    points: usize,
+    json: bool,
+    scale: bool,
+    scale_one: Option<usize>,
+) -> Result<(), String> {
+    use plf_eval::bench;
+    if let Some(n) = scale_one {
+        let t = Instant::now();
+        let (sim_s, enc_s, samples) = bench::scale_once(n)?;
+        let v = serde_json::json!({"points": n, "samples": samples, "simulate_s": sim_s, "encode_s": enc_s, "total_s": t.elapsed().as_secs_f64(), "peak_rss_bytes": bench::peak_rss_bytes()});
+        println!("{v}");
+        return Ok(());
+    }
+    if scale {
+        let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+        let mut rows = Vec::new();
+        for n in [100_000usize, 300_000, 1_000_000] {
+            let out = std::process::Command::new(&exe)
+                .args(["bench", "--scale-one", &n.to_string()])
+                .output()
+                .map_err(|e| e.to_string())?;
+            if !out.status.success() {
+                return Err(format!(
+                    "scale run at {n} points failed: {}",
+                    String::from_utf8_lossy(&out.stderr)
+                ));
+            }
+            let v: serde_json::Value =
+                serde_json::from_slice(&out.stdout).map_err(|e| e.to_string())?;
+            rows.push(v);
+        }
+        if json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?
+            );
+        } else {
+            println!(
+                "| points | samples | simulate s | encode s | total s | peak RSS MiB |\n|---:|---:|---:|---:|---:|---:|"
+            );
+            for r in &rows {
+                println!(
+                    "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} |",
+                    r["points"],
+                    r["samples"],
+                    r["simulate_s"].as_f64().unwrap_or(f64::NAN),
+                    r["encode_s"].as_f64().unwrap_or(f64::NAN),
+                    r["total_s"].as_f64().unwrap_or(f64::NAN),
+                    r["peak_rss_bytes"].as_f64().unwrap_or(f64::NAN) / 1048576.0
+                );
+            }
+        }
+        return Ok(());
+    }
+    let (rows, stream) = bench::bench(points)?;
+    if json {
+        let v = serde_json::json!({"threads": rayon::current_num_threads(), "stream_gb_s_1t": stream.0, "stream_gb_s_all": stream.1, "rows": rows});
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+        );
+    } else {
+        print!(
+            "{}",
+            bench::to_markdown(&rows, stream, rayon::current_num_threads())
+        );
     }
     Ok(())
 }
@@ -421,6 +511,12 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Command::Inspect { field, json } => inspect(&field, json),
+        Command::Bench {
+            points,
+            json,
+            scale,
+            scale_one,
+        } => bench_cmd(points, json, scale, scale_one),
         Command::Matrix {
             input,
             spec,

@@ -203,3 +203,34 @@ fn the_default_matrix_holds_every_figure_3_row() {
     let labels: std::collections::HashSet<String> = rows.iter().map(RowSpec::label).collect();
     assert_eq!(labels.len(), rows.len(), "no duplicate rows");
 }
+
+#[test]
+fn the_bench_command_reports_every_row_and_field() {
+    // A smoke test of the command's output, not a timing test: figures come from benchmarks.
+    let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
+        .args(["bench", "--points", "6000", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["stream_gb_s_1t"].as_f64().unwrap() > 0.0);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 5, "SH l = 2, 3, 4, 8 and SVD 40x40 20 %");
+    for r in rows {
+        assert_eq!(r["points"], 6000);
+        for k in [
+            "ns_per_point_1t",
+            "ns_per_point_all",
+            "bytes_per_point",
+            "implied_gb_s_all",
+            "ratio_to_stream_all",
+            "thread_scaling",
+            "speedup_vs_paper",
+        ] {
+            assert!(
+                r[k].as_f64().is_some_and(|x| x.is_finite() && x > 0.0),
+                "{k} in {r}"
+            );
+        }
+    }
+}

@@ -145,6 +145,10 @@ impl ShField {
     pub fn layout(&self) -> SphereLayout {
         self.layout
     }
+    /// The sphere subdivision level resampled at.
+    pub fn level(&self) -> u32 {
+        self.level
+    }
     /// The actual number of sphere directions resampled at.
     pub fn directions(&self) -> usize {
         SphereSampling::count(self.layout, self.level)
@@ -195,9 +199,27 @@ impl ShField {
     }
 }
 
+/// Dot product over eight independent lanes: the compiler vectorises the lanes, and the sum is
+/// not one dependent chain of additions (which bounded the scalar version by add latency).
 #[inline]
 fn dot(c: &[f32], basis: &[f32]) -> f32 {
-    c.iter().zip(basis).map(|(a, b)| a * b).sum()
+    let n = c.len().min(basis.len());
+    let (c, basis) = (&c[..n], &basis[..n]);
+    let mut lanes = [0.0f32; 8];
+    let (ch, ct) = (c.chunks_exact(8), c.chunks_exact(8).remainder());
+    let bt = basis.chunks_exact(8).remainder();
+    for (a, b) in ch.zip(basis.chunks_exact(8)) {
+        for k in 0..8 {
+            lanes[k] += a[k] * b[k];
+        }
+    }
+    let mut tail = 0.0f32;
+    for (a, b) in ct.iter().zip(bt) {
+        tail += a * b;
+    }
+    ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
+        + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
+        + tail
 }
 
 impl Reconstructor for ShField {
@@ -253,5 +275,36 @@ impl Representation for ShField {
 
     fn as_any(&self) -> &dyn Any {
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dot;
+
+    #[test]
+    fn lane_dot_equals_the_plain_sum_to_rounding() {
+        for n in [0usize, 1, 7, 8, 9, 16, 25, 81, 289, 1000] {
+            let a: Vec<f32> = (0..n)
+                .map(|i| ((i * 37) % 11) as f32 / 11.0 - 0.4)
+                .collect();
+            let b: Vec<f32> = (0..n).map(|i| ((i * 13) % 7) as f32 / 7.0 - 0.5).collect();
+            let plain: f64 = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| f64::from(*x) * f64::from(*y))
+                .sum();
+            let scale: f64 = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| f64::from((x * y).abs()))
+                .sum::<f64>()
+                .max(1e-30);
+            let err = (f64::from(dot(&a, &b)) - plain).abs();
+            assert!(
+                err <= 4.0 * f64::from(f32::EPSILON) * scale * (n as f64).sqrt().max(1.0),
+                "n = {n}: {err}"
+            );
+        }
     }
 }

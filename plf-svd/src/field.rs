@@ -16,9 +16,11 @@ pub const KIND: &str = "svd";
 /// A whole field of truncated SVDs, struct of arrays.
 ///
 /// Per point p and channel c (in the plan's colour space): the mean `means[p][c]`, the rank
-/// `ranks[p][c]` = k, and in `data`, at the point's offset, one block per channel of
-/// `(m + n) k` `f32`: U_k row-major (m x k, row i contiguous) then (Sigma V^T)_k by column
-/// (n x k, column j contiguous). A lookup reads one row and one column: 2k contiguous floats.
+/// `ranks[p][c]` = k_c, and in `data`, at the point's offset, one channel-interleaved block of
+/// `(m + n) K` `f32` with K = k_R + k_G + k_B: for each row i, U_k[i, :] of R, then G, then B
+/// (K floats); then for each column j, (Sigma V^T)_k[:, j] of R, then G, then B (K floats). A
+/// lookup of cell (i, j) reads two runs of K contiguous floats for all three channels, so a
+/// batch touches about two cache lines per point instead of six.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "SvdFieldData", into = "SvdFieldData")]
 pub struct SvdField {
@@ -198,6 +200,10 @@ impl SvdField {
     pub fn means(&self) -> &[[f32; 3]] {
         &self.means
     }
+    /// The per-point blocks of U_k and (Sigma V^T)_k, point after point (see the type's docs).
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
     /// Channels whose SVD fell back to the mean only (faer `NoConvergence`).
     pub fn fallbacks(&self) -> u32 {
         self.fallbacks
@@ -209,17 +215,21 @@ impl SvdField {
     /// When an index is out of range.
     #[inline]
     pub fn cell_value(&self, p: usize, i: usize, j: usize) -> [f32; 3] {
-        let (m, n) = (self.rows as usize, self.cols as usize);
-        let mut base = self.offsets[p];
+        let m = self.rows as usize;
+        let r = self.ranks[p];
+        let total = r[0] as usize + r[1] as usize + r[2] as usize;
         let mut out = self.means[p];
-        for (c, &k) in self.ranks[p].iter().enumerate() {
+        if total == 0 {
+            return out;
+        }
+        let base = self.offsets[p];
+        let row = &self.data[base + i * total..base + (i + 1) * total];
+        let col = &self.data[base + (m + j) * total..base + (m + j + 1) * total];
+        let mut at = 0;
+        for (c, &k) in r.iter().enumerate() {
             let k = k as usize;
-            if k > 0 {
-                let u = &self.data[base + i * k..base + (i + 1) * k];
-                let s = &self.data[base + (m + j) * k..base + (m + j + 1) * k];
-                out[c] += dot(u, s);
-            }
-            base += (m + n) * k;
+            out[c] += dot(&row[at..at + k], &col[at..at + k]);
+            at += k;
         }
         out
     }

@@ -94,6 +94,7 @@ impl Fitter for SvdFitter {
             data: Vec::new(),
             fallbacks: 0,
         };
+        let mut fits = Vec::with_capacity(3);
         for (c, &cap) in caps.iter().enumerate() {
             s.channel.clear();
             s.channel
@@ -103,8 +104,23 @@ impl Fitter for SvdFitter {
             // k <= min(m, n) <= 1024 fits u16.
             out.ranks[c] = fit.k as u16;
             out.fallbacks += u32::from(fit.fallback);
-            out.data.extend(fit.u.iter().map(|&x| x as f32));
-            out.data.extend(fit.svt.iter().map(|&x| x as f32));
+            fits.push(fit);
+        }
+        // Channel-interleaved block (SvdField docs): row i of U for R, G, B together, then
+        // column j of (Sigma V^T) for R, G, B together.
+        let total: usize = fits.iter().map(|f| f.k).sum();
+        out.data.reserve((m + n) * total);
+        for i in 0..m {
+            for f in &fits {
+                out.data
+                    .extend(f.u[i * f.k..(i + 1) * f.k].iter().map(|&x| x as f32));
+            }
+        }
+        for j in 0..n {
+            for f in &fits {
+                out.data
+                    .extend(f.svt[j * f.k..(j + 1) * f.k].iter().map(|&x| x as f32));
+            }
         }
         Ok(out)
     }

@@ -1,0 +1,285 @@
+//! `plf-eval bench`: batch reconstruction at scale against this machine's memory bandwidth, and
+//! `--scale`: simulation and encoding end to end at 100,000 to 1,000,000 points.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{PointCloud, Representation};
+use plf_sh::ShField;
+use plf_svd::SvdField;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::scene::{DEFAULT_SCENE, Scene, SceneFile};
+use crate::simulate::simulate;
+use crate::spec::{BackendSpec, SpecOptions};
+
+/// One row of the reconstruction bench.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// Backend and parameters.
+    pub row: String,
+    /// Points in the field.
+    pub points: usize,
+    /// Median ns per point, one thread.
+    pub ns_per_point_1t: f64,
+    /// Median ns per point, all threads.
+    pub ns_per_point_all: f64,
+    /// Points per second, all threads.
+    pub points_per_s_all: f64,
+    /// Bytes of field data a reconstruction reads per point (positions, normals, coefficients).
+    pub bytes_per_point: f64,
+    /// Bandwidth that implies on one thread, GB/s.
+    pub implied_gb_s_1t: f64,
+    /// Bandwidth that implies on all threads, GB/s.
+    pub implied_gb_s_all: f64,
+    /// Implied over measured streaming bandwidth, one thread.
+    pub ratio_to_stream_1t: f64,
+    /// Implied over measured streaming bandwidth, all threads.
+    pub ratio_to_stream_all: f64,
+    /// One-thread time over all-thread time.
+    pub thread_scaling: f64,
+    /// The paper's per-point time (6 us SVD, 24 us SH) over ours on all threads.
+    pub speedup_vs_paper: f64,
+}
+
+/// Streaming read bandwidth in GB/s of a plain sum over a 2 GiB buffer (larger than any last
+/// cache level here), on one thread and on all threads: median of 5 passes after a warm-up.
+pub fn stream_bandwidth() -> (f64, f64) {
+    let buf = vec![1.0f32; 512 << 20];
+    let bytes = (buf.len() * 4) as f64;
+    let sum1 = |s: &[f32]| -> f32 {
+        let mut acc = [0.0f32; 16];
+        for c in s.chunks_exact(16) {
+            for k in 0..16 {
+                acc[k] += c[k];
+            }
+        }
+        acc.iter().sum()
+    };
+    let time = |par: bool| {
+        let mut t = Vec::new();
+        for i in 0..6 {
+            let s = Instant::now();
+            let v = if par {
+                buf.par_chunks(1 << 20).map(sum1).sum::<f32>()
+            } else {
+                sum1(&buf)
+            };
+            black_box(v);
+            if i > 0 {
+                t.push(s.elapsed().as_secs_f64());
+            }
+        }
+        t.sort_by(f64::total_cmp);
+        bytes / t[t.len() / 2] / 1e9
+    };
+    (time(false), time(true))
+}
+
+/// Tile a fitted field of a few thousand points to `n` points (positions shifted per copy, the
+/// same normals and coefficients), so that reconstruction can be timed on a field larger than
+/// every cache without encoding a million points first.
+fn tile(
+    cloud: &PointCloud,
+    repr: &dyn Representation,
+    n: usize,
+) -> (PointCloud, Box<dyn Representation>) {
+    let base = cloud.len();
+    let idx = |i: usize| i % base;
+    let positions = (0..n)
+        .map(|i| cloud.positions()[idx(i)] * (1.0 + 1e-4 * (i / base) as f32))
+        .collect();
+    let normals = (0..n).map(|i| cloud.normals()[idx(i)]).collect();
+    let cloud = PointCloud::new(positions, normals).unwrap_or_default();
+    let repr: Box<dyn Representation> = if let Some(s) = repr.as_any().downcast_ref::<SvdField>() {
+        let per_point: Vec<std::ops::Range<usize>> = {
+            let mut at = 0;
+            s.ranks()
+                .iter()
+                .map(|r| {
+                    let len = r
+                        .iter()
+                        .map(|&k| (s.rows() + s.cols()) * k as usize)
+                        .sum::<usize>();
+                    let range = at..at + len;
+                    at += len;
+                    range
+                })
+                .collect()
+        };
+        let mut data = Vec::new();
+        for i in 0..n {
+            data.extend_from_slice(&s.data()[per_point[idx(i)].clone()]);
+        }
+        let means = (0..n).map(|i| s.means()[idx(i)]).collect();
+        let ranks = (0..n).map(|i| s.ranks()[idx(i)]).collect();
+        Box::new(
+            SvdField::from_parts(
+                s.rows() as u32,
+                s.cols() as u32,
+                s.truncation(),
+                s.lookup(),
+                s.plan(),
+                means,
+                ranks,
+                data,
+                0,
+            )
+            .unwrap_or_else(|_| s.clone()),
+        )
+    } else if let Some(s) = repr.as_any().downcast_ref::<ShField>() {
+        let st = s.stride();
+        let mut coeffs = Vec::with_capacity(n * st);
+        for i in 0..n {
+            coeffs.extend_from_slice(&s.coefficients()[idx(i) * st..(idx(i) + 1) * st]);
+        }
+        Box::new(
+            ShField::from_parts(s.plan(), s.fit(), s.window(), s.layout(), s.level(), coeffs)
+                .unwrap_or_else(|_| s.clone()),
+        )
+    } else {
+        unreachable!("every backend is handled above")
+    };
+    (cloud, repr)
+}
+
+fn bytes_touched(repr: &dyn Representation) -> f64 {
+    let geometry = 24.0;
+    if let Some(s) = repr.as_any().downcast_ref::<SvdField>() {
+        let ks: f64 = s
+            .ranks()
+            .iter()
+            .map(|r| r.iter().map(|&k| f64::from(k)).sum::<f64>())
+            .sum::<f64>()
+            / s.ranks().len().max(1) as f64;
+        // mean (12) + ranks (6) + offset (8) + a row of U and a column of Sigma V^T per channel.
+        geometry + 12.0 + 6.0 + 8.0 + 8.0 * ks
+    } else if let Some(s) = repr.as_any().downcast_ref::<ShField>() {
+        geometry + 4.0 * s.stride() as f64
+    } else {
+        geometry
+    }
+}
+
+fn median_time(f: &mut dyn FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..5)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// Run the reconstruction bench on fields of `n` points; returns the rows and the streaming
+/// bandwidths (one thread, all threads) in GB/s.
+///
+/// # Errors
+/// A message when the embedded scene or an encode fails.
+pub fn bench(n: usize) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
+    let f = SceneFile::parse(DEFAULT_SCENE, "scenes/sphere.toml (embedded)".as_ref())
+        .map_err(|e| e.to_string())?;
+    let scene =
+        Scene::build(f, ".".as_ref(), "scenes/sphere.toml".as_ref()).map_err(|e| e.to_string())?;
+    let sim = simulate(&scene, true);
+    let stream = stream_bandwidth();
+    let specs = [
+        "sh:2:2560",
+        "sh:3:2560",
+        "sh:4:2560",
+        "sh:8:2560",
+        "svd:40x40:20%",
+    ];
+    let eye = Vec3::new(3.0, 2.0, 4.0);
+    let mut rows = Vec::new();
+    for s in specs {
+        let spec = BackendSpec::parse(s, ColorSpace::Rgb, SpecOptions::default())?;
+        let (repr, _) = spec
+            .encode(&sim.samples, &|_| {})
+            .map_err(|e| e.to_string())?;
+        let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n);
+        let mut out = vec![[0.0f32; 3]; n];
+        let one = median_time(&mut || {
+            let _ = field.reconstruct_all(&cloud, eye, &mut out);
+        });
+        let all = median_time(&mut || {
+            let _ = field.par_reconstruct_all(&cloud, eye, &mut out);
+        });
+        let bpp = bytes_touched(field.as_ref());
+        let (ns1, nsa) = (one * 1e9 / n as f64, all * 1e9 / n as f64);
+        let paper_ns = if field.kind() == "svd" {
+            6000.0
+        } else {
+            24000.0
+        };
+        rows.push(BenchRow {
+            row: field.describe(),
+            points: n,
+            ns_per_point_1t: ns1,
+            ns_per_point_all: nsa,
+            points_per_s_all: 1e9 / nsa,
+            bytes_per_point: bpp,
+            implied_gb_s_1t: bpp / ns1,
+            implied_gb_s_all: bpp / nsa,
+            ratio_to_stream_1t: bpp / ns1 / stream.0,
+            ratio_to_stream_all: bpp / nsa / stream.1,
+            thread_scaling: one / all,
+            speedup_vs_paper: paper_ns / nsa,
+        });
+    }
+    Ok((rows, stream))
+}
+
+/// The reconstruction bench as a Markdown table.
+pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> String {
+    let mut s = format!(
+        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        stream.0, stream.1
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} |\n",
+            r.row, r.points, r.ns_per_point_1t, r.ns_per_point_all, r.points_per_s_all / 1e6, r.bytes_per_point, r.implied_gb_s_1t, r.implied_gb_s_all, r.ratio_to_stream_1t, r.ratio_to_stream_all, r.thread_scaling, r.speedup_vs_paper
+        ));
+    }
+    s
+}
+
+/// One end-to-end run of the sphere scene at `points` points (144 views, SH l = 2 on 320
+/// directions): seconds of simulation and of encoding.
+///
+/// # Errors
+/// A message when the scene or the encode fails.
+pub fn scale_once(points: usize) -> Result<(f64, f64, usize), String> {
+    let text = DEFAULT_SCENE.replace("points = 4902", &format!("points = {points}"));
+    let f = SceneFile::parse(&text, "sphere".as_ref()).map_err(|e| e.to_string())?;
+    let scene = Scene::build(f, ".".as_ref(), "sphere".as_ref()).map_err(|e| e.to_string())?;
+    let t = Instant::now();
+    let sim = simulate(&scene, true);
+    let sim_s = t.elapsed().as_secs_f64();
+    let spec = BackendSpec::parse("sh:2:320", ColorSpace::Rgb, SpecOptions::default())?;
+    let t = Instant::now();
+    let (repr, _) = spec
+        .encode(&sim.samples, &|_| {})
+        .map_err(|e| e.to_string())?;
+    let enc_s = t.elapsed().as_secs_f64();
+    black_box(repr.point_count());
+    Ok((sim_s, enc_s, sim.samples.sample_count()))
+}
+
+/// Peak resident memory of this process (VmHWM), bytes, where the system reports it.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace()
+        .nth(1)?
+        .parse::<u64>()
+        .ok()
+        .map(|kb| kb * 1024)
+}
