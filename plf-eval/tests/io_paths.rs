@@ -232,6 +232,36 @@ fn the_readme_path_runs_from_the_command_line() {
             .unwrap()
             .starts_with(b"ply\nformat binary_little_endian")
     );
+    // Render the test cameras with the point renderer, and score against the photographs.
+    let views = d.join("views");
+    let test_cams = format!("{ds}/transforms_test.json");
+    run(&[
+        "render",
+        plf.to_str().unwrap(),
+        "--cameras",
+        &test_cams,
+        "--size",
+        "64x48",
+        "-o",
+        views.to_str().unwrap(),
+    ]);
+    let img = image::open(views.join("r_000.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (64, 48));
+    let score: serde_json::Value = serde_json::from_str(&run(&[
+        "score",
+        plf.to_str().unwrap(),
+        ds,
+        "--split",
+        "test",
+    ]))
+    .unwrap();
+    assert!(
+        score["psnr_db"].as_f64().unwrap() > 15.0,
+        "{}",
+        score["psnr_db"]
+    );
+    assert_eq!(score["points"].as_array().unwrap().len(), 600);
+    assert_eq!(score["images"].as_array().unwrap().len(), 8);
     run(&[
         "capture",
         ds,
