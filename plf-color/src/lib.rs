@@ -74,6 +74,17 @@ pub fn yiq_to_rgb(yiq: [f32; 3]) -> [f32; 3] {
     mul(&YIQ_TO_RGB, yiq.map(f64::from)).map(|c| c as f32)
 }
 
+/// Apply a 3 x 3 colour matrix (as [`ColorSpace::to_rgb_matrix`] returns) to a triple, in `f32`:
+/// the per-point conversion of the reconstruction kernels.
+#[inline]
+pub fn apply3(m: &[[f32; 3]; 3], c: [f32; 3]) -> [f32; 3] {
+    [
+        m[0][0] * c[0] + m[0][1] * c[1] + m[0][2] * c[2],
+        m[1][0] * c[0] + m[1][1] * c[1] + m[1][2] * c[2],
+        m[2][0] * c[0] + m[2][1] * c[1] + m[2][2] * c[2],
+    ]
+}
+
 /// The colour model in which a field's channels are fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

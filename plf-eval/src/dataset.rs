@@ -14,26 +14,7 @@ use serde::Serialize;
 
 use crate::scene::{Camera, Occluder, Scene};
 
-/// Linear [0, 1] to 8-bit sRGB.
-pub fn linear_to_srgb8(c: f32) -> u8 {
-    let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0 + 0.5) as u8
-}
-
-/// 8-bit sRGB to linear [0, 1].
-pub fn srgb8_to_linear(v: u8) -> f32 {
-    let s = f32::from(v) / 255.0;
-    if s <= 0.040_45 {
-        s / 12.92
-    } else {
-        ((s + 0.055) / 1.055).powf(2.4)
-    }
-}
+pub use plf_io::capture::{linear_to_srgb8, srgb8_to_linear};
 
 /// Render one camera's image: per pixel, the first hit of the ray through its centre, shaded by
 /// [`Scene::radiance`]; background pixels have alpha 0.

@@ -178,13 +178,7 @@ impl ShField {
         let coeffs = &self.coeffs[p * self.stride..(p + 1) * self.stride];
         let (c0, rest) = coeffs.split_at(self.counts[0]);
         let (c1, c2) = rest.split_at(self.counts[1]);
-        let v = [dot(c0, basis), dot(c1, basis), dot(c2, basis)];
-        let r = &self.rgb;
-        [
-            r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
-            r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
-            r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
-        ]
+        plf_color::apply3(&self.rgb, [dot(c0, basis), dot(c1, basis), dot(c2, basis)])
     }
 
     fn with_buffer<R>(&self, f: impl FnOnce(&mut [f32]) -> R) -> R {

@@ -4,7 +4,9 @@
 //! quadrature exact to the order tested, and stability a hair from the poles.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use plf_sh::{ShBasis, closed_form, eval_basis, eval_basis_batch, sh_count, sh_index};
+use plf_sh::{
+    ShBasis, closed_form, eval_basis, eval_basis_batch, gauss_legendre, sh_count, sh_index,
+};
 use proptest::prelude::*;
 
 const PI: f64 = std::f64::consts::PI;
@@ -180,33 +182,6 @@ fn stable_a_hair_from_the_poles() {
         let want = ((2 * l + 1) as f64 / (4.0 * PI)).sqrt() * if l % 2 == 0 { 1.0 } else { -1.0 };
         assert!((y[sh_index(l, 0)] - want).abs() < 1e-12 * want.abs());
     }
-}
-
-/// Gauss-Legendre nodes and weights on [-1, 1] by Newton's method on P_n.
-fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut x = vec![0.0; n];
-    let mut w = vec![0.0; n];
-    for i in 0..n {
-        let mut t = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-        let mut dp = 0.0;
-        for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, t);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * t * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            dp = n as f64 * (t * p1 - p0) / (t * t - 1.0);
-            let dt = p1 / dp;
-            t -= dt;
-            if dt.abs() < 1e-16 {
-                break;
-            }
-        }
-        x[i] = t;
-        w[i] = 2.0 / ((1.0 - t * t) * dp * dp);
-    }
-    (x, w)
 }
 
 /// A product rule exact for polynomials of degree 2 * order on the sphere.

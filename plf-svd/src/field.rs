@@ -236,12 +236,7 @@ impl SvdField {
 
     #[inline]
     fn to_rgb(&self, c: [f32; 3]) -> [f32; 3] {
-        let r = &self.rgb;
-        [
-            r[0][0] * c[0] + r[0][1] * c[1] + r[0][2] * c[2],
-            r[1][0] * c[0] + r[1][1] * c[1] + r[1][2] * c[2],
-            r[2][0] * c[0] + r[2][1] * c[1] + r[2][2] * c[2],
-        ]
+        plf_color::apply3(&self.rgb, c)
     }
 
     #[inline]
