@@ -187,7 +187,7 @@ pub fn bench(n: usize) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
         .map_err(|e| e.to_string())?;
     let scene =
         Scene::build(f, ".".as_ref(), "scenes/sphere.toml".as_ref()).map_err(|e| e.to_string())?;
-    let sim = simulate(&scene, true);
+    let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
     let stream = stream_bandwidth();
     let specs = [
         "sh:2:2560",
@@ -261,7 +261,7 @@ pub fn scale_once(points: usize) -> Result<(f64, f64, usize), String> {
     let f = SceneFile::parse(&text, "sphere".as_ref()).map_err(|e| e.to_string())?;
     let scene = Scene::build(f, ".".as_ref(), "sphere".as_ref()).map_err(|e| e.to_string())?;
     let t = Instant::now();
-    let sim = simulate(&scene, true);
+    let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
     let sim_s = t.elapsed().as_secs_f64();
     let spec = BackendSpec::parse("sh:2:320", ColorSpace::Rgb, SpecOptions::default())?;
     let t = Instant::now();

@@ -38,7 +38,7 @@ fn load_input(
                 Path::new("scenes/sphere.toml (embedded)"),
             )
             .map_err(|e| e.to_string())?;
-            Ok(from_scene(s, quiet))
+            from_scene(s, quiet)
         }
         Some(p) if p.is_dir() => {
             let train = plf_io::capture::Dataset::load(p, "train").map_err(|e| e.to_string())?;
@@ -64,26 +64,23 @@ fn load_input(
                 None,
             ))
         }
-        Some(p) => Ok(from_scene(
-            Scene::load(p).map_err(|e| e.to_string())?,
-            quiet,
-        )),
+        Some(p) => from_scene(Scene::load(p).map_err(|e| e.to_string())?, quiet),
     }
 }
 
-fn from_scene(s: Scene, quiet: bool) -> (Evaluation, Option<Scene>) {
-    let sim = simulate(&s, quiet);
+fn from_scene(s: Scene, quiet: bool) -> Result<(Evaluation, Option<Scene>), String> {
+    let sim = simulate(&s, quiet).map_err(|e| format!("scene `{}`: {e}", s.file.name))?;
     for w in &sim.report.warnings {
         eprintln!("warning: {w}");
     }
-    (
+    Ok((
         Evaluation {
             name: s.file.name.clone(),
             samples: sim.samples,
             heldout: sim.heldout,
         },
         Some(s),
-    )
+    ))
 }
 
 /// Exact colours of every point toward an eye, from the scene's radiance function.

@@ -238,7 +238,7 @@ fn load_samples(input: &Path, quiet: bool) -> Result<(SampleSet, String), String
         Ok((set, format!("dataset {} (train)", input.display())))
     } else if input.extension().is_some_and(|e| e == "toml") {
         let s = Scene::load(input).map_err(|e| e.to_string())?;
-        let sim = simulate(&s, quiet);
+        let sim = simulate(&s, quiet).map_err(|e| format!("{}: {e}", input.display()))?;
         for w in &sim.report.warnings {
             eprintln!("warning: {w}");
         }
@@ -406,7 +406,7 @@ fn run(cli: Cli) -> Result<(), String> {
             quiet,
         } => {
             let s = Scene::load(&scene).map_err(|e| e.to_string())?;
-            let sim = simulate(&s, quiet);
+            let sim = simulate(&s, quiet).map_err(|e| format!("{}: {e}", scene.display()))?;
             for w in &sim.report.warnings {
                 eprintln!("warning: {w}");
             }

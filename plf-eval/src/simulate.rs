@@ -179,7 +179,11 @@ fn progress(len: u64, quiet: bool) -> ProgressBar {
 
 /// Run the simulation of a scene. `quiet` hides the progress bar (it is hidden anyway when
 /// stderr is not a terminal).
-pub fn simulate(scene: &Scene, quiet: bool) -> Simulation {
+///
+/// # Errors
+/// [`plf_core::Error`] naming the point and sample when a computed colour is not finite (for
+/// example, a light intensity that overflows `f32`).
+pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
     let t0 = Instant::now();
     let n = scene.len();
     let e = scene.effects;
@@ -410,7 +414,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> Simulation {
             sample_cameras.push(ci);
         }
     }
-    let samples = b.build().unwrap_or_default();
+    let samples = b.build()?;
     let heldout = heldout(scene);
     let occluded = before_occlusion - work.iter().map(|w| w.cams.len() as u64).sum::<u64>();
     let report = SimulationReport {
@@ -427,12 +431,12 @@ pub fn simulate(scene: &Scene, quiet: bool) -> Simulation {
         seconds: t0.elapsed().as_secs_f64(),
         warnings: warnings(scene),
     };
-    Simulation {
+    Ok(Simulation {
         samples,
         sample_cameras,
         heldout,
         report,
-    }
+    })
 }
 
 /// A deterministic random rotation per point (Shoemake's uniform quaternion).

@@ -36,7 +36,7 @@ fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
 /// Compare a capture with the simulation: the fraction of simulated samples the capture kept,
 /// and the mean and 95th-percentile colour difference over the pairs both have.
 fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::CaptureReport) {
-    let sim = simulate(scene, true);
+    let sim = simulate(scene, true).unwrap();
     let d = Dataset::load(dir, "train").unwrap();
     let (cap, cap_views, report) = d.capture().unwrap();
     let (mut ks, mut kc) = (0, 0);
@@ -120,7 +120,7 @@ fn capture_errors_name_the_file() {
 #[test]
 fn gaussian_splatting_export_matches_the_reconstructor() {
     let s = small("sphere", 300, 48, 16);
-    let sim = simulate(&s, true);
+    let sim = simulate(&s, true).unwrap();
     for space in [ColorSpace::Rgb, ColorSpace::Yiq] {
         for order in [1u32, 2, 3] {
             let f = ShFitter::new(ShParams::paper(order, 642, space).check().unwrap()).unwrap();

@@ -126,7 +126,7 @@ fn the_matrix_runs_end_to_end_and_writes_every_field() {
 #[test]
 fn file_bytes_and_accuracy_are_measured_not_assumed() {
     let s = small_sphere(400);
-    let sim = simulate(&s, true);
+    let sim = simulate(&s, true).unwrap();
     let eval = Evaluation {
         name: "sphere".into(),
         samples: sim.samples,
@@ -166,7 +166,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
     let mut s2 = small_sphere(100);
     s2.file.effects = vec![plf_eval::scene::Effect::Ambient];
     s2.effects = plf_eval::scene::Effects::of(&s2.file.effects);
-    let sim2 = simulate(&s2, true);
+    let sim2 = simulate(&s2, true).unwrap();
     let e2 = Evaluation {
         name: "flat".into(),
         samples: sim2.samples,

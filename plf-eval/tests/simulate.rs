@@ -31,7 +31,7 @@ fn small(name: &str, points: usize, cameras: usize, effects: Option<&[Effect]>) 
 #[test]
 fn unlisted_effects_make_zero_evaluations_on_the_sphere() {
     let s = small("sphere", 600, 48, None);
-    let sim = simulate(&s, true);
+    let sim = simulate(&s, true).unwrap();
     for e in [Effect::Occlusion, Effect::Shadows] {
         let st = sim.report.effect(e);
         assert!(!st.listed);
@@ -49,7 +49,7 @@ fn unlisted_effects_make_zero_evaluations_on_the_sphere() {
     assert!(sim.report.warnings.is_empty(), "{:?}", sim.report.warnings);
     // The bunny lists both, and they run.
     let b = small("bunny", 800, 24, None);
-    let sim = simulate(&b, true);
+    let sim = simulate(&b, true).unwrap();
     assert!(sim.report.effect(Effect::Occlusion).evaluations > 0);
     assert!(sim.report.effect(Effect::Shadows).evaluations > 0);
 }
@@ -58,7 +58,7 @@ fn unlisted_effects_make_zero_evaluations_on_the_sphere() {
 fn sample_values_are_the_radiance_function() {
     for name in ["sphere", "bunny"] {
         let s = small(name, 300, 24, None);
-        let sim = simulate(&s, true);
+        let sim = simulate(&s, true).unwrap();
         let mut k = 0;
         for p in 0..s.len() {
             let (dirs, vals) = sim.samples.point_samples(p);
@@ -90,7 +90,7 @@ fn shadows_change_only_points_some_light_cannot_see() {
     let with: Vec<Effect> = all.iter().copied().chain([Effect::Shadows]).collect();
     let a = small("bunny", 1500, 24, Some(&all));
     let b = small("bunny", 1500, 24, Some(&with));
-    let (sa, sb) = (simulate(&a, true), simulate(&b, true));
+    let (sa, sb) = (simulate(&a, true).unwrap(), simulate(&b, true).unwrap());
     assert_eq!(
         sa.samples.sample_count(),
         sb.samples.sample_count(),
@@ -123,7 +123,7 @@ fn occlusion_removes_only_hidden_samples() {
     let with: Vec<Effect> = base.iter().copied().chain([Effect::Occlusion]).collect();
     let a = small("cup", 1200, 48, Some(&base));
     let b = small("cup", 1200, 48, Some(&with));
-    let (sa, sb) = (simulate(&a, true), simulate(&b, true));
+    let (sa, sb) = (simulate(&a, true).unwrap(), simulate(&b, true).unwrap());
     assert!(sb.samples.sample_count() < sa.samples.sample_count());
     assert!(
         sa.report.warnings.iter().any(|w| w.contains("occlusion")),
@@ -153,7 +153,7 @@ fn occlusion_removes_only_hidden_samples() {
 #[test]
 fn sphere_sample_count_is_the_analytic_count_of_facing_points() {
     let s = small("sphere", 1000, 144, None);
-    let sim = simulate(&s, true);
+    let sim = simulate(&s, true).unwrap();
     // A point n on the unit sphere faces a camera at c iff n . (c - n) > 0, i.e. n . c > 1.
     let analytic: usize = s
         .cameras
@@ -222,8 +222,8 @@ fn blinn_phong_matches_a_hand_computed_value() {
 fn simulation_and_dataset_are_deterministic() {
     let s = small("bunny", 600, 12, None);
     let (a, b) = (
-        simulate(&s, true),
-        simulate(&small("bunny", 600, 12, None), true),
+        simulate(&s, true).unwrap(),
+        simulate(&small("bunny", 600, 12, None), true).unwrap(),
     );
     let bits = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(a.samples.sample_count(), b.samples.sample_count());
@@ -320,6 +320,33 @@ fn degenerate_camera_at_a_point_is_not_a_sample() {
     // sphere: points facing it are at most grazing, never a sample, and nothing panics.
     let f = SceneFile::parse(text, Path::new("d.toml")).unwrap();
     let s = Scene::build(f, Path::new("."), Path::new("d.toml")).unwrap();
-    let sim = simulate(&s, true);
+    let sim = simulate(&s, true).unwrap();
     assert_eq!(sim.samples.sample_count(), 0);
+}
+
+#[test]
+fn non_finite_light_is_refused_by_the_file_and_by_the_simulator() {
+    let good = std::fs::read_to_string(scenes_dir().join("sphere.toml")).unwrap();
+    let bad = good.replacen(
+        "intensity = [14.0, 0.0, 0.0]",
+        "intensity = [inf, 0.0, 0.0]",
+        1,
+    );
+    let e = SceneFile::parse(&bad, Path::new("inf.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lights[0].intensity"), "{e}");
+    // Built without the file's validation, the simulator still refuses to return NaN samples.
+    let mut f = SceneFile::parse(&good, Path::new("s.toml")).unwrap();
+    if let plf_eval::scene::GeometrySpec::Sphere { points, .. } = &mut f.geometry {
+        *points = 50;
+    }
+    f.effects = vec![Effect::Diffuse];
+    f.lights = vec![plf_eval::scene::LightSpec::Point {
+        position: [3.0, 0.0, 0.0],
+        intensity: [f32::INFINITY; 3],
+    }];
+    let s = Scene::build(f, Path::new("."), Path::new("s.toml")).unwrap();
+    let e = simulate(&s, true).unwrap_err().to_string();
+    assert!(e.contains("point") && e.contains("sample"), "{e}");
 }

@@ -405,6 +405,15 @@ impl SceneFile {
             ));
         }
         for (i, l) in self.lights.iter().enumerate() {
+            let (LightSpec::Point { intensity, .. }
+            | LightSpec::Directional { intensity, .. }
+            | LightSpec::Spot { intensity, .. }) = l;
+            if !intensity.iter().all(|c| c.is_finite() && *c >= 0.0) {
+                return Err(bad(
+                    &format!("lights[{i}].intensity"),
+                    format!("{intensity:?} must be finite and >= 0"),
+                ));
+            }
             if let LightSpec::Spot {
                 cone_deg,
                 falloff_deg,
