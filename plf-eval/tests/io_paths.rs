@@ -2,6 +2,10 @@
 //! samples, the 3DGS export against the Gaussian-splatting formula, and the CLI path.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::scenes_dir;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -10,27 +14,16 @@ use plf_core::glam::Vec3;
 use plf_core::{Reconstructor, encode};
 use plf_eval::dataset::write_dataset;
 use plf_eval::export::{gaussian_splatting_colour, to_splats};
-use plf_eval::scene::{Scene, SceneFile};
+use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
 use plf_io::capture::Dataset;
 use plf_sh::{ShFitter, ShParams};
 
-fn scenes_dir() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes"))
-}
-
 fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
-    let path = scenes_dir().join(format!("{name}.toml"));
-    let mut f = SceneFile::load(&path).unwrap();
-    match &mut f.geometry {
-        plf_eval::scene::GeometrySpec::Sphere { points: p, .. }
-        | plf_eval::scene::GeometrySpec::Mesh { points: p, .. }
-        | plf_eval::scene::GeometrySpec::Cup { points: p, .. } => *p = points,
-    }
-    f.cameras.count = cameras;
-    f.cameras.width = size;
-    f.cameras.height = size;
-    Scene::build(f, scenes_dir(), &path).unwrap()
+    common::reduced(name, points, cameras, |f| {
+        f.cameras.width = size;
+        f.cameras.height = size;
+    })
 }
 
 /// Compare a capture with the simulation: the fraction of simulated samples the capture kept,

@@ -1,25 +1,19 @@
 //! The matrix end to end on a small scene, its files and fields, and the Figure-3 size rules.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
+mod common;
+
+use common::scenes_dir;
+
 use std::process::Command;
 
 use plf_color::ColorSpace;
 use plf_eval::matrix::{Evaluation, RowSpec, default_rows, paper_kb, run_row};
-use plf_eval::scene::{Scene, SceneFile};
+use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
 
-fn scenes_dir() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes"))
-}
-
 fn small_sphere(points: usize) -> Scene {
-    let path = scenes_dir().join("sphere.toml");
-    let mut f = SceneFile::load(&path).unwrap();
-    if let plf_eval::scene::GeometrySpec::Sphere { points: p, .. } = &mut f.geometry {
-        *p = points;
-    }
-    Scene::build(f, scenes_dir(), &path).unwrap()
+    common::reduced("sphere", points, 144, |_| {})
 }
 
 #[test]

@@ -2,30 +2,23 @@
 //! sphere's analytic sample count, Blinn-Phong by hand, and scene-file errors.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::scenes_dir;
+
 use std::path::Path;
 
 use plf_core::glam::Vec3;
 use plf_eval::scene::{Effect, Scene, SceneFile, blinn_phong};
 use plf_eval::simulate::simulate;
 
-fn scenes_dir() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes"))
-}
-
 /// A reference scene with fewer points and cameras, and optionally other effects.
 fn small(name: &str, points: usize, cameras: usize, effects: Option<&[Effect]>) -> Scene {
-    let path = scenes_dir().join(format!("{name}.toml"));
-    let mut f = SceneFile::load(&path).unwrap();
-    match &mut f.geometry {
-        plf_eval::scene::GeometrySpec::Sphere { points: p, .. }
-        | plf_eval::scene::GeometrySpec::Mesh { points: p, .. }
-        | plf_eval::scene::GeometrySpec::Cup { points: p, .. } => *p = points,
-    }
-    f.cameras.count = cameras;
-    if let Some(e) = effects {
-        f.effects = e.to_vec();
-    }
-    Scene::build(f, scenes_dir(), &path).unwrap()
+    common::reduced(name, points, cameras, |f| {
+        if let Some(e) = effects {
+            f.effects = e.to_vec();
+        }
+    })
 }
 
 #[test]
