@@ -20,6 +20,7 @@ mod encode;
 mod error;
 pub mod frame;
 mod interpolant;
+pub mod lanes;
 mod points;
 mod registry;
 mod representation;
@@ -29,6 +30,7 @@ pub use encode::{EncodeReport, Fitter, encode};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, Value3};
+pub use lanes::{LANES, ViewLanes, for_each_view_block};
 pub use points::PointCloud;
 pub use registry::{DeserializeFn, Registration, Registry};
 pub use representation::{
@@ -40,3 +42,5 @@ pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
 pub use erased_serde;
 /// Re-exported so backends and callers use the same version.
 pub use glam;
+/// Re-exported so backends and callers use the same version (the lane type of [`lanes`]).
+pub use wide;

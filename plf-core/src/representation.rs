@@ -37,8 +37,10 @@ pub trait Resampler: Sync {
 /// # Note to implementors
 /// Implement [`Reconstructor::reconstruct_local`] (the reference path) and
 /// [`Reconstructor::reconstruct_range`] (the batch kernel, monomorphised, no allocation and no
-/// dynamic dispatch per point); [`for_each_view`] does the per-point frame transform for the
-/// kernel. The other methods have defaults built on those two.
+/// dynamic dispatch per point); [`for_each_view`] does the per-point frame transform for a
+/// scalar kernel, and [`crate::lanes::for_each_view_block`] (or its prefetching two-stage form
+/// [`crate::lanes::for_each_view_block_ahead`]) eight points at a time for a lane kernel, with
+/// results bit-identical to the scalar path. The other methods have defaults built on those two.
 pub trait Reconstructor: Sync {
     /// Number of points the field holds.
     fn point_count(&self) -> usize;
@@ -184,6 +186,25 @@ fn check_query(cloud: &PointCloud, n: usize, eye: Vec3) -> Result<()> {
     Ok(())
 }
 
+/// The checks of a batch over `start .. start + len` of a field of `n` points.
+pub(crate) fn check_range(
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    len: usize,
+) -> Result<()> {
+    check_query(cloud, n, eye)?;
+    let end = start.saturating_add(len);
+    if end > n {
+        return Err(Error::IndexOutOfRange {
+            index: end - 1,
+            len: n,
+        });
+    }
+    Ok(())
+}
+
 #[inline]
 fn local_view(cloud: &PointCloud, i: usize, eye: Vec3) -> Vec3 {
     let p = cloud.positions()[i];
@@ -215,14 +236,8 @@ pub fn for_each_view<K>(
 where
     K: FnMut(usize, Vec3) -> [f32; 3],
 {
-    check_query(cloud, n, eye)?;
+    check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
-    if end > n {
-        return Err(Error::IndexOutOfRange {
-            index: end - 1,
-            len: n,
-        });
-    }
     let positions = &cloud.positions()[start..end];
     let normals = &cloud.normals()[start..end];
     for (k, ((slot, &p), &nrm)) in out.iter_mut().zip(positions).zip(normals).enumerate() {

@@ -82,7 +82,7 @@ pub fn stream_bandwidth() -> (f64, f64) {
 /// Tile a fitted field of a few thousand points to `n` points (positions shifted per copy, the
 /// same normals and coefficients), so that reconstruction can be timed on a field larger than
 /// every cache without encoding a million points first.
-fn tile(
+pub fn tile(
     cloud: &PointCloud,
     repr: &dyn Representation,
     n: usize,
@@ -132,9 +132,10 @@ fn tile(
         )
     } else if let Some(s) = repr.as_any().downcast_ref::<ShField>() {
         let st = s.stride();
+        let all = s.coefficients();
         let mut coeffs = Vec::with_capacity(n * st);
         for i in 0..n {
-            coeffs.extend_from_slice(&s.coefficients()[idx(i) * st..(idx(i) + 1) * st]);
+            coeffs.extend_from_slice(&all[idx(i) * st..(idx(i) + 1) * st]);
         }
         Box::new(
             ShField::from_parts(s.plan(), s.fit(), s.window(), s.layout(), s.level(), coeffs)
@@ -177,25 +178,28 @@ fn median_time(f: &mut dyn FnMut()) -> f64 {
     t[t.len() / 2]
 }
 
-/// Run the reconstruction bench on fields of `n` points; returns the rows and the streaming
-/// bandwidths (one thread, all threads) in GB/s.
+/// The backends the reconstruction bench times by default (issue 6's rows).
+pub const DEFAULT_SPECS: [&str; 5] = [
+    "sh:2:2560",
+    "sh:3:2560",
+    "sh:4:2560",
+    "sh:8:2560",
+    "svd:40x40:20%",
+];
+
+/// Run the reconstruction bench on fields of `n` points for each backend spec (`encode --spec`
+/// syntax, RGB); returns the rows and the streaming bandwidths (one thread, all threads) in
+/// GB/s.
 ///
 /// # Errors
-/// A message when the embedded scene or an encode fails.
-pub fn bench(n: usize) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
+/// A message when a spec does not parse, or the embedded scene or an encode fails.
+pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
     let f = SceneFile::parse(DEFAULT_SCENE, "scenes/sphere.toml (embedded)".as_ref())
         .map_err(|e| e.to_string())?;
     let scene =
         Scene::build(f, ".".as_ref(), "scenes/sphere.toml".as_ref()).map_err(|e| e.to_string())?;
     let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
     let stream = stream_bandwidth();
-    let specs = [
-        "sh:2:2560",
-        "sh:3:2560",
-        "sh:4:2560",
-        "sh:8:2560",
-        "svd:40x40:20%",
-    ];
     let eye = Vec3::new(3.0, 2.0, 4.0);
     let mut rows = Vec::new();
     for s in specs {

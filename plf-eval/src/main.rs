@@ -211,6 +211,10 @@ enum Command {
         /// Internal: one size of the scale bench, in this process.
         #[arg(long, hide = true)]
         scale_one: Option<usize>,
+        /// Backends to time instead of the default five (repeatable), in `encode --spec`
+        /// syntax: `sh:L:N`, `svd:MxN:T%`, `svd:MxN:k=K`.
+        #[arg(long = "spec", value_name = "SPEC")]
+        specs: Vec<String>,
     },
     /// Export a field for other tools.
     Export {
@@ -331,6 +335,7 @@ fn bench_cmd(
     json: bool,
     scale: bool,
     scale_one: Option<usize>,
+    specs: &[String],
 ) -> Result<(), String> {
     use plf_eval::bench;
     if let Some(n) = scale_one {
@@ -381,7 +386,12 @@ fn bench_cmd(
         }
         return Ok(());
     }
-    let (rows, stream) = bench::bench(points)?;
+    let specs: Vec<&str> = if specs.is_empty() {
+        bench::DEFAULT_SPECS.to_vec()
+    } else {
+        specs.iter().map(String::as_str).collect()
+    };
+    let (rows, stream) = bench::bench(points, &specs)?;
     if json {
         let v = serde_json::json!({"threads": rayon::current_num_threads(), "stream_gb_s_1t": stream.0, "stream_gb_s_all": stream.1, "rows": rows});
         println!(
@@ -516,7 +526,8 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             scale,
             scale_one,
-        } => bench_cmd(points, json, scale, scale_one),
+            specs,
+        } => bench_cmd(points, json, scale, scale_one, &specs),
         Command::Matrix {
             input,
             spec,

@@ -42,6 +42,16 @@ impl Real for f64 {
     }
 }
 
+/// Eight directions at once, one per lane (the batch reconstruction's fast path): the same IEEE
+/// operations per lane as `f32`, so the values are bit-identical to the scalar basis.
+impl Real for plf_core::wide::f32x8 {
+    const ZERO: Self = plf_core::wide::f32x8::ZERO;
+    #[inline]
+    fn from_f64(x: f64) -> Self {
+        plf_core::wide::f32x8::splat(x as f32)
+    }
+}
+
 /// Number of coefficients of order L: (L + 1)^2.
 #[inline]
 pub const fn sh_count(order: usize) -> usize {

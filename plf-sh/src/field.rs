@@ -4,24 +4,34 @@ use std::any::Any;
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view};
+use plf_core::lanes::{LANES, block_count, mat3_lanes};
+use plf_core::wide::f32x8;
+use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
-use crate::basis::{ShBasis, sh_count};
+use crate::basis::{Real, ShBasis, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sh";
 
-/// Basis values kept on the stack in a batch call; higher orders use one heap buffer per call.
+/// Basis values kept on the stack in a single-point call; higher orders use one heap buffer per
+/// call.
 const STACK_BASIS: usize = 1024;
 
-/// A whole field of SH coefficients, struct of arrays: per point, channel after channel (in the
-/// plan's colour space), (L_c + 1)^2 `f32` coefficients in index order l^2 + l + m.
+/// Lane basis values kept on the stack in a batch call (order 16); higher orders use one heap
+/// buffer per call.
+const STACK_LANE_BASIS: usize = 289;
+
+/// A whole field of SH coefficients: per point, channel after channel (in the plan's colour
+/// space), (L_c + 1)^2 `f32` coefficients in index order l^2 + l + m.
 ///
-/// Reconstruction evaluates the basis once per point up to the largest channel order and shares
-/// it between the channels.
+/// In memory the points are grouped in blocks of [`LANES`] and the coefficients interleaved
+/// within a block (coefficient j of the block's eight points side by side), so that a batch
+/// reads one contiguous run per block and evaluates eight points per vector instruction; the
+/// stored form (and [`ShField::coefficients`]) is point after point. Reconstruction evaluates
+/// the basis once per point up to the largest channel order and shares it between the channels.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ShFieldData", into = "ShFieldData")]
 pub struct ShField {
@@ -30,12 +40,16 @@ pub struct ShField {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    coeffs: Vec<f32>,
+    /// Coefficient j of block b at `blocks[b * stride + j]`, one lane per point; the last block
+    /// is padded with zeros.
+    blocks: Vec<f32x8>,
+    points: usize,
     // Derived.
     counts: [usize; 3],
     stride: usize,
     max_order: usize,
     basis: ShBasis<f32>,
+    lane_basis: ShBasis<f32x8>,
     rgb: [[f32; 3]; 3],
 }
 
@@ -57,7 +71,7 @@ impl From<ShField> for ShFieldData {
             window: f.window,
             layout: f.layout,
             level: f.level,
-            coeffs: f.coeffs,
+            coeffs: f.coefficients(),
         }
     }
 }
@@ -110,17 +124,27 @@ impl ShField {
             )));
         }
         let max_order = orders.into_iter().max().unwrap_or(0) as usize;
+        let points = coeffs.len() / stride;
+        let mut blocks = vec![f32x8::ZERO; block_count(points) * stride];
+        for (p, point) in coeffs.chunks_exact(stride).enumerate() {
+            let (b, lane) = (p / LANES, p % LANES);
+            for (slot, &c) in blocks[b * stride..(b + 1) * stride].iter_mut().zip(point) {
+                slot.as_mut_array()[lane] = c;
+            }
+        }
         Ok(Self {
             plan,
             fit,
             window,
             layout,
             level,
-            coeffs,
+            blocks,
+            points,
             counts,
             stride,
             max_order,
             basis: ShBasis::new(max_order),
+            lane_basis: ShBasis::new(max_order),
             rgb: plan.space().to_rgb_matrix(),
         })
     }
@@ -153,32 +177,73 @@ impl ShField {
     pub fn directions(&self) -> usize {
         SphereSampling::count(self.layout, self.level)
     }
-    /// All coefficients, point after point (`stride()` each).
-    pub fn coefficients(&self) -> &[f32] {
-        &self.coeffs
+    /// All coefficients, point after point (`stride()` each), copied out of the lane blocks.
+    pub fn coefficients(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.points * self.stride);
+        for p in 0..self.points {
+            out.extend((0..self.stride).map(|j| self.coefficient(p, j)));
+        }
+        out
+    }
+
+    /// Coefficient `j` (over all channels, `0 .. stride()`) of point `p`.
+    ///
+    /// # Panics
+    /// When `p` or `j` is out of range.
+    #[inline]
+    pub fn coefficient(&self, p: usize, j: usize) -> f32 {
+        assert!(
+            p < self.points && j < self.stride,
+            "sh: coefficient {j} of point {p} is out of range"
+        );
+        self.blocks[(p / LANES) * self.stride + j].as_array()[p % LANES]
     }
     /// Coefficients per point over all channels.
     pub fn stride(&self) -> usize {
         self.stride
     }
-    /// The coefficients of point `p`, channel `c` (plan space).
+    /// The coefficients of point `p`, channel `c` (plan space), copied out of the lane blocks.
     ///
     /// # Panics
     /// When `p` or `c` is out of range.
-    pub fn point_channel(&self, p: usize, c: usize) -> &[f32] {
-        let start = p * self.stride + self.counts[..c].iter().sum::<usize>();
-        &self.coeffs[start..start + self.counts[c]]
+    pub fn point_channel(&self, p: usize, c: usize) -> Vec<f32> {
+        let start = self.counts[..c].iter().sum::<usize>();
+        (start..start + self.counts[c])
+            .map(|j| self.coefficient(p, j))
+            .collect()
     }
 
+    /// The scalar reference path: one point, one direction.
     #[inline]
     fn eval_with(&self, p: usize, local: Vec3, buf: &mut [f32]) -> [f32; 3] {
         let n = sh_count(self.max_order);
         let basis = &mut buf[..n];
         self.basis.eval(local.to_array(), basis);
-        let coeffs = &self.coeffs[p * self.stride..(p + 1) * self.stride];
-        let (c0, rest) = coeffs.split_at(self.counts[0]);
-        let (c1, c2) = rest.split_at(self.counts[1]);
-        plf_color::apply3(&self.rgb, [dot(c0, basis), dot(c1, basis), dot(c2, basis)])
+        let (b, lane) = (p / LANES, p % LANES);
+        let block = &self.blocks[b * self.stride..(b + 1) * self.stride];
+        let mut colour = [0.0f32; 3];
+        let mut at = 0;
+        for (c, &count) in self.counts.iter().enumerate() {
+            colour[c] = channel_dot(&block[at..at + count], basis, |v| v.as_array()[lane]);
+            at += count;
+        }
+        plf_color::apply3(&self.rgb, colour)
+    }
+
+    /// The batch kernel: the eight points of block `b` toward their local view directions.
+    #[inline]
+    fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8, buf: &mut [f32x8]) -> [f32x8; 3] {
+        let n = sh_count(self.max_order);
+        let basis = &mut buf[..n];
+        self.lane_basis.eval([x, y, z], basis);
+        let block = &self.blocks[b * self.stride..(b + 1) * self.stride];
+        let mut colour = [f32x8::ZERO; 3];
+        let mut at = 0;
+        for (c, &count) in self.counts.iter().enumerate() {
+            colour[c] = channel_dot(&block[at..at + count], basis, |v| v);
+            at += count;
+        }
+        mat3_lanes(&self.rgb, colour)
     }
 
     fn with_buffer<R>(&self, f: impl FnOnce(&mut [f32]) -> R) -> R {
@@ -191,34 +256,41 @@ impl ShField {
             f(&mut heap)
         }
     }
-}
 
-/// Dot product over eight independent lanes: the compiler vectorises the lanes, and the sum is
-/// not one dependent chain of additions (which bounded the scalar version by add latency).
-#[inline]
-fn dot(c: &[f32], basis: &[f32]) -> f32 {
-    let n = c.len().min(basis.len());
-    let (c, basis) = (&c[..n], &basis[..n]);
-    let mut lanes = [0.0f32; 8];
-    let (ch, ct) = (c.chunks_exact(8), c.chunks_exact(8).remainder());
-    let bt = basis.chunks_exact(8).remainder();
-    for (a, b) in ch.zip(basis.chunks_exact(8)) {
-        for k in 0..8 {
-            lanes[k] += a[k] * b[k];
+    fn with_lane_buffer<R>(&self, f: impl FnOnce(&mut [f32x8]) -> R) -> R {
+        let n = sh_count(self.max_order);
+        if n <= STACK_LANE_BASIS {
+            let mut stack = [f32x8::ZERO; STACK_LANE_BASIS];
+            f(&mut stack)
+        } else {
+            let mut heap = vec![f32x8::ZERO; n];
+            f(&mut heap)
         }
     }
-    let mut tail = 0.0f32;
-    for (a, b) in ct.iter().zip(bt) {
-        tail += a * b;
+}
+
+/// One channel's dot product of lane-block coefficients with basis values (`T` is `f32` for the
+/// scalar path, taking one lane of each coefficient, or `f32x8` for a whole block), summed
+/// over two independent accumulators (even and odd j) so the additions are not one dependent
+/// chain. The scalar and the lane path add in the same order, so they agree bit for bit.
+#[inline]
+fn channel_dot<T: Real>(coeffs: &[f32x8], basis: &[T], pick: impl Fn(f32x8) -> T) -> T {
+    let n = coeffs.len().min(basis.len());
+    let (coeffs, basis) = (&coeffs[..n], &basis[..n]);
+    let (mut even, mut odd) = (T::ZERO, T::ZERO);
+    for (c, y) in coeffs.chunks_exact(2).zip(basis.chunks_exact(2)) {
+        even = even + pick(c[0]) * y[0];
+        odd = odd + pick(c[1]) * y[1];
     }
-    ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5]))
-        + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
-        + tail
+    if n % 2 == 1 {
+        even = even + pick(coeffs[n - 1]) * basis[n - 1];
+    }
+    even + odd
 }
 
 impl Reconstructor for ShField {
     fn point_count(&self) -> usize {
-        self.coeffs.len() / self.stride
+        self.points
     }
 
     fn reconstruct_local(&self, point: usize, local: Vec3) -> [f32; 3] {
@@ -233,8 +305,10 @@ impl Reconstructor for ShField {
         out: &mut [[f32; 3]],
     ) -> Result<()> {
         let n = self.point_count();
-        self.with_buffer(|buf| {
-            for_each_view(cloud, n, eye, start, out, |p, l| self.eval_with(p, l, buf))
+        self.with_lane_buffer(|buf| {
+            for_each_view_block(cloud, n, eye, start, out, |b, v| {
+                self.eval_block(b, v.x, v.y, v.z, buf)
+            })
         })
     }
 }
@@ -274,31 +348,98 @@ impl Representation for ShField {
 
 #[cfg(test)]
 mod tests {
-    use super::dot;
+    use super::*;
+
+    fn field(orders: [u32; 3], points: usize) -> ShField {
+        let plan = ChannelPlan::new(plf_color::ColorSpace::Yiq, orders);
+        let stride: usize = orders.map(|o| sh_count(o as usize)).iter().sum();
+        let coeffs = (0..points * stride)
+            .map(|i| ((i * 37) % 101) as f32 / 101.0 - 0.5)
+            .collect();
+        ShField::from_parts(
+            plan,
+            ShFit::Projection,
+            BandWindow::None,
+            SphereLayout::Vertices,
+            2,
+            coeffs,
+        )
+        .unwrap()
+    }
 
     #[test]
-    fn lane_dot_equals_the_plain_sum_to_rounding() {
-        for n in [0usize, 1, 7, 8, 9, 16, 25, 81, 289, 1000] {
-            let a: Vec<f32> = (0..n)
-                .map(|i| ((i * 37) % 11) as f32 / 11.0 - 0.4)
-                .collect();
-            let b: Vec<f32> = (0..n).map(|i| ((i * 13) % 7) as f32 / 7.0 - 0.5).collect();
-            let plain: f64 = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| f64::from(*x) * f64::from(*y))
-                .sum();
-            let scale: f64 = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| f64::from((x * y).abs()))
-                .sum::<f64>()
-                .max(1e-30);
-            let err = (f64::from(dot(&a, &b)) - plain).abs();
-            assert!(
-                err <= 4.0 * f64::from(f32::EPSILON) * scale * (n as f64).sqrt().max(1.0),
-                "n = {n}: {err}"
-            );
+    fn lane_blocks_round_trip_to_point_major_coefficients() {
+        let f = field([2, 1, 0], 19);
+        let again = ShField::from_parts(
+            f.plan(),
+            f.fit(),
+            f.window(),
+            f.layout(),
+            f.level(),
+            f.coefficients(),
+        )
+        .unwrap();
+        assert_eq!(f, again);
+        assert_eq!(f.point_channel(18, 1).len(), 4);
+        assert_eq!(f.point_channel(18, 0)[8], f.coefficient(18, 8));
+    }
+
+    #[test]
+    fn lane_kernel_equals_the_scalar_path_bit_for_bit() {
+        // Mixed orders (recurrence and closed forms), a partial last block, every lane.
+        for orders in [[0, 0, 0], [2, 2, 2], [4, 2, 1], [5, 3, 0], [17, 8, 2]] {
+            let f = field(orders, 21);
+            let basis = ShBasis::<f32>::new(f.max_order());
+            let mut buf = vec![0.0f32; basis.len()];
+            let mut lane_buf = vec![f32x8::ZERO; basis.len()];
+            for b in 0..block_count(21) {
+                let dir = |k: usize| {
+                    let t = (b * LANES + k) as f32 * 0.37;
+                    Vec3::new(t.cos() * 0.6, t.sin() * 0.6, 0.8).normalize()
+                };
+                let lanes = |c: fn(Vec3) -> f32| f32x8::new(std::array::from_fn(|k| c(dir(k))));
+                let got = f.eval_block(
+                    b,
+                    lanes(|v| v.x),
+                    lanes(|v| v.y),
+                    lanes(|v| v.z),
+                    &mut lane_buf,
+                );
+                for k in 0..LANES.min(21 - b * LANES) {
+                    let want = f.eval_with(b * LANES + k, dir(k), &mut buf);
+                    let got = got.map(|c| c.as_array()[k]);
+                    assert_eq!(
+                        got.map(f32::to_bits),
+                        want.map(f32::to_bits),
+                        "orders {orders:?}, point {}",
+                        b * LANES + k
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn batch_ranges_equal_the_single_direction_call_bit_for_bit() {
+        let f = field([4, 2, 1], 29);
+        let positions = (0..29)
+            .map(|p| Vec3::new((p as f32 * 0.7).cos(), (p as f32 * 0.7).sin(), 0.0))
+            .collect();
+        let normals = (0..29)
+            .map(|p| Vec3::new((p as f32 * 1.3).sin(), 0.5, (p as f32 * 1.3).cos()))
+            .collect();
+        let cloud = PointCloud::new(positions, normals).unwrap();
+        for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(0.1, -0.3, -5.0)] {
+            for (start, len) in [(0, 29), (5, 11), (8, 8), (28, 1)] {
+                let mut out = vec![[0.0f32; 3]; len];
+                f.reconstruct_range(&cloud, eye, start, &mut out).unwrap();
+                for (k, c) in out.iter().enumerate() {
+                    let p = start + k;
+                    let d = eye - cloud.positions()[p];
+                    let want = f.reconstruct_direction(&cloud, p, d).unwrap();
+                    assert_eq!(c.map(f32::to_bits), want.map(f32::to_bits), "point {p}");
+                }
+            }
         }
     }
 }

@@ -4,7 +4,9 @@ use std::any::Any;
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view};
+use plf_core::lanes::{LANES, ViewLanes, for_each_view_block_ahead, mat3_lanes, prefetch};
+use plf_core::wide::f32x8;
+use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{MAX_GRID_SIDE, bilinear_cells, nearest_cell};
@@ -31,6 +33,8 @@ pub struct SvdField {
     pub(crate) plan: ChannelPlan,
     pub(crate) means: Vec<[f32; 3]>,
     pub(crate) ranks: Vec<[u16; 3]>,
+    /// The stored floats followed by [`LANES`] zeros (derived padding, not stored), so that a
+    /// lookup reads a whole lane vector from any block start.
     pub(crate) data: Vec<f32>,
     /// Start of each point's block in `data` (derived, not stored).
     pub(crate) offsets: Vec<usize>,
@@ -65,7 +69,11 @@ impl From<SvdField> for SvdFieldData {
             fallbacks: f.fallbacks,
             means: f.means,
             ranks: f.ranks,
-            data: f.data,
+            data: {
+                let mut d = f.data;
+                d.truncate(d.len() - LANES);
+                d
+            },
         }
     }
 }
@@ -102,7 +110,7 @@ impl SvdField {
         plan: ChannelPlan,
         means: Vec<[f32; 3]>,
         ranks: Vec<[u16; 3]>,
-        data: Vec<f32>,
+        mut data: Vec<f32>,
         fallbacks: u32,
     ) -> Result<Self> {
         let (m, n) = (rows as usize, cols as usize);
@@ -153,6 +161,7 @@ impl SvdField {
                 "svd: threshold {tau} is outside [0, 1]"
             )));
         }
+        data.extend_from_slice(&[0.0; LANES]);
         Ok(Self {
             rows,
             cols,
@@ -202,7 +211,7 @@ impl SvdField {
     }
     /// The per-point blocks of U_k and (Sigma V^T)_k, point after point (see the type's docs).
     pub fn data(&self) -> &[f32] {
-        &self.data
+        &self.data[..self.data.len() - LANES]
     }
     /// Channels whose SVD fell back to the mean only (faer `NoConvergence`).
     pub fn fallbacks(&self) -> u32 {
@@ -213,25 +222,68 @@ impl SvdField {
     ///
     /// # Panics
     /// When an index is out of range.
+    ///
+    /// Without a data-dependent branch for the usual ranks (K = k_R + k_G + k_B <= 8): the
+    /// K products of the row and the column are formed in one lane vector (lanes past K masked
+    /// to zero) and summed per channel under lane masks, so that points of different ranks do
+    /// not mispredict and the loads of neighbouring points overlap.
     #[inline]
     pub fn cell_value(&self, p: usize, i: usize, j: usize) -> [f32; 3] {
+        let (row, col) = self.cell_offsets(p, i, j);
+        self.value_at(p, row, col)
+    }
+
+    /// K = k_R + k_G + k_B of point `p`.
+    #[inline(always)]
+    fn total(&self, p: usize) -> usize {
+        let r = self.ranks[p];
+        r[0] as usize + r[1] as usize + r[2] as usize
+    }
+
+    /// Where point `p`'s row `i` of U and column `j` of Sigma V^T start in `data`.
+    #[inline(always)]
+    fn cell_offsets(&self, p: usize, i: usize, j: usize) -> (usize, usize) {
         let m = self.rows as usize;
         let r = self.ranks[p];
         let total = r[0] as usize + r[1] as usize + r[2] as usize;
-        let mut out = self.means[p];
-        if total == 0 {
-            return out;
-        }
         let base = self.offsets[p];
-        let row = &self.data[base + i * total..base + (i + 1) * total];
-        let col = &self.data[base + (m + j) * total..base + (m + j + 1) * total];
-        let mut at = 0;
-        for (c, &k) in r.iter().enumerate() {
-            let k = k as usize;
-            out[c] += dot(&row[at..at + k], &col[at..at + k]);
-            at += k;
+        (base + i * total, base + (m + j) * total)
+    }
+
+    /// The value of point `p` from its row and column at those offsets (see `cell_value`).
+    #[inline(always)]
+    fn value_at(&self, p: usize, row: usize, col: usize) -> [f32; 3] {
+        let r = self.ranks[p];
+        let (k0, k1) = (r[0] as usize, r[1] as usize);
+        let total = k0 + k1 + r[2] as usize;
+        let mean = self.means[p];
+        if total == 0 {
+            return mean;
         }
-        out
+        let mut sum = [f32x8::ZERO; 3];
+        let iota = f32x8::new([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        let mut t = 0;
+        loop {
+            let a = lane_load(&self.data, row + t);
+            let b = lane_load(&self.data, col + t);
+            let at = iota + f32x8::splat(t as f32);
+            let first = at.simd_lt(f32x8::splat(k0 as f32));
+            let second = at.simd_lt(f32x8::splat((k0 + k1) as f32));
+            let all = at.simd_lt(f32x8::splat(total as f32));
+            let prod = all & (a * b);
+            sum[0] += first & prod;
+            sum[1] += (second & !first) & prod;
+            sum[2] += (all & !second) & prod;
+            t += LANES;
+            if t >= total {
+                break;
+            }
+        }
+        [
+            mean[0] + sum[0].reduce_add(),
+            mean[1] + sum[1].reduce_add(),
+            mean[2] + sum[2].reduce_add(),
+        ]
     }
 
     #[inline]
@@ -261,9 +313,108 @@ impl SvdField {
     }
 }
 
-#[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// Lane `k` of three channel rows := `c`.
+#[inline(always)]
+fn set_lane(out: &mut [[f32; LANES]; 3], k: usize, c: [f32; 3]) {
+    for (row, v) in out.iter_mut().zip(c) {
+        row[k] = v;
+    }
+}
+
+/// What the first stage of a nearest-lookup batch hands the second for one block.
+struct Prepared {
+    /// Bit k set when lane k has a non-zero rank.
+    ranked: u32,
+    /// Per ranked lane, the offsets of its row of U and its column of Sigma V^T.
+    cells: [(usize, usize); LANES],
+}
+
+/// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
+/// `f` >= 0 and truncation equals the scalar conversion).
+#[inline(always)]
+fn nearest_cells(x: f32x8, count: usize) -> [usize; LANES] {
+    let f = (x + f32x8::ONE) * f32x8::splat(0.5) * f32x8::splat(count as f32);
+    let top = f32x8::splat((count - 1) as f32);
+    let cells = f.max(f32x8::ZERO).min(top).trunc_int().to_array();
+    cells.map(|c| c as usize)
+}
+
+/// Eight floats from `at` (within the padded data: every block start is at most
+/// `len - LANES`).
+#[inline(always)]
+fn lane_load(data: &[f32], at: usize) -> f32x8 {
+    let at = at.min(data.len() - LANES);
+    let mut v = [0.0f32; LANES];
+    v.copy_from_slice(&data[at..at + LANES]);
+    f32x8::new(v)
+}
+
+impl SvdField {
+    /// The first stage of the nearest-lookup batch for block `b`: the lanes of non-zero rank
+    /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
+    /// read. Lanes of rank zero need only their mean.
+    #[inline(always)]
+    fn prepare_block_nearest(&self, b: usize, v: ViewLanes) -> Prepared {
+        let (m, n) = (self.rows as usize, self.cols as usize);
+        let base = b * LANES;
+        let lanes = LANES.min(self.means.len().saturating_sub(base));
+        let mut ranked = 0u32;
+        for (k, r) in self.ranks[base..base + lanes].iter().enumerate() {
+            ranked |= u32::from((r[0] | r[1] | r[2]) != 0) << k;
+        }
+        let mut cells = [(0usize, 0usize); LANES];
+        if ranked != 0 {
+            let (i, j) = (nearest_cells(v.y, m), nearest_cells(v.x, n));
+            let last = self.data.len() - 1;
+            let mut todo = ranked;
+            while todo != 0 {
+                let k = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let (row, col) = self.cell_offsets(base + k, i[k], j[k]);
+                // The first and the last float of each run (a run may straddle two lines).
+                let len = self.total(base + k).min(LANES) - 1;
+                prefetch(&self.data[row.min(last)]);
+                prefetch(&self.data[(row + len).min(last)]);
+                prefetch(&self.data[col.min(last)]);
+                prefetch(&self.data[(col + len).min(last)]);
+                cells[k] = (row, col);
+            }
+        }
+        Prepared { ranked, cells }
+    }
+
+    /// The second stage: the eight points of block `b` from their prepared offsets, each by
+    /// the scalar path's arithmetic, so that the batch and the single-point call agree bit for
+    /// bit.
+    #[inline(always)]
+    fn eval_block_nearest(&self, b: usize, prepared: &Prepared) -> [f32x8; 3] {
+        let base = b * LANES;
+        let lanes = LANES.min(self.means.len().saturating_sub(base));
+        let mut out = [[0.0f32; LANES]; 3];
+        for (k, &mean) in self.means[base..base + lanes].iter().enumerate() {
+            set_lane(&mut out, k, mean);
+        }
+        let mut todo = prepared.ranked;
+        while todo != 0 {
+            let k = todo.trailing_zeros() as usize;
+            todo &= todo - 1;
+            let (row, col) = prepared.cells[k];
+            set_lane(&mut out, k, self.value_at(base + k, row, col));
+        }
+        mat3_lanes(&self.rgb, out.map(f32x8::new))
+    }
+
+    /// The batch kernel for bilinear lookup: the eight points of block `b`, lane by lane.
+    #[inline]
+    fn eval_block_bilinear(&self, b: usize, v: ViewLanes) -> [f32x8; 3] {
+        let base = b * LANES;
+        let lanes = LANES.min(self.means.len().saturating_sub(base));
+        let mut out = [[0.0f32; LANES]; 3];
+        for k in 0..lanes {
+            set_lane(&mut out, k, self.eval_bilinear(base + k, v.lane(k)));
+        }
+        out.map(f32x8::new)
+    }
 }
 
 impl Reconstructor for SvdField {
@@ -288,12 +439,18 @@ impl Reconstructor for SvdField {
         let n = self.means.len();
         // The lookup is chosen once per batch, so each kernel is monomorphised on its own.
         match self.lookup {
-            Lookup::Nearest => {
-                for_each_view(cloud, n, eye, start, out, |p, l| self.eval_nearest(p, l))
-            }
-            Lookup::Bilinear => {
-                for_each_view(cloud, n, eye, start, out, |p, l| self.eval_bilinear(p, l))
-            }
+            Lookup::Nearest => for_each_view_block_ahead(
+                cloud,
+                n,
+                eye,
+                start,
+                out,
+                |b, v| self.prepare_block_nearest(b, v),
+                |b, cells| self.eval_block_nearest(b, cells),
+            ),
+            Lookup::Bilinear => for_each_view_block(cloud, n, eye, start, out, |b, v| {
+                self.eval_block_bilinear(b, v)
+            }),
         }
     }
 }
@@ -320,5 +477,98 @@ impl Representation for SvdField {
 
     fn as_any(&self) -> &dyn Any {
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plf_color::ColorSpace;
+
+    /// A field of `points` points with ranks 0 to 4 per channel (K up to 12, so the lane loop
+    /// runs more than once), a partial last block, and its cloud.
+    fn field(points: usize, lookup: Lookup) -> (SvdField, PointCloud) {
+        let (m, n) = (6usize, 5usize);
+        let ranks: Vec<[u16; 3]> = (0..points)
+            .map(|p| [(p % 5) as u16, ((p / 2) % 3) as u16, ((p * 7) % 5) as u16])
+            .collect();
+        let floats: usize = ranks
+            .iter()
+            .map(|r| (m + n) * r.iter().map(|&k| k as usize).sum::<usize>())
+            .sum();
+        let data = (0..floats)
+            .map(|i| ((i * 31) % 97) as f32 / 97.0 - 0.5)
+            .collect();
+        let means = (0..points)
+            .map(|p| [p as f32 * 0.01, -0.0, 0.5 - p as f32 * 0.02])
+            .collect();
+        let f = SvdField::from_parts(
+            m as u32,
+            n as u32,
+            Truncation::Fixed { k: 4 },
+            lookup,
+            ChannelPlan::new(ColorSpace::Yiq, [4, 3, 4]),
+            means,
+            ranks,
+            data,
+            0,
+        )
+        .unwrap();
+        let positions = (0..points)
+            .map(|p| {
+                let t = p as f32 * 0.7;
+                Vec3::new(t.cos(), t.sin(), 0.1 * t - 1.0)
+            })
+            .collect();
+        let normals = (0..points)
+            .map(|p| {
+                let t = p as f32 * 1.3;
+                Vec3::new(t.sin(), 0.5, t.cos())
+            })
+            .collect();
+        (f, PointCloud::new(positions, normals).unwrap())
+    }
+
+    #[test]
+    fn lane_kernels_equal_the_scalar_path_bit_for_bit_for_every_range() {
+        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+            let (f, cloud) = field(37, lookup);
+            for eye in [
+                Vec3::new(3.0, 2.0, 1.0),
+                Vec3::new(-0.2, 0.1, -4.0),
+                Vec3::ZERO,
+            ] {
+                let want: Vec<[u32; 3]> = (0..37)
+                    .map(|p| {
+                        let d = eye - cloud.positions()[p];
+                        f.reconstruct_direction(&cloud, p, d)
+                            .unwrap()
+                            .map(f32::to_bits)
+                    })
+                    .collect();
+                // Unaligned starts and ends, single points, the whole field.
+                for (start, len) in [(0, 37), (3, 9), (8, 8), (13, 1), (30, 7), (36, 1)] {
+                    let mut out = vec![[0.0f32; 3]; len];
+                    f.reconstruct_range(&cloud, eye, start, &mut out).unwrap();
+                    for (k, c) in out.iter().enumerate() {
+                        assert_eq!(
+                            c.map(f32::to_bits),
+                            want[start + k],
+                            "{lookup:?}, eye {eye}, range {start}+{len}, point {}",
+                            start + k
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn padding_is_not_stored() {
+        let (f, _) = field(11, Lookup::Nearest);
+        let bytes = postcard::to_allocvec(&f).unwrap();
+        let back: SvdField = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(back.data().len() + LANES, f.data.len());
     }
 }
