@@ -3,6 +3,7 @@
 use rayon::prelude::*;
 
 use crate::interpolant::{InterpolantShape, TangentInterpolant, Value3};
+use crate::points::PointCloud;
 use crate::representation::{Representation, Resampler};
 use crate::samples::SampleSet;
 use crate::{Error, Result};
@@ -79,40 +80,104 @@ pub fn encode<F: Fitter>(
     fitter: &F,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<(F::Output, EncodeReport)> {
-    let targets = fitter.resampler().targets();
-    let n = samples.point_count();
-    let results: Vec<(F::PointFit, PointStats)> = (0..n)
-        .into_par_iter()
-        .with_min_len(64)
-        .map_init(
-            || (fitter.new_scratch(), PointBuffers::default()),
-            |(scratch, bufs), point| {
-                let stats = resample_point(samples, point, targets, bufs)?;
-                let fit = fitter.fit_point(point, &bufs.resampled, scratch)?;
-                progress(1);
-                Ok((fit, stats))
-            },
-        )
-        .collect::<Result<_>>()?;
-    let mut report = EncodeReport {
-        points: n,
-        samples: samples.sample_count(),
-        dropped_below_horizon: samples.total_dropped_below_horizon(),
-        targets: targets.len(),
-        ..EncodeReport::default()
-    };
-    let mut fits = Vec::with_capacity(n);
-    for (fit, s) in results {
-        match s.shape {
-            InterpolantShape::Empty => report.points_without_samples += 1,
-            InterpolantShape::Single => report.points_single_site += 1,
-            InterpolantShape::Collinear => report.points_collinear += 1,
-            _ => {}
-        }
-        report.duplicates_merged += s.merged;
-        fits.push(fit);
+    let mut state = ChunkState::new(fitter);
+    state.fit(samples, fitter, progress)?;
+    let (field, report) = state.finish(fitter)?;
+    Ok((field, report))
+}
+
+/// Encode sample sets that arrive in chunks of consecutive points (simulated or captured a
+/// chunk at a time), so that only one chunk's samples are in memory at once: the samples of
+/// each chunk are resampled and fitted (in parallel), kept only as their fits, and dropped
+/// before the next chunk is read. The field, the cloud and the report equal those of
+/// [`encode`] on the concatenated sample set (tested bit for bit).
+///
+/// Returns the field, the cloud of every point (the chunks' clouds in order) and the report.
+///
+/// # Errors
+/// The first error the iterator yields, returned as it is (a chunk producer names points in
+/// the whole cloud, as [`Error::offset_points`] lets it), or the first error of any point's
+/// resampling or fit, naming the point by its index in the whole cloud.
+pub fn encode_chunks<F, I>(
+    chunks: I,
+    fitter: &F,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(F::Output, PointCloud, EncodeReport)>
+where
+    F: Fitter,
+    I: IntoIterator<Item = Result<SampleSet>>,
+{
+    let mut state = ChunkState::new(fitter);
+    let mut cloud = PointCloud::default();
+    for chunk in chunks {
+        let set = chunk?;
+        state.fit(&set, fitter, progress)?;
+        cloud.append(set.points());
     }
-    Ok((fitter.assemble(fits)?, report))
+    let (field, report) = state.finish(fitter)?;
+    Ok((field, cloud, report))
+}
+
+/// The fits and the report so far of an encode over chunks.
+struct ChunkState<P> {
+    fits: Vec<P>,
+    report: EncodeReport,
+}
+
+impl<P: Send> ChunkState<P> {
+    fn new<F: Fitter<PointFit = P>>(fitter: &F) -> Self {
+        Self {
+            fits: Vec::new(),
+            report: EncodeReport {
+                targets: fitter.resampler().targets().len(),
+                ..EncodeReport::default()
+            },
+        }
+    }
+
+    /// Resample and fit the points of one chunk, which follow the points fitted so far.
+    fn fit<F: Fitter<PointFit = P>>(
+        &mut self,
+        samples: &SampleSet,
+        fitter: &F,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<()> {
+        let targets = fitter.resampler().targets();
+        let first = self.report.points;
+        let results: Vec<(F::PointFit, PointStats)> = (0..samples.point_count())
+            .into_par_iter()
+            .with_min_len(64)
+            .map_init(
+                || (fitter.new_scratch(), PointBuffers::default()),
+                |(scratch, bufs), point| {
+                    let stats = resample_point(samples, point, first + point, targets, bufs)?;
+                    let fit = fitter.fit_point(first + point, &bufs.resampled, scratch)?;
+                    progress(1);
+                    Ok((fit, stats))
+                },
+            )
+            .collect::<Result<_>>()?;
+        let report = &mut self.report;
+        report.points += samples.point_count();
+        report.samples += samples.sample_count();
+        report.dropped_below_horizon += samples.total_dropped_below_horizon();
+        self.fits.reserve(results.len());
+        for (fit, s) in results {
+            match s.shape {
+                InterpolantShape::Empty => report.points_without_samples += 1,
+                InterpolantShape::Single => report.points_single_site += 1,
+                InterpolantShape::Collinear => report.points_collinear += 1,
+                _ => {}
+            }
+            report.duplicates_merged += s.merged;
+            self.fits.push(fit);
+        }
+        Ok(())
+    }
+
+    fn finish<F: Fitter<PointFit = P>>(self, fitter: &F) -> Result<(F::Output, EncodeReport)> {
+        Ok((fitter.assemble(self.fits)?, self.report))
+    }
 }
 
 #[derive(Default)]
@@ -127,9 +192,11 @@ struct PointStats {
     merged: usize,
 }
 
+/// Resample point `point` of `samples`; errors name `global`, its index in the whole cloud.
 fn resample_point(
     samples: &SampleSet,
     point: usize,
+    global: usize,
     targets: &[[f64; 2]],
     bufs: &mut PointBuffers,
 ) -> Result<PointStats> {
@@ -143,7 +210,7 @@ fn resample_point(
         bufs.values.push(v.map(f64::from));
     }
     let interp = TangentInterpolant::new(&bufs.uv, &bufs.values).map_err(|e| Error::Numerical {
-        point,
+        point: global,
         reason: e.to_string(),
     })?;
     bufs.resampled.clear();

@@ -119,3 +119,21 @@ pub enum Error {
         message: String,
     },
 }
+
+impl Error {
+    /// The same error with every point index shifted by `by`: for errors raised inside a chunk
+    /// of consecutive points (which counts from 0) reported against the whole cloud.
+    #[must_use]
+    pub fn offset_points(mut self, by: usize) -> Self {
+        match &mut self {
+            Error::InvalidNormal { point, .. }
+            | Error::InvalidPosition { point, .. }
+            | Error::InvalidDirection { point, .. }
+            | Error::NonFiniteValue { point, .. }
+            | Error::ValueOutOfRange { point, .. }
+            | Error::Numerical { point, .. } => *point += by,
+            _ => {}
+        }
+        self
+    }
+}

@@ -63,6 +63,13 @@ impl PointCloud {
         &self.normals
     }
 
+    /// Append the points of `other` (already validated) after this cloud's: for assembling a
+    /// cloud from chunks of consecutive points.
+    pub fn append(&mut self, other: &PointCloud) {
+        self.positions.extend_from_slice(&other.positions);
+        self.normals.extend_from_slice(&other.normals);
+    }
+
     /// The local frame of point `i`.
     ///
     /// # Panics

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::scene::{DEFAULT_SCENE, Scene, SceneFile};
-use crate::simulate::simulate;
+use crate::simulate::{simulate, simulate_chunks};
 use crate::spec::{BackendSpec, SpecOptions};
 
 /// One row of the reconstruction bench.
@@ -255,8 +255,12 @@ pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> Str
     s
 }
 
+/// Points per chunk in the scale bench (as `encode --chunk-points`' default).
+pub const SCALE_CHUNK: usize = 65_536;
+
 /// One end-to-end run of the sphere scene at `points` points (144 views, SH l = 2 on 320
-/// directions): seconds of simulation and of encoding.
+/// directions), simulated and encoded in chunks of [`SCALE_CHUNK`] points so that memory holds
+/// one chunk's samples: seconds spent simulating, seconds fitting, and the number of samples.
 ///
 /// # Errors
 /// A message when the scene or the encode fails.
@@ -264,17 +268,22 @@ pub fn scale_once(points: usize) -> Result<(f64, f64, usize), String> {
     let text = DEFAULT_SCENE.replace("points = 4902", &format!("points = {points}"));
     let f = SceneFile::parse(&text, "sphere".as_ref()).map_err(|e| e.to_string())?;
     let scene = Scene::build(f, ".".as_ref(), "sphere".as_ref()).map_err(|e| e.to_string())?;
-    let t = Instant::now();
-    let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
-    let sim_s = t.elapsed().as_secs_f64();
     let spec = BackendSpec::parse("sh:2:320", ColorSpace::Rgb, SpecOptions::default())?;
     let t = Instant::now();
-    let (repr, _) = spec
-        .encode(&sim.samples, &|_| {})
+    let mut sim_s = 0.0;
+    let mut chunks = simulate_chunks(&scene, SCALE_CHUNK, true);
+    let timed = std::iter::from_fn(|| {
+        let t = Instant::now();
+        let c = chunks.next();
+        sim_s += t.elapsed().as_secs_f64();
+        c.map(|c| c.map(|c| c.samples))
+    });
+    let (repr, cloud, report) = spec
+        .encode_chunks(timed, &|_| {})
         .map_err(|e| e.to_string())?;
-    let enc_s = t.elapsed().as_secs_f64();
-    black_box(repr.point_count());
-    Ok((sim_s, enc_s, sim.samples.sample_count()))
+    let total = t.elapsed().as_secs_f64();
+    black_box((repr.point_count(), cloud.len()));
+    Ok((sim_s, total - sim_s, report.samples))
 }
 
 /// Peak resident memory of this process (VmHWM), bytes, where the system reports it.

@@ -11,7 +11,7 @@ use plf_core::SampleSet;
 use plf_eval::dataset::write_dataset;
 use plf_eval::export::{to_splats, write_splats};
 use plf_eval::scene::Scene;
-use plf_eval::simulate::simulate;
+use plf_eval::simulate::{simulate, simulate_chunks};
 use plf_eval::spec::{BackendSpec, SpecOptions, registry};
 use plf_io::capture::Dataset;
 use plf_io::plf::Field;
@@ -134,6 +134,10 @@ enum Command {
         /// The .plf file to write.
         #[arg(short, long)]
         output: PathBuf,
+        /// Points simulated or captured and fitted at a time: memory holds one chunk's
+        /// samples, whatever the number of points times views.
+        #[arg(long, default_value_t = 65_536, value_parser = clap::value_parser!(u64).range(1..))]
+        chunk_points: u64,
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
@@ -229,29 +233,68 @@ enum Command {
     },
 }
 
-fn load_samples(input: &Path, quiet: bool) -> Result<(SampleSet, String), String> {
+/// Encode an input chunk by chunk: a dataset's train split captured, or a scene simulated,
+/// `chunk` points at a time (one chunk's samples in memory), or a samples file read whole.
+/// Returns the field, its cloud, the encode report and a description of the source.
+fn encode_input(
+    input: &Path,
+    spec: &BackendSpec,
+    chunk: usize,
+    quiet: bool,
+) -> Result<(Field, plf_core::EncodeReport), String> {
+    let encode = |chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
+                  points: usize,
+                  source: String| {
+        let b = bar(points, quiet);
+        let (repr, cloud, report) = spec
+            .encode_chunks(chunks, &|k| b.inc(k as u64))
+            .map_err(|e| format!("{}: {e}", input.display()))?;
+        b.finish_and_clear();
+        let field = Field {
+            points: cloud,
+            representation: repr,
+            source,
+        };
+        Ok::<_, String>((field, report))
+    };
     if input.is_dir() {
         let d = Dataset::load(input, "train").map_err(|e| e.to_string())?;
-        let (set, _, r) = d.capture().map_err(|e| e.to_string())?;
+        let mut chunks = d.capture_chunks(chunk);
+        let mut failed = None;
+        let mut samples = chunks.by_ref().map_while(|c| match c {
+            Ok((set, _)) => Some(Ok(set)),
+            Err(e) => {
+                failed = Some(e);
+                None
+            }
+        });
+        let source = format!("dataset {} (train)", input.display());
+        let out = encode(&mut samples, d.positions.len(), source)?;
+        if let Some(e) = failed {
+            return Err(e.to_string());
+        }
+        let r = chunks.report();
         if !quiet {
             eprintln!(
                 "captured {} samples ({} facing, {} frame, {} alpha, {} depth removed)",
                 r.samples, r.facing, r.frame, r.alpha, r.depth
             );
         }
-        Ok((set, format!("dataset {} (train)", input.display())))
+        Ok(out)
     } else if input.extension().is_some_and(|e| e == "toml") {
         let s = Scene::load(input).map_err(|e| e.to_string())?;
-        let sim = simulate(&s, quiet).map_err(|e| format!("{}: {e}", input.display()))?;
-        for w in &sim.report.warnings {
+        let mut chunks = simulate_chunks(&s, chunk, true);
+        let source = format!("scene {} ({})", s.file.name, input.display());
+        let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
+        let out = encode(&mut samples, s.len(), source)?;
+        for w in &chunks.report().warnings {
             eprintln!("warning: {w}");
         }
-        Ok((
-            sim.samples,
-            format!("scene {} ({})", s.file.name, input.display()),
-        ))
+        Ok(out)
     } else {
-        read_samples(input).map_err(|e| e.to_string())
+        let (set, source) = read_samples(input).map_err(|e| e.to_string())?;
+        let n = set.point_count();
+        encode(&mut std::iter::once(Ok(set)), n, source)
     }
 }
 
@@ -469,6 +512,7 @@ fn run(cli: Cli) -> Result<(), String> {
             damping,
             window,
             output,
+            chunk_points,
             quiet,
         } => {
             let space = match color {
@@ -493,23 +537,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 },
             };
             let spec = BackendSpec::parse(&backend, space, opts)?;
-            let (samples, source) = load_samples(&input, quiet)?;
-            let b = bar(samples.point_count(), quiet);
             let t = Instant::now();
-            let (repr, report) = spec
-                .encode(&samples, &|k| b.inc(k as u64))
-                .map_err(|e| e.to_string())?;
-            b.finish_and_clear();
+            let (field, report) = encode_input(&input, &spec, chunk_points as usize, quiet)?;
             let secs = t.elapsed().as_secs_f64();
-            let field = Field {
-                points: samples.points().clone(),
-                representation: repr,
-                source,
-            };
             plf_io::write_field(&output, &field).map_err(|e| e.to_string())?;
             let bytes = std::fs::metadata(&output).map_err(|e| e.to_string())?.len();
             eprintln!(
-                "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
+                "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s, read and fitted in chunks of {chunk_points} points: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
                 report.points,
                 report.samples,
                 report.dropped_below_horizon,

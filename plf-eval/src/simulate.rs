@@ -177,31 +177,171 @@ fn progress(len: u64, quiet: bool) -> ProgressBar {
     bar
 }
 
-/// Run the simulation of a scene. `quiet` hides the progress bar (it is hidden anyway when
-/// stderr is not a terminal).
+/// Run the simulation of a scene, every point at once. `quiet` hides the progress bar (it is
+/// hidden anyway when stderr is not a terminal). For large scenes, [`simulate_chunks`] holds
+/// one chunk of points' samples at a time instead.
 ///
 /// # Errors
 /// [`plf_core::Error`] naming the point and sample when a computed colour is not finite (for
 /// example, a light intensity that overflows `f32`).
 pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
-    let t0 = Instant::now();
-    let n = scene.len();
+    let mut chunks = simulate_chunks(scene, scene.len().max(1), quiet);
+    let chunk = match chunks.next() {
+        Some(c) => c?,
+        None => SimulationChunk::empty(),
+    };
+    Ok(Simulation {
+        samples: chunk.samples,
+        sample_cameras: chunk.sample_cameras,
+        heldout: chunk.heldout,
+        report: chunks.report(),
+    })
+}
+
+/// The simulation of one chunk of consecutive points.
+#[derive(Debug, Clone)]
+pub struct SimulationChunk {
+    /// Index of the chunk's first point in the scene.
+    pub first: usize,
+    /// Samples of the chunk's points (indexed from 0 within the chunk).
+    pub samples: SampleSet,
+    /// Per sample, the training camera that took it.
+    pub sample_cameras: Vec<u32>,
+    /// Ground truth at held-out directions of the chunk's points.
+    pub heldout: HeldOut,
+}
+
+impl SimulationChunk {
+    fn empty() -> Self {
+        Self {
+            first: 0,
+            samples: SampleSet::default(),
+            sample_cameras: Vec::new(),
+            heldout: HeldOut {
+                offsets: vec![0],
+                ..HeldOut::default()
+            },
+        }
+    }
+}
+
+/// The simulation of a scene as an iterator of chunks of `chunk` consecutive points (the last
+/// may be shorter), so that memory holds one chunk's samples, not every point's times every
+/// camera's. Chunks are computed when the iterator is advanced; [`SimulationChunks::report`]
+/// sums the chunks computed so far. The samples of the chunks, concatenated, equal
+/// [`simulate`]'s.
+///
+/// # Panics
+/// When `chunk` is 0.
+pub fn simulate_chunks(scene: &Scene, chunk: usize, quiet: bool) -> SimulationChunks<'_> {
+    assert!(
+        chunk > 0,
+        "simulate_chunks: the chunk size must be at least 1"
+    );
+    let e = scene.effects;
+    let stages = 3 + Effect::ALL.iter().filter(|x| e.has(**x)).count() as u64;
+    SimulationChunks {
+        scene,
+        chunk,
+        next: 0,
+        stats: Effect::ALL
+            .iter()
+            .map(|&effect| EffectStat {
+                effect,
+                listed: e.has(effect),
+                evaluations: 0,
+                seconds: 0.0,
+            })
+            .collect(),
+        counts: Counts::default(),
+        bar: progress(stages * scene.len() as u64, quiet),
+        t0: Instant::now(),
+    }
+}
+
+/// The iterator of [`simulate_chunks`].
+pub struct SimulationChunks<'a> {
+    scene: &'a Scene,
+    chunk: usize,
+    next: usize,
+    stats: Vec<EffectStat>,
+    counts: Counts,
+    bar: ProgressBar,
+    t0: Instant,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct Counts {
+    back_facing: u64,
+    out_of_frame: u64,
+    occluded: u64,
+    samples: u64,
+    heldout: u64,
+}
+
+impl SimulationChunks<'_> {
+    /// The report of the chunks computed so far (all of them once the iterator is done).
+    pub fn report(&self) -> SimulationReport {
+        let scene = self.scene;
+        let n = self.next;
+        SimulationReport {
+            scene: scene.file.name.clone(),
+            points: n,
+            cameras: scene.cameras.len(),
+            pairs: (n * scene.cameras.len()) as u64,
+            back_facing: self.counts.back_facing,
+            out_of_frame: self.counts.out_of_frame,
+            occluded: self.counts.occluded,
+            samples: self.counts.samples,
+            heldout_directions: self.counts.heldout,
+            effects: self.stats.clone(),
+            seconds: self.t0.elapsed().as_secs_f64(),
+            warnings: warnings(scene),
+        }
+    }
+}
+
+impl Iterator for SimulationChunks<'_> {
+    type Item = plf_core::Result<SimulationChunk>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let n = self.scene.len();
+        if self.next >= n {
+            self.bar.finish_and_clear();
+            return None;
+        }
+        let range = self.next..(self.next + self.chunk).min(n);
+        self.next = range.end;
+        let first = range.start;
+        let out = simulate_range(
+            self.scene,
+            range,
+            &mut self.stats,
+            &mut self.counts,
+            &self.bar,
+        )
+        .map_err(|e| e.offset_points(first));
+        if self.next >= n {
+            self.bar.finish_and_clear();
+        }
+        Some(out)
+    }
+}
+
+/// Simulate points `range` of the scene, adding to the effect statistics and the counts.
+fn simulate_range(
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    stats: &mut Vec<EffectStat>,
+    counts: &mut Counts,
+    bar: &ProgressBar,
+) -> plf_core::Result<SimulationChunk> {
+    let first = range.start;
     let e = scene.effects;
     let mat = *scene.material();
     let albedo = Vec3::from_array(mat.albedo);
     let spec = Vec3::from_array(mat.specular);
-    let mut stats: Vec<EffectStat> = Effect::ALL
-        .iter()
-        .map(|&effect| EffectStat {
-            effect,
-            listed: e.has(effect),
-            evaluations: 0,
-            seconds: 0.0,
-        })
-        .collect();
-    let stages = 3 + Effect::ALL.iter().filter(|x| e.has(**x)).count() as u64;
-    let bar = progress(stages * n as u64, quiet);
-    let mut work: Vec<PointWork> = (0..n).map(|_| PointWork::default()).collect();
+    let mut work: Vec<PointWork> = range.clone().map(|_| PointWork::default()).collect();
 
     // A stage: run `f` on every point in parallel, sum its evaluation counts, time it.
     let stage = |stats: &mut Vec<EffectStat>,
@@ -219,8 +359,8 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         let count: u64 = work
             .par_iter_mut()
             .enumerate()
-            .map(|(p, w)| {
-                let c = f(p, w);
+            .map(|(k, w)| {
+                let c = f(first + k, w);
                 bar.inc(1);
                 c
             })
@@ -233,7 +373,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
     };
 
     // Light geometry (not an effect): direction, distance, intensity, n . l.
-    stage(&mut stats, None, "lights", &mut work, &|p, w| {
+    stage(stats, None, "lights", &mut work, &|p, w| {
         let (pos, nrm) = (scene.positions[p], scene.normals[p]);
         w.lights = scene
             .lights
@@ -251,7 +391,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         0
     });
     stage(
-        &mut stats,
+        stats,
         Some(Effect::SpotCone),
         "spot_cone",
         &mut work,
@@ -267,7 +407,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         },
     );
     stage(
-        &mut stats,
+        stats,
         Some(Effect::DistanceFalloff),
         "falloff",
         &mut work,
@@ -283,7 +423,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         },
     );
     stage(
-        &mut stats,
+        stats,
         Some(Effect::Shadows),
         "shadows",
         &mut work,
@@ -306,7 +446,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         },
     );
     stage(
-        &mut stats,
+        stats,
         Some(Effect::Ambient),
         "ambient",
         &mut work,
@@ -316,7 +456,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
         },
     );
     stage(
-        &mut stats,
+        stats,
         Some(Effect::Diffuse),
         "diffuse",
         &mut work,
@@ -334,7 +474,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
     // Visibility (always): facing and in frame. Back-facing is never a sample.
     let back = std::sync::atomic::AtomicU64::new(0);
     let out = std::sync::atomic::AtomicU64::new(0);
-    stage(&mut stats, None, "visibility", &mut work, &|p, w| {
+    stage(stats, None, "visibility", &mut work, &|p, w| {
         let (pos, nrm) = (scene.positions[p], scene.normals[p]);
         let (mut b, mut o) = (0, 0);
         w.cams = (0..scene.cameras.len() as u32)
@@ -361,7 +501,7 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
     });
     let before_occlusion: u64 = work.iter().map(|w| w.cams.len() as u64).sum();
     stage(
-        &mut stats,
+        stats,
         Some(Effect::Occlusion),
         "occlusion",
         &mut work,
@@ -376,12 +516,13 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
             c
         },
     );
-    stage(&mut stats, None, "values", &mut work, &|_, w| {
+    let occluded = before_occlusion - work.iter().map(|w| w.cams.len() as u64).sum::<u64>();
+    stage(stats, None, "values", &mut work, &|_, w| {
         w.values = vec![w.base; w.cams.len()];
         0
     });
     stage(
-        &mut stats,
+        stats,
         Some(Effect::Specular),
         "specular",
         &mut work,
@@ -400,11 +541,10 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
             c
         },
     );
-    bar.finish_and_clear();
-
     let mut b = SampleSetBuilder::new();
     let mut sample_cameras = Vec::new();
-    for (p, w) in work.iter().enumerate() {
+    for (k, w) in work.iter().enumerate() {
+        let p = first + k;
         b.push_point(scene.positions[p], scene.normals[p]);
         for (v, &ci) in w.values.iter().zip(&w.cams) {
             b.push_sample(
@@ -414,28 +554,19 @@ pub fn simulate(scene: &Scene, quiet: bool) -> plf_core::Result<Simulation> {
             sample_cameras.push(ci);
         }
     }
+    drop(work);
     let samples = b.build()?;
-    let heldout = heldout(scene);
-    let occluded = before_occlusion - work.iter().map(|w| w.cams.len() as u64).sum::<u64>();
-    let report = SimulationReport {
-        scene: scene.file.name.clone(),
-        points: n,
-        cameras: scene.cameras.len(),
-        pairs: (n * scene.cameras.len()) as u64,
-        back_facing: back.into_inner(),
-        out_of_frame: out.into_inner(),
-        occluded,
-        samples: samples.sample_count() as u64,
-        heldout_directions: heldout.directions.len() as u64,
-        effects: stats,
-        seconds: t0.elapsed().as_secs_f64(),
-        warnings: warnings(scene),
-    };
-    Ok(Simulation {
+    let heldout = heldout(scene, range);
+    counts.back_facing += back.into_inner();
+    counts.out_of_frame += out.into_inner();
+    counts.occluded += occluded;
+    counts.samples += samples.sample_count() as u64;
+    counts.heldout += heldout.directions.len() as u64;
+    Ok(SimulationChunk {
+        first,
         samples,
         sample_cameras,
         heldout,
-        report,
     })
 }
 
@@ -456,11 +587,11 @@ fn point_rotation(seed: u64, p: usize) -> Quat {
 
 /// Held-out directions: per point, a randomly rotated Fibonacci set, keeping directions where
 /// the point is seen (facing, not grazing, and unoccluded when `occlusion` is listed).
-fn heldout(scene: &Scene) -> HeldOut {
+fn heldout(scene: &Scene, range: std::ops::Range<usize>) -> HeldOut {
     let k = scene.file.heldout.directions;
     let base = fibonacci(4 * k.max(1), false);
     let far = scene.file.cameras.distance * 4.0;
-    let per_point: Vec<(Vec<Vec3>, Vec<[f32; 3]>)> = (0..scene.len())
+    let per_point: Vec<(Vec<Vec3>, Vec<[f32; 3]>)> = range
         .into_par_iter()
         .map(|p| {
             let (pos, nrm, off) = (

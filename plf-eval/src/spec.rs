@@ -2,7 +2,9 @@
 //! and the one place that turns a specification into a fitted representation.
 
 use plf_color::{ChannelPlan, ColorSpace};
-use plf_core::{EncodeReport, Registry, Representation, SampleSet, encode};
+use plf_core::{
+    EncodeReport, PointCloud, Registry, Representation, SampleSet, encode, encode_chunks,
+};
 use plf_sh::{BandWindow, ShFit, ShFitter, ShParams};
 use plf_svd::{Lookup, SvdFitter, SvdParams, Truncation};
 
@@ -132,6 +134,31 @@ impl BackendSpec {
                 let f = ShFitter::new(p.check()?)?;
                 let (r, rep) = encode(samples, &f, progress)?;
                 Ok((Box::new(r), rep))
+            }
+        }
+    }
+
+    /// Encode sample sets arriving in chunks of consecutive points
+    /// ([`plf_core::encode_chunks`]: one chunk's samples in memory at a time); returns the
+    /// field, the cloud of every point and the report.
+    ///
+    /// # Errors
+    /// A chunk's error or the encode's, naming the point.
+    pub fn encode_chunks(
+        &self,
+        chunks: impl IntoIterator<Item = plf_core::Result<SampleSet>>,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> plf_core::Result<(Box<dyn Representation>, PointCloud, EncodeReport)> {
+        match self {
+            Self::Svd(p) => {
+                let f = SvdFitter::new(p.check()?)?;
+                let (r, c, rep) = encode_chunks(chunks, &f, progress)?;
+                Ok((Box::new(r), c, rep))
+            }
+            Self::Sh(p) => {
+                let f = ShFitter::new(p.check()?)?;
+                let (r, c, rep) = encode_chunks(chunks, &f, progress)?;
+                Ok((Box::new(r), c, rep))
             }
         }
     }

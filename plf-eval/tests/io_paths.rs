@@ -64,6 +64,47 @@ fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::Captur
     )
 }
 
+/// The capture in chunks of several sizes, concatenated, equals the whole capture: samples,
+/// views and report.
+fn assert_chunks_equal_the_whole(dir: &Path) {
+    let d = Dataset::load(dir, "train").unwrap();
+    let (whole, views, report) = d.capture().unwrap();
+    let bits = |s: &plf_core::SampleSet, p: usize| {
+        let (dirs, vals) = s.point_samples(p);
+        let mut b: Vec<u32> = dirs
+            .iter()
+            .flat_map(|v| v.to_array())
+            .map(f32::to_bits)
+            .collect();
+        b.extend(vals.iter().flatten().map(|x| x.to_bits()));
+        b
+    };
+    for chunk in [1usize, 97, 1500] {
+        let mut chunks = d.capture_chunks(chunk);
+        let (mut p, mut cams) = (0, Vec::new());
+        for c in chunks.by_ref() {
+            let (set, v) = c.unwrap();
+            for q in 0..set.point_count() {
+                assert_eq!(
+                    bits(&set, q),
+                    bits(&whole, p + q),
+                    "chunk {chunk}, point {}",
+                    p + q
+                );
+                assert_eq!(
+                    set.points().positions()[q],
+                    whole.points().positions()[p + q]
+                );
+            }
+            p += set.point_count();
+            cams.extend(v);
+        }
+        assert_eq!(p, whole.point_count());
+        assert_eq!(cams, views, "chunk {chunk}");
+        assert_eq!(chunks.report(), report, "chunk {chunk}");
+    }
+}
+
 #[test]
 fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
     let s = small("bunny", 1500, 24, 128);
@@ -76,6 +117,7 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
     assert!(r.mesh_depth && r.depth > 0 && r.alpha > 0 && r.facing > 0);
     assert!(kept > 0.9, "kept {kept}");
     assert!(mean < 0.02 && p95 < 0.08, "mean {mean}, p95 {p95}");
+    assert_chunks_equal_the_whole(dir.path());
     // Without the mesh, the depth test uses a depth map splatted from the points.
     std::fs::remove_file(dir.path().join("mesh.ply")).unwrap();
     let (kept, mean, p95, r) = compare(&s, dir.path());
@@ -83,6 +125,7 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
     assert!(!r.mesh_depth);
     assert!(kept > 0.8, "kept {kept}");
     assert!(mean < 0.03 && p95 < 0.1, "mean {mean}, p95 {p95}");
+    assert_chunks_equal_the_whole(dir.path());
 }
 
 #[test]

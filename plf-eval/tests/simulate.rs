@@ -340,6 +340,119 @@ fn non_finite_light_is_refused_by_the_file_and_by_the_simulator() {
         intensity: [f32::INFINITY; 3],
     }];
     let s = Scene::build(f, Path::new("."), Path::new("s.toml")).unwrap();
-    let e = simulate(&s, true).unwrap_err().to_string();
+    let whole = simulate(&s, true).unwrap_err();
+    let e = whole.to_string();
     assert!(e.contains("point") && e.contains("sample"), "{e}");
+    // In chunks, the first failing chunk names the same point of the whole cloud.
+    let first_error = plf_eval::simulate::simulate_chunks(&s, 7, true)
+        .find_map(Result::err)
+        .unwrap();
+    assert_eq!(first_error.to_string(), e);
+}
+
+/// The bytes of a field's payload and its cloud's coordinates, to compare encodes exactly.
+fn field_bits(repr: &dyn plf_core::Representation, cloud: &plf_core::PointCloud) -> Vec<u32> {
+    let mut bits: Vec<u32> = postcard::to_allocvec(repr)
+        .unwrap()
+        .into_iter()
+        .map(u32::from)
+        .collect();
+    for (p, n) in cloud.positions().iter().zip(cloud.normals()) {
+        bits.extend(
+            p.to_array()
+                .iter()
+                .chain(&n.to_array())
+                .map(|x| x.to_bits()),
+        );
+    }
+    bits
+}
+
+#[test]
+fn chunked_simulation_and_encode_equal_the_whole_bit_for_bit() {
+    use plf_color::ColorSpace;
+    use plf_eval::simulate::simulate_chunks;
+    use plf_eval::spec::{BackendSpec, SpecOptions};
+    // The bunny lists occlusion and shadows, so every stage runs on every chunk.
+    let s = small("bunny", 300, 12, None);
+    let whole = simulate(&s, true).unwrap();
+    for spec in ["sh:3:320", "svd:20x20:20%"] {
+        let spec = BackendSpec::parse(spec, ColorSpace::Rgb, SpecOptions::default()).unwrap();
+        let (repr, report) = spec.encode(&whole.samples, &|_| {}).unwrap();
+        let want = field_bits(repr.as_ref(), whole.samples.points());
+        for chunk in [1usize, 7, 64, 300, 1000] {
+            let mut chunks = simulate_chunks(&s, chunk, true);
+            let (r, cloud, rep) = spec
+                .encode_chunks(chunks.by_ref().map(|c| c.map(|c| c.samples)), &|_| {})
+                .unwrap();
+            assert!(field_bits(r.as_ref(), &cloud) == want, "chunk {chunk}");
+            assert_eq!(rep, report, "chunk {chunk}");
+            let (a, b) = (chunks.report(), &whole.report);
+            assert_eq!(
+                (
+                    a.points,
+                    a.samples,
+                    a.back_facing,
+                    a.out_of_frame,
+                    a.occluded
+                ),
+                (
+                    b.points,
+                    b.samples,
+                    b.back_facing,
+                    b.out_of_frame,
+                    b.occluded
+                ),
+                "chunk {chunk}"
+            );
+            assert_eq!(a.heldout_directions, b.heldout_directions);
+            for (x, y) in a.effects.iter().zip(&b.effects) {
+                assert_eq!(
+                    x.evaluations, y.evaluations,
+                    "{:?}, chunk {chunk}",
+                    x.effect
+                );
+            }
+        }
+    }
+    // The chunks' held-out directions and cameras, concatenated, are the whole run's.
+    let mut dirs = Vec::new();
+    let mut cams = Vec::new();
+    for c in simulate_chunks(&s, 37, true) {
+        let c = c.unwrap();
+        dirs.extend(c.heldout.directions);
+        cams.extend(c.sample_cameras);
+    }
+    assert_eq!(dirs, whole.heldout.directions);
+    assert_eq!(cams, whole.sample_cameras);
+}
+
+#[test]
+fn chunk_errors_pass_through_the_chunked_encode_unchanged() {
+    use plf_core::{Error, SampleSetBuilder};
+    use plf_eval::spec::{BackendSpec, SpecOptions};
+    // A chunk producer names points in the whole cloud (as simulate_chunks and capture_chunks
+    // do); the chunked encode stops at the first failing chunk and returns its error as is.
+    let chunk = |first: usize| {
+        let mut b = SampleSetBuilder::new();
+        for p in 0..10 {
+            b.push_point(Vec3::new(p as f32, 0.0, 0.0), Vec3::Z);
+            let v = if first + p == 23 { f32::NAN } else { 0.5 };
+            b.push_sample(Vec3::Z, [v, 0.5, 0.5]);
+        }
+        b.build().map_err(|e| e.offset_points(first))
+    };
+    let spec = BackendSpec::parse(
+        "sh:2:320",
+        plf_color::ColorSpace::Rgb,
+        SpecOptions::default(),
+    )
+    .unwrap();
+    let err = spec
+        .encode_chunks((0..3).map(|c| chunk(10 * c)), &|_| {})
+        .unwrap_err();
+    assert!(
+        matches!(err, Error::NonFiniteValue { point: 23, .. }),
+        "{err}"
+    );
 }

@@ -293,24 +293,78 @@ impl Dataset {
     }
 
     /// Samples of every point from every view of the split, the view of each sample, and the
-    /// count each test removed.
+    /// count each test removed. For large clouds, [`Dataset::capture_chunks`] holds one chunk
+    /// of points' samples at a time instead.
     ///
     /// # Errors
     /// [`IoError::Data`] when the points are invalid (a zero normal, naming the point).
     pub fn capture(&self) -> Result<(SampleSet, Vec<u32>, CaptureReport)> {
+        let mut chunks = self.capture_chunks(self.positions.len().max(1));
+        let (set, cams) = match chunks.next() {
+            Some(c) => c?,
+            None => (SampleSet::default(), Vec::new()),
+        };
+        Ok((set, cams, chunks.report()))
+    }
+
+    /// The capture as an iterator of chunks of `chunk` consecutive points (the last may be
+    /// shorter): each item is the chunk's samples (points indexed from 0 within the chunk) and
+    /// the view of each sample. Memory holds one chunk's samples and, without a mesh, one depth
+    /// map per view (computed once, from every point), never every point's times every view's.
+    /// [`CaptureChunks::report`] sums the chunks read so far; the chunks, concatenated, equal
+    /// [`Dataset::capture`]'s samples.
+    ///
+    /// # Panics
+    /// When `chunk` is 0.
+    pub fn capture_chunks(&self, chunk: usize) -> CaptureChunks<'_> {
+        assert!(
+            chunk > 0,
+            "capture_chunks: the chunk size must be at least 1"
+        );
         let spacing = self.spacing();
+        let depth_maps = if self.mesh.is_none() {
+            self.views
+                .par_iter()
+                .map(|v| self.splat_depth(v, spacing))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        CaptureChunks {
+            dataset: self,
+            chunk,
+            next: 0,
+            spacing,
+            depth_maps,
+            report: CaptureReport {
+                views: self.views.len(),
+                mesh_depth: self.mesh.is_some(),
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Capture points `range`: per view (in parallel) the tests, then regrouped per point.
+    fn capture_range(
+        &self,
+        range: std::ops::Range<usize>,
+        spacing: f32,
+        depth_maps: &[Vec<f32>],
+        r: &mut CaptureReport,
+    ) -> Result<(SampleSet, Vec<u32>)> {
+        let first = range.start;
         let per_view: Vec<ViewSamples> = self
             .views
             .par_iter()
-            .map(|v| {
-                let depth_map = if self.mesh.is_none() {
-                    self.splat_depth(v, spacing)
-                } else {
-                    Vec::new()
-                };
+            .enumerate()
+            .map(|(vi, v)| {
                 let mut kept = Vec::new();
                 let mut removed = [0u64; 4];
-                for (pi, (p, n)) in self.positions.iter().zip(&self.normals).enumerate() {
+                for (k, (p, n)) in self.positions[range.clone()]
+                    .iter()
+                    .zip(&self.normals[range.clone()])
+                    .enumerate()
+                {
                     let to_cam = v.position - *p;
                     if n.dot(to_cam) <= 0.0 {
                         removed[0] += 1;
@@ -344,20 +398,20 @@ impl Dataset {
                             let k = (y as i64 * v.image.width() as i64 + x as i64) as usize;
                             // Neighbours on a surface seen obliquely lie nearer by up to a few
                             // spacings; anything nearer than that is another surface.
-                            d > depth_map[k] + SPLAT_DEPTH_TOLERANCE * spacing
+                            d > depth_maps[vi][k] + SPLAT_DEPTH_TOLERANCE * spacing
                         }
                     };
                     if hidden {
                         removed[3] += 1;
                         continue;
                     }
-                    kept.push((pi as u32, [px[0], px[1], px[2]]));
+                    kept.push((k as u32, [px[0], px[1], px[2]]));
                 }
                 (kept, removed)
             })
             .collect();
         // Regroup per point, views in order.
-        let n = self.positions.len();
+        let n = range.len();
         let mut counts = vec![0usize; n];
         for (kept, _) in &per_view {
             for (p, _) in kept {
@@ -373,7 +427,8 @@ impl Dataset {
         }
         let mut b = SampleSetBuilder::new();
         let mut cams = Vec::new();
-        for (pi, list) in per_point.iter().enumerate() {
+        for (k, list) in per_point.iter().enumerate() {
+            let pi = first + k;
             b.push_point(self.positions[pi], self.normals[pi]);
             for (vi, c) in list {
                 b.push_sample(self.views[*vi as usize].position - self.positions[pi], *c);
@@ -382,22 +437,51 @@ impl Dataset {
         }
         let set = b.build().map_err(|e| IoError::Data {
             path: "points.ply".into(),
-            source: e,
+            source: e.offset_points(first),
         })?;
-        let mut r = CaptureReport {
-            points: n,
-            views: self.views.len(),
-            pairs: (n * self.views.len()) as u64,
-            mesh_depth: self.mesh.is_some(),
-            ..Default::default()
-        };
+        r.points += n;
+        r.pairs += (n * self.views.len()) as u64;
         for (_, rm) in &per_view {
             r.facing += rm[0];
             r.frame += rm[1];
             r.alpha += rm[2];
             r.depth += rm[3];
         }
-        r.samples = set.sample_count() as u64;
-        Ok((set, cams, r))
+        r.samples += set.sample_count() as u64;
+        Ok((set, cams))
+    }
+}
+
+/// The iterator of [`Dataset::capture_chunks`].
+pub struct CaptureChunks<'a> {
+    dataset: &'a Dataset,
+    chunk: usize,
+    next: usize,
+    spacing: f32,
+    depth_maps: Vec<Vec<f32>>,
+    report: CaptureReport,
+}
+
+impl CaptureChunks<'_> {
+    /// The report of the chunks read so far (every point once the iterator is done).
+    pub fn report(&self) -> CaptureReport {
+        self.report.clone()
+    }
+}
+
+impl Iterator for CaptureChunks<'_> {
+    type Item = Result<(SampleSet, Vec<u32>)>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let n = self.dataset.positions.len();
+        if self.next >= n {
+            return None;
+        }
+        let range = self.next..(self.next + self.chunk).min(n);
+        self.next = range.end;
+        Some(
+            self.dataset
+                .capture_range(range, self.spacing, &self.depth_maps, &mut self.report),
+        )
     }
 }
