@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use crate::interpolant::{InterpolantShape, TangentInterpolant, Value3};
+use crate::interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 use crate::points::PointCloud;
 use crate::representation::{Representation, Resampler};
 use crate::samples::SampleSet;
@@ -142,7 +142,8 @@ impl<P: Send> ChunkState<P> {
         fitter: &F,
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<()> {
-        let targets = fitter.resampler().targets();
+        // Built once per chunk and shared by every point (cheap beside one point's fit).
+        let index = TargetIndex::new(fitter.resampler().targets());
         let first = self.report.points;
         let results: Vec<(F::PointFit, PointStats)> = (0..samples.point_count())
             .into_par_iter()
@@ -150,7 +151,7 @@ impl<P: Send> ChunkState<P> {
             .map_init(
                 || (fitter.new_scratch(), PointBuffers::default()),
                 |(scratch, bufs), point| {
-                    let stats = resample_point(samples, point, first + point, targets, bufs)?;
+                    let stats = resample_point(samples, point, first + point, &index, bufs)?;
                     let fit = fitter.fit_point(first + point, &bufs.resampled, scratch)?;
                     progress(1);
                     Ok((fit, stats))
@@ -197,7 +198,7 @@ fn resample_point(
     samples: &SampleSet,
     point: usize,
     global: usize,
-    targets: &[[f64; 2]],
+    index: &TargetIndex,
     bufs: &mut PointBuffers,
 ) -> Result<PointStats> {
     let frame = samples.points().frame(point);
@@ -213,9 +214,7 @@ fn resample_point(
         point: global,
         reason: e.to_string(),
     })?;
-    bufs.resampled.clear();
-    bufs.resampled
-        .extend(targets.iter().map(|&t| interp.eval(t)));
+    interp.eval_indexed(index, &mut bufs.resampled);
     Ok(PointStats {
         shape: interp.shape(),
         merged: dirs.len() - interp.site_count(),

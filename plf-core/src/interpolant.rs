@@ -215,6 +215,145 @@ impl TangentInterpolant {
     }
 }
 
+/// Resampling targets bucketed on a uniform grid over [-1, 1]^2, built once per encode and
+/// shared by every point, for [`TangentInterpolant::eval_indexed`].
+#[derive(Debug, Clone)]
+pub struct TargetIndex {
+    side: usize,
+    /// Targets as `eval` sees them (clamped to [-2, 2], tiny coordinates flushed).
+    points: Vec<[f64; 2]>,
+    /// Bucket b holds `ids[starts[b]..starts[b + 1]]`.
+    starts: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl TargetIndex {
+    /// The index of `targets` (finite; others are taken as the origin, as `eval` does).
+    pub fn new(targets: &[[f64; 2]]) -> Self {
+        let points: Vec<[f64; 2]> = targets
+            .iter()
+            .map(|t| {
+                if t[0].is_finite() && t[1].is_finite() {
+                    [flush(t[0].clamp(-2.0, 2.0)), flush(t[1].clamp(-2.0, 2.0))]
+                } else {
+                    [0.0, 0.0]
+                }
+            })
+            .collect();
+        let side = ((targets.len() as f64 / 2.0).sqrt().ceil() as usize).clamp(1, 256);
+        let mut counts = vec![0u32; side * side + 1];
+        let bucket = |p: &[f64; 2]| {
+            let (x, y) = (Self::cell(p[0], side), Self::cell(p[1], side));
+            y * side + x
+        };
+        for p in &points {
+            counts[bucket(p) + 1] += 1;
+        }
+        for b in 1..counts.len() {
+            counts[b] += counts[b - 1];
+        }
+        let starts = counts.clone();
+        let mut ids = vec![0u32; points.len()];
+        for (i, p) in points.iter().enumerate() {
+            let b = bucket(p);
+            ids[counts[b] as usize] = i as u32;
+            counts[b] += 1;
+        }
+        Self {
+            side,
+            points,
+            starts,
+            ids,
+        }
+    }
+
+    /// Number of targets.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there are no targets.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The bucket column (or row) of coordinate `x` (clamped to the grid).
+    #[inline]
+    fn cell(x: f64, side: usize) -> usize {
+        (((x + 1.0) * 0.5 * side as f64).floor().max(0.0) as usize).min(side - 1)
+    }
+}
+
+impl TangentInterpolant {
+    /// The interpolated colours at every target of `index`, into `out` (cleared first, in
+    /// target order). Equal to [`TangentInterpolant::eval`] at each target up to rounding
+    /// (tested), and faster: instead of locating every target in the triangulation, it walks
+    /// the triangles and fills the targets each covers (found through the index's buckets);
+    /// the targets left are outside the hull and take the closest hull point directly.
+    pub fn eval_indexed(&self, index: &TargetIndex, out: &mut Vec<Value3>) {
+        out.clear();
+        let Inner::Delaunay { tri, hull } = &self.inner else {
+            out.extend(index.points.iter().map(|&t| self.eval(t)));
+            return;
+        };
+        const UNSET: f64 = f64::NAN;
+        out.resize(index.len(), [UNSET; 3]);
+        // A target on a shared edge may be filled by both faces (the same value to rounding);
+        // the tolerance keeps targets on edges from falling between them.
+        const TOL: f64 = 1e-12;
+        let side = index.side;
+        for face in tri.inner_faces() {
+            let [a, b, c] = face.vertices().map(|v| *v.data());
+            let lo = [
+                a.pos.x.min(b.pos.x).min(c.pos.x),
+                a.pos.y.min(b.pos.y).min(c.pos.y),
+            ];
+            let hi = [
+                a.pos.x.max(b.pos.x).max(c.pos.x),
+                a.pos.y.max(b.pos.y).max(c.pos.y),
+            ];
+            let v0 = [b.pos.x - a.pos.x, b.pos.y - a.pos.y];
+            let v1 = [c.pos.x - a.pos.x, c.pos.y - a.pos.y];
+            let det = v0[0] * v1[1] - v1[0] * v0[1];
+            if det == 0.0 {
+                continue;
+            }
+            let (x0, x1) = (
+                TargetIndex::cell(lo[0] - TOL, side),
+                TargetIndex::cell(hi[0] + TOL, side),
+            );
+            let (y0, y1) = (
+                TargetIndex::cell(lo[1] - TOL, side),
+                TargetIndex::cell(hi[1] + TOL, side),
+            );
+            for y in y0..=y1 {
+                let row = y * side;
+                let ids = &index.ids
+                    [index.starts[row + x0] as usize..index.starts[row + x1 + 1] as usize];
+                for &id in ids {
+                    let p = index.points[id as usize];
+                    if p[0] < lo[0] - TOL || p[0] > hi[0] + TOL {
+                        continue;
+                    }
+                    let v2 = [p[0] - a.pos.x, p[1] - a.pos.y];
+                    let wb = (v2[0] * v1[1] - v1[0] * v2[1]) / det;
+                    let wc = (v0[0] * v2[1] - v2[0] * v0[1]) / det;
+                    if wb >= -TOL && wc >= -TOL && wb + wc <= 1.0 + TOL {
+                        out[id as usize] = barycentric(p, &a, &b, &c);
+                    }
+                }
+            }
+        }
+        // In no face (even with the tolerance): outside the hull, where `eval` takes the
+        // closest hull point too, without locating first.
+        for (slot, &t) in out.iter_mut().zip(&index.points) {
+            if slot[0].is_nan() {
+                *slot = closest_on_hull(hull, t);
+            }
+        }
+    }
+}
+
 fn merge_duplicates(uv: &[[f64; 2]], values: &[Value3]) -> Vec<Site> {
     let mut order: Vec<(u64, u64, usize)> = uv
         .iter()
@@ -331,16 +470,49 @@ fn barycentric(p: [f64; 2], a: &Site, b: &Site, c: &Site) -> Value3 {
     [0, 1, 2].map(|k| wa * a.value[k] + wb * b.value[k] + wc * c.value[k])
 }
 
+/// The value at the closest point of the hull boundary to `p` (outside the hull, or on it).
+///
+/// For a convex polygon and a point outside it, the closest boundary point lies on an edge
+/// whose outer side holds the point, so only those edges are measured (found by the sign of one
+/// cross product each, with a tolerance of rounding so that no candidate is lost); all edges
+/// when none qualifies (a point inside, by rounding).
 fn closest_on_hull(hull: &[Site], p: [f64; 2]) -> Value3 {
+    let orient = hull_orientation(hull);
     let mut best = (f64::INFINITY, hull[0].value);
-    for (i, a) in hull.iter().enumerate() {
-        let b = &hull[(i + 1) % hull.len()];
-        let (t, d2) = closest_on_segment(p, [a.pos.x, a.pos.y], [b.pos.x, b.pos.y]);
-        if d2 < best.0 {
-            best = (d2, lerp3(a.value, b.value, t));
-        }
+    measure_hull(hull, orient, p, false, &mut best);
+    if best.0 == f64::INFINITY {
+        measure_hull(hull, orient, p, true, &mut best);
     }
     best.1
+}
+
+/// The closest of the hull edges to `p` (those whose inner side does not strictly hold `p`,
+/// or `all`) into `best` (squared distance, value).
+fn measure_hull(hull: &[Site], orient: f64, p: [f64; 2], all: bool, best: &mut (f64, Value3)) {
+    for (i, a) in hull.iter().enumerate() {
+        let b = &hull[(i + 1) % hull.len()];
+        let ab = [b.pos.x - a.pos.x, b.pos.y - a.pos.y];
+        let ap = [p[0] - a.pos.x, p[1] - a.pos.y];
+        let cross = orient * (ab[0] * ap[1] - ab[1] * ap[0]);
+        let scale = (ab[0].abs() + ab[1].abs()) * (ap[0].abs() + ap[1].abs());
+        if !all && cross > 1e-12 * scale {
+            continue; // strictly on the inner side of this edge
+        }
+        let (t, d2) = closest_on_segment(p, [a.pos.x, a.pos.y], [b.pos.x, b.pos.y]);
+        if d2 < best.0 {
+            *best = (d2, lerp3(a.value, b.value, t));
+        }
+    }
+}
+
+/// +1 when the hull polygon runs counter-clockwise, -1 when clockwise (shoelace sign).
+fn hull_orientation(hull: &[Site]) -> f64 {
+    let mut area = 0.0;
+    for (i, a) in hull.iter().enumerate() {
+        let b = &hull[(i + 1) % hull.len()];
+        area += a.pos.x * b.pos.y - b.pos.x * a.pos.y;
+    }
+    if area < 0.0 { -1.0 } else { 1.0 }
 }
 
 #[cfg(test)]
@@ -367,8 +539,66 @@ mod tests {
         })
     }
 
+    fn grid(rows: usize, cols: usize) -> Vec<[f64; 2]> {
+        let c = |k: usize, n: usize| -1.0 + (2 * k + 1) as f64 / n as f64;
+        (0..rows)
+            .flat_map(|i| (0..cols).map(move |j| [c(j, cols), c(i, rows)]))
+            .collect()
+    }
+
+    #[test]
+    fn triangle_walk_equals_eval_for_degenerate_inputs() {
+        let g = grid(7, 5);
+        for pts in [
+            vec![],
+            vec![[0.1, 0.2]],
+            vec![[-0.5, -0.5], [0.5, 0.5], [0.0, 0.0]],
+            // Sites exactly on cell centres and on a grid line.
+            vec![
+                [-1.0 + 1.0 / 5.0, -1.0 + 1.0 / 7.0],
+                [0.2, -1.0 + 3.0 / 7.0],
+                [0.6, 0.9],
+            ],
+        ] {
+            let vals: Vec<Value3> = pts.iter().map(|&p| affine(p)).collect();
+            let f = TangentInterpolant::new(&pts, &vals).unwrap();
+            let mut out = Vec::new();
+            f.eval_indexed(&TargetIndex::new(&g), &mut out);
+            for (k, t) in g.iter().enumerate() {
+                assert!(
+                    close(out[k], f.eval(*t), 256.0 * f64::EPSILON),
+                    "{pts:?} at {t:?}"
+                );
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn triangle_walk_equals_eval_at_every_target(
+            pts in prop::collection::vec(disk_point(), 3..80),
+            vals in prop::collection::vec(prop::array::uniform3(-1.0f64..1.0), 80),
+            rows in 1usize..24,
+            cols in 1usize..24,
+            scattered in prop::collection::vec(disk_point(), 0..200),
+        ) {
+            let vals = &vals[..pts.len()];
+            let f = TangentInterpolant::new(&pts, vals).unwrap();
+            // A grid (as the SVD backend's) and then scattered targets (as the sphere's),
+            // with the sites themselves among them.
+            let mut g = grid(rows, cols);
+            g.extend(&scattered);
+            g.extend(&pts);
+            let mut out = Vec::new();
+            f.eval_indexed(&TargetIndex::new(&g), &mut out);
+            prop_assert_eq!(out.len(), g.len());
+            for (k, t) in g.iter().enumerate() {
+                let want = f.eval(*t);
+                prop_assert!(close(out[k], want, 256.0 * f64::EPSILON), "cell {} at {:?}: {:?} vs {:?}", k, t, out[k], want);
+            }
+        }
 
         #[test]
         fn exact_for_affine_functions_inside_the_hull(

@@ -29,7 +29,7 @@ mod samples;
 pub use encode::{EncodeReport, Fitter, encode, encode_chunks};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;
-pub use interpolant::{InterpolantShape, TangentInterpolant, Value3};
+pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 pub use lanes::{LANES, ViewLanes, for_each_view_block};
 pub use points::PointCloud;
 pub use registry::{DeserializeFn, Registration, Registry};

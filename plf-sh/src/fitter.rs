@@ -16,7 +16,8 @@ use crate::sphere::SphereSampling;
 /// Each direction takes the interpolated value at its projection (u, v) = (x, y), so the lower
 /// hemisphere mirrors the upper one (DESIGN 3). Mirrored pairs project to the same (u, v) bit for
 /// bit, so the targets are the distinct projections (about half the directions) and each
-/// direction maps to one target.
+/// direction maps to one target. Targets are in serpentine row order over the disk (each next
+/// to the one before), which keeps the interpolant's point location to a short walk.
 #[derive(Debug, Clone)]
 pub struct SphereResampler {
     sampling: SphereSampling,
@@ -40,7 +41,27 @@ impl SphereResampler {
                     (targets.len() - 1) as u32
                 })
             })
-            .collect();
+            .collect::<Vec<u32>>();
+        // Spatially ordered targets: serpentine rows of the disk, so that each target lies
+        // next to the one before and the interpolant's point location (which starts from the
+        // last site found) walks a step instead of across the triangulation.
+        let bands = (targets.len() as f64).sqrt().ceil().max(1.0);
+        let band = |t: &[f64; 2]| (((t[1] + 1.0) * 0.5 * bands) as i64).clamp(0, bands as i64);
+        let mut order: Vec<u32> = (0..targets.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            let (ta, tb) = (&targets[a as usize], &targets[b as usize]);
+            let (ba, bb) = (band(ta), band(tb));
+            let serpentine = |b: i64, u: f64| if b % 2 == 0 { u } else { -u };
+            ba.cmp(&bb)
+                .then(serpentine(ba, ta[0]).total_cmp(&serpentine(bb, tb[0])))
+                .then(ta[1].total_cmp(&tb[1]))
+        });
+        let mut rank = vec![0u32; targets.len()];
+        for (new, &old) in order.iter().enumerate() {
+            rank[old as usize] = new as u32;
+        }
+        let targets = order.iter().map(|&o| targets[o as usize]).collect();
+        let target_of = target_of.iter().map(|&t| rank[t as usize]).collect();
         Self {
             sampling,
             targets,
