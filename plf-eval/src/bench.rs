@@ -165,9 +165,10 @@ fn bytes_touched(repr: &dyn Representation) -> f64 {
     }
 }
 
+/// Median of 9 timed runs of `f` after one warm-up run, seconds.
 fn median_time(f: &mut dyn FnMut()) -> f64 {
     f();
-    let mut t: Vec<f64> = (0..5)
+    let mut t: Vec<f64> = (0..9)
         .map(|_| {
             let s = Instant::now();
             f();

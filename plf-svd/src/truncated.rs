@@ -69,7 +69,9 @@ pub struct TruncatedSvd {
     pub cols: usize,
     /// The mean mu of all entries.
     pub mean: f64,
-    /// Every singular value of A - mu, descending (empty after a fallback).
+    /// Every singular value of A - mu, descending; empty after a fallback, and when A - mu as a
+    /// whole lies below the noise floor (its Frobenius norm, which bounds every singular value,
+    /// is at most half the floor), where the decomposition is skipped: k = 0 either way.
     pub singular_values: Vec<f64>,
     /// Triplets kept.
     pub k: usize,
@@ -114,9 +116,11 @@ impl TruncatedSvd {
         assert_eq!(values.len(), rows * cols, "grid length");
         assert_eq!((ws.rows, ws.cols), (rows, cols), "workspace shape");
         let n_entries = (rows * cols) as f64;
-        // Mean by pairwise-free compensated summation is overkill at these sizes; the sum of at
-        // most 1024^2 values in f64 loses at most ~1e-10 relative.
-        let mean = values.iter().sum::<f64>() / n_entries;
+        // The mean by compensated (Neumaier) summation: a plain sum of 1,600 equal values
+        // drifts by ~1e-14 relative, which made a constant grid a spurious rank-1 matrix above
+        // the noise floor (test `grids_below_the_noise_floor_skip_...`); compensated, the mean
+        // is within an ulp or two.
+        let mean = neumaier_sum(values) / n_entries;
         let scale = values.iter().fold(0.0f64, |m, &x| m.max((x - mean).abs()));
         let mut out = Self {
             rows,
@@ -131,6 +135,24 @@ impl TruncatedSvd {
         };
         if scale == 0.0 || !scale.is_finite() {
             // Constant grid: zero matrix after the mean, sigma_1 = 0, k = 0.
+            return out;
+        }
+        // Below the noise floor as a whole: every singular value is at most the Frobenius
+        // norm of A - mu, and the floor is at least eps max(m, n) max|A| sqrt(m n); with a
+        // factor 2 to spare for rounding (so that faer's sigma_1 would not be above the floor
+        // either), the decomposition would keep nothing, and is not computed. This is the
+        // common case of unlit or diffuse points (a constant grid with interpolation noise).
+        let amax = values.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
+        let floor_bound = f64::EPSILON * rows.max(cols) as f64 * amax * n_entries.sqrt();
+        let frob = values
+            .iter()
+            .map(|&x| ((x - mean) * (1.0 / scale)).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            * scale;
+        if 2.0 * frob <= floor_bound {
+            out.singular_values.clear();
+            out.noise_floor = floor_bound;
             return out;
         }
         let inv = 1.0 / scale;
@@ -154,7 +176,6 @@ impl TruncatedSvd {
         let mut order: Vec<usize> = (0..full).collect();
         order.sort_by(|&a, &b| ws.s[b].total_cmp(&ws.s[a]));
         out.singular_values = order.iter().map(|&r| ws.s[r] * scale).collect();
-        let amax = values.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
         let s1 = out.singular_values.first().copied().unwrap_or(0.0);
         out.noise_floor = f64::EPSILON * rows.max(cols) as f64 * s1.max(amax * n_entries.sqrt());
         let k = keep_count(&out.singular_values, out.noise_floor, truncation).min(cap);
@@ -193,6 +214,21 @@ impl TruncatedSvd {
             .sum::<f64>()
             .sqrt()
     }
+}
+
+/// Sum with Neumaier's compensation (error independent of the length, to first order).
+fn neumaier_sum(values: &[f64]) -> f64 {
+    let (mut sum, mut c) = (0.0f64, 0.0f64);
+    for &x in values {
+        let t = sum + x;
+        c += if sum.abs() >= x.abs() {
+            (sum - t) + x
+        } else {
+            (x - t) + sum
+        };
+        sum = t;
+    }
+    sum + c
 }
 
 fn faer_svd(ws: &mut SvdWorkspace) -> Result<(), SvdError> {

@@ -218,3 +218,48 @@ fn tiny_and_huge_magnitudes_keep_relative_accuracy() {
         assert_eq!(f.k, unit.k, "rank does not depend on scale");
     }
 }
+
+#[test]
+fn grids_below_the_noise_floor_skip_the_decomposition_and_keep_the_mean() {
+    // A constant grid plus interpolation-sized wiggles (1e-15): rank zero without calling the
+    // SVD, exactly as the SVD would conclude; a wiggle well above the floor is still fitted.
+    let (m, n) = (40usize, 40usize);
+    let mut r = SplitMix(11);
+    let wiggly: Vec<f64> = (0..m * n).map(|_| 0.7 + 1e-15 * r.next()).collect();
+    let f = fit(&wiggly, m, n, Truncation::Threshold { tau: 0.0 });
+    assert_eq!(f.k, 0);
+    assert!(f.singular_values.is_empty() && !f.fallback);
+    assert!((f.mean - 0.7).abs() <= 4.0 * f64::EPSILON);
+    // What the decomposition would have said: every singular value at or below the floor.
+    let centred = faer::Mat::from_fn(m, n, |i, j| wiggly[i * n + j] - f.mean);
+    let sigma = centred.singular_values().unwrap();
+    assert!(
+        sigma.iter().all(|&s| s <= f.noise_floor),
+        "sigma_1 {:e} vs floor {:e}",
+        sigma[0],
+        f.noise_floor
+    );
+    let bumped: Vec<f64> = wiggly
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| if i == 17 { x + 1e-9 } else { x })
+        .collect();
+    // One cell 1e-9 higher: after the mean, a spike and a constant offset of -1e-9 / 1600,
+    // both far above the floor (rank 2); the wiggles stay below it.
+    assert_eq!(fit(&bumped, m, n, Truncation::Threshold { tau: 0.0 }).k, 2);
+}
+
+#[test]
+fn the_mean_of_a_constant_grid_is_exact_so_it_is_rank_zero() {
+    // A plain sum of 1,600 copies of 0.7 drifts by 2e-14 relative, enough to look like a
+    // rank-1 matrix above the noise floor; the compensated mean does not.
+    for v in [0.7f64, 1.0 / 3.0, 1e-30, 12345.678] {
+        let f = fit(&vec![v; 1600], 40, 40, Truncation::Threshold { tau: 0.0 });
+        assert_eq!(f.k, 0, "{v}");
+        assert!(
+            (f.mean - v).abs() <= f64::EPSILON * v,
+            "{v}: mean {}",
+            f.mean
+        );
+    }
+}
