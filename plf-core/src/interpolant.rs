@@ -51,6 +51,8 @@ enum Inner {
         tri: Box<DelaunayTriangulation<Site>>,
         /// The convex hull as a closed polygon (positions and values).
         hull: Vec<Site>,
+        /// +1 when `hull` runs counter-clockwise, -1 when clockwise.
+        orient: f64,
     },
 }
 
@@ -160,9 +162,11 @@ impl TangentInterpolant {
                         .convex_hull()
                         .map(|e| *e.from().data())
                         .collect::<Vec<_>>();
+                    let orient = hull_orientation(&hull);
                     Inner::Delaunay {
                         tri: Box::new(tri),
                         hull,
+                        orient,
                     }
                 }
             }
@@ -210,7 +214,7 @@ impl TangentInterpolant {
                 let t = (p[0] - origin[0]) * axis[0] + (p[1] - origin[1]) * axis[1];
                 eval_segment(ts, values, t)
             }
-            Inner::Delaunay { tri, hull } => eval_delaunay(tri, hull, p),
+            Inner::Delaunay { tri, hull, orient } => eval_delaunay(tri, hull, *orient, p),
         }
     }
 }
@@ -292,7 +296,7 @@ impl TangentInterpolant {
     /// the targets left are outside the hull and take the closest hull point directly.
     pub fn eval_indexed(&self, index: &TargetIndex, out: &mut Vec<Value3>) {
         out.clear();
-        let Inner::Delaunay { tri, hull } = &self.inner else {
+        let Inner::Delaunay { tri, hull, orient } = &self.inner else {
             out.extend(index.points.iter().map(|&t| self.eval(t)));
             return;
         };
@@ -348,7 +352,7 @@ impl TangentInterpolant {
         // closest hull point too, without locating first.
         for (slot, &t) in out.iter_mut().zip(&index.points) {
             if slot[0].is_nan() {
-                *slot = closest_on_hull(hull, t);
+                *slot = closest_on_hull(hull, *orient, t);
             }
         }
     }
@@ -437,7 +441,12 @@ fn vertex_site(tri: &DelaunayTriangulation<Site>, h: FixedVertexHandle) -> Site 
     *tri.vertex(h).data()
 }
 
-fn eval_delaunay(tri: &DelaunayTriangulation<Site>, hull: &[Site], p: [f64; 2]) -> Value3 {
+fn eval_delaunay(
+    tri: &DelaunayTriangulation<Site>,
+    hull: &[Site],
+    orient: f64,
+    p: [f64; 2],
+) -> Value3 {
     match tri.locate(Point2::new(p[0], p[1])) {
         PositionInTriangulation::OnVertex(h) => vertex_site(tri, h).value,
         PositionInTriangulation::OnEdge(e) => {
@@ -450,7 +459,7 @@ fn eval_delaunay(tri: &DelaunayTriangulation<Site>, hull: &[Site], p: [f64; 2]) 
             barycentric(p, &a, &b, &c)
         }
         PositionInTriangulation::OutsideOfConvexHull(_)
-        | PositionInTriangulation::NoTriangulation => closest_on_hull(hull, p),
+        | PositionInTriangulation::NoTriangulation => closest_on_hull(hull, orient, p),
     }
 }
 
@@ -476,8 +485,7 @@ fn barycentric(p: [f64; 2], a: &Site, b: &Site, c: &Site) -> Value3 {
 /// whose outer side holds the point, so only those edges are measured (found by the sign of one
 /// cross product each, with a tolerance of rounding so that no candidate is lost); all edges
 /// when none qualifies (a point inside, by rounding).
-fn closest_on_hull(hull: &[Site], p: [f64; 2]) -> Value3 {
-    let orient = hull_orientation(hull);
+fn closest_on_hull(hull: &[Site], orient: f64, p: [f64; 2]) -> Value3 {
     let mut best = (f64::INFINITY, hull[0].value);
     measure_hull(hull, orient, p, false, &mut best);
     if best.0 == f64::INFINITY {
