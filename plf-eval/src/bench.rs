@@ -188,13 +188,18 @@ pub const DEFAULT_SPECS: [&str; 5] = [
     "svd:40x40:20%",
 ];
 
-/// Run the reconstruction bench on fields of `n` points for each backend spec (`encode --spec`
+/// Run the reconstruction bench on fields of `n` points for each backend spec (`encode --backend`
 /// syntax, RGB); returns the rows and the streaming bandwidths (one thread, all threads) in
 /// GB/s.
 ///
 /// # Errors
 /// A message when a spec does not parse, or the embedded scene or an encode fails.
 pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
+    // Every spec parses before anything is simulated or timed.
+    let specs = specs
+        .iter()
+        .map(|s| BackendSpec::parse(s, ColorSpace::Rgb, SpecOptions::default()))
+        .collect::<Result<Vec<_>, _>>()?;
     let f = SceneFile::parse(DEFAULT_SCENE, "scenes/sphere.toml (embedded)".as_ref())
         .map_err(|e| e.to_string())?;
     let scene =
@@ -203,8 +208,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
     let stream = stream_bandwidth();
     let eye = Vec3::new(3.0, 2.0, 4.0);
     let mut rows = Vec::new();
-    for s in specs {
-        let spec = BackendSpec::parse(s, ColorSpace::Rgb, SpecOptions::default())?;
+    for spec in specs {
         let (repr, _) = spec
             .encode(&sim.samples, &|_| {})
             .map_err(|e| e.to_string())?;
@@ -256,7 +260,7 @@ pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> Str
     s
 }
 
-/// Points per chunk in the scale bench (as `encode --chunk-points`' default).
+/// Points per chunk in the scale bench (as the default of `encode --chunk-points`).
 pub const SCALE_CHUNK: usize = 65_536;
 
 /// One end-to-end run of the sphere scene at `points` points (144 views, SH l = 2 on 320

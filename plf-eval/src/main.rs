@@ -200,12 +200,12 @@ enum Command {
     /// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for SH l = 2,
     /// 3, 4, 8 and SVD 40x40 20 % (RGB); one thread and all threads, median of repeated runs
     /// after a warm-up, beside this machine's streaming read bandwidth. With --scale: the sphere
-    /// scene simulated and encoded (SH l = 2) at 100,000, 300,000 and 1,000,000 points, with time
-    /// and peak memory of each (each size in its own process).
+    /// scene simulated and encoded (SH l = 2, in chunks of 65,536 points) at 100,000, 300,000
+    /// and 1,000,000 points, with time and peak memory of each (each size in its own process).
     Bench {
-        /// Points per field.
-        #[arg(long, default_value_t = 1_000_000)]
-        points: usize,
+        /// Points per field (at least 1).
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..))]
+        points: u64,
         /// JSON instead of a Markdown table.
         #[arg(long)]
         json: bool,
@@ -215,7 +215,7 @@ enum Command {
         /// Internal: one size of the scale bench, in this process.
         #[arg(long, hide = true)]
         scale_one: Option<usize>,
-        /// Backends to time instead of the default five (repeatable), in `encode --spec`
+        /// Backends to time instead of the default five (repeatable), in `encode --backend`
         /// syntax: `sh:L:N`, `svd:MxN:T%`, `svd:MxN:k=K`.
         #[arg(long = "spec", value_name = "SPEC")]
         specs: Vec<String>,
@@ -561,7 +561,7 @@ fn run(cli: Cli) -> Result<(), String> {
             scale,
             scale_one,
             specs,
-        } => bench_cmd(points, json, scale, scale_one, &specs),
+        } => bench_cmd(points as usize, json, scale, scale_one, &specs),
         Command::Matrix {
             input,
             spec,

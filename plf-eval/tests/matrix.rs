@@ -227,4 +227,28 @@ fn the_bench_command_reports_every_row_and_field() {
             );
         }
     }
+    // --spec picks the rows; a bad spec is an error that names it.
+    let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
+        .args([
+            "bench",
+            "--points",
+            "3000",
+            "--json",
+            "--spec",
+            "svd:20x20:k=1",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0]["row"].as_str().unwrap().contains("svd 20x20 k=1"));
+    let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
+        .args(["bench", "--points", "3000", "--spec", "svd:0x20:k=1"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("svd") || err.contains("rows"), "{err}");
 }
