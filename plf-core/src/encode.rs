@@ -122,16 +122,20 @@ where
 struct ChunkState<P> {
     fits: Vec<P>,
     report: EncodeReport,
+    /// The resampler's targets, bucketed once for every chunk and point.
+    index: TargetIndex,
 }
 
 impl<P: Send> ChunkState<P> {
     fn new<F: Fitter<PointFit = P>>(fitter: &F) -> Self {
+        let targets = fitter.resampler().targets();
         Self {
             fits: Vec::new(),
             report: EncodeReport {
-                targets: fitter.resampler().targets().len(),
+                targets: targets.len(),
                 ..EncodeReport::default()
             },
+            index: TargetIndex::new(targets),
         }
     }
 
@@ -142,8 +146,7 @@ impl<P: Send> ChunkState<P> {
         fitter: &F,
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<()> {
-        // Built once per chunk and shared by every point (cheap beside one point's fit).
-        let index = TargetIndex::new(fitter.resampler().targets());
+        let index = &self.index;
         let first = self.report.points;
         let results: Vec<(F::PointFit, PointStats)> = (0..samples.point_count())
             .into_par_iter()
@@ -151,7 +154,7 @@ impl<P: Send> ChunkState<P> {
             .map_init(
                 || (fitter.new_scratch(), PointBuffers::default()),
                 |(scratch, bufs), point| {
-                    let stats = resample_point(samples, point, first + point, &index, bufs)?;
+                    let stats = resample_point(samples, point, first + point, index, bufs)?;
                     let fit = fitter.fit_point(first + point, &bufs.resampled, scratch)?;
                     progress(1);
                     Ok((fit, stats))
