@@ -46,7 +46,9 @@ pub struct Registry {
     entries: Vec<Registration>,
 }
 
-fn valid_kind(kind: &str) -> bool {
+/// Whether `kind` is a valid backend kind tag: 1 to 32 bytes of `a-z`, `0-9`, `-`, `_`,
+/// starting with a letter. Readers refuse any other tag before showing it.
+pub fn is_valid_kind(kind: &str) -> bool {
     !kind.is_empty()
         && kind.len() <= 32
         && kind
@@ -82,7 +84,7 @@ impl Registry {
     /// it is not a stable lowercase name (ASCII lowercase letter first, then lowercase letters,
     /// digits, `-` or `_`, at most 32 bytes).
     pub fn register(&mut self, registration: Registration) -> Result<()> {
-        if !valid_kind(registration.kind) {
+        if !is_valid_kind(registration.kind) {
             return Err(Error::InvalidKind(registration.kind.to_owned()));
         }
         if self.entries.iter().any(|e| e.kind == registration.kind) {

@@ -45,10 +45,19 @@ pub struct BenchRow {
     pub speedup_vs_paper: f64,
 }
 
-/// Streaming read bandwidth in GB/s of a plain sum over a 2 GiB buffer (larger than any last
-/// cache level here), on one thread and on all threads: median of 5 passes after a warm-up.
-pub fn stream_bandwidth() -> (f64, f64) {
-    let buf = vec![1.0f32; 512 << 20];
+/// Size in bytes of the bandwidth probe for fields of `field_bytes` bytes: four times the field,
+/// at least 256 MiB (larger than any last cache level here) and at most 2 GiB, and never more
+/// than a quarter of the memory budget.
+pub fn probe_bytes(field_bytes: f64) -> usize {
+    let lo: f64 = 256.0 * 1048576.0;
+    let hi = (2048.0 * 1048576.0f64).min(plf_io::files::memory_budget() as f64 / 4.0);
+    (4.0 * field_bytes).clamp(lo.min(hi), hi) as usize
+}
+
+/// Streaming read bandwidth in GB/s of a plain sum over a buffer of `bytes` bytes (see
+/// [`probe_bytes`]), on one thread and on all threads: median of 5 passes after a warm-up.
+pub fn stream_bandwidth(bytes: usize) -> (f64, f64) {
+    let buf = vec![1.0f32; (bytes / 4).max(1 << 20)];
     let bytes = (buf.len() * 4) as f64;
     let sum1 = |s: &[f32]| -> f32 {
         let mut acc = [0.0f32; 16];
@@ -200,18 +209,30 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
         .iter()
         .map(|s| BackendSpec::parse(s, ColorSpace::Rgb, SpecOptions::default()))
         .collect::<Result<Vec<_>, _>>()?;
+    // Positions and normals (24 bytes), the point cloud's copy and the output colours: a
+    // lower bound on any field's memory, checked before anything is allocated.
+    check_points(n, 60.0)?;
     let f = SceneFile::parse(DEFAULT_SCENE, "scenes/sphere.toml (embedded)".as_ref())
         .map_err(|e| e.to_string())?;
     let scene =
         Scene::build(f, ".".as_ref(), "scenes/sphere.toml".as_ref()).map_err(|e| e.to_string())?;
     let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
-    let stream = stream_bandwidth();
+    let fitted = specs
+        .iter()
+        .map(|spec| spec.encode(&sim.samples, &|_| {}).map(|(r, _)| r))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
+    // The largest field per point, as stored, held twice while it is tiled.
+    let base = sim.samples.point_count().max(1) as f64;
+    let per_point = fitted
+        .iter()
+        .map(|r| r.stored_bytes() as f64 / base)
+        .fold(0.0, f64::max);
+    check_points(n, 60.0 + 2.0 * per_point)?;
+    let stream = stream_bandwidth(probe_bytes(n as f64 * (24.0 + per_point)));
     let eye = Vec3::new(3.0, 2.0, 4.0);
     let mut rows = Vec::new();
-    for spec in specs {
-        let (repr, _) = spec
-            .encode(&sim.samples, &|_| {})
-            .map_err(|e| e.to_string())?;
+    for repr in fitted {
         let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n);
         let mut out = vec![[0.0f32; 3]; n];
         let one = median_time(&mut || {
@@ -243,6 +264,16 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
         });
     }
     Ok((rows, stream))
+}
+
+/// Refuse a field of `n` points at `bytes_per_point` that would not fit the memory budget.
+fn check_points(n: usize, bytes_per_point: f64) -> Result<(), String> {
+    plf_io::files::check_memory(
+        "--points".as_ref(),
+        &format!("{n} points x {bytes_per_point:.0} bytes per point"),
+        n as f64 * bytes_per_point,
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// The reconstruction bench as a Markdown table.

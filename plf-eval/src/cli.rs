@@ -6,7 +6,6 @@ use image::RgbaImage;
 use indicatif::{ProgressBar, ProgressStyle};
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
-use serde::Deserialize;
 
 use crate::matrix::{
     Evaluation, FittedRow, MatrixFile, RowSpec, default_rows, mark_pareto, run_row, to_csv,
@@ -21,12 +20,64 @@ fn err(path: &Path, e: impl std::fmt::Display) -> String {
     format!("{}: {e}", path.display())
 }
 
+/// How a dataset folder is read, for every command that reads one.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct DatasetArgs {
+    /// Accept a dataset without plf-manifest.json (a hand-made one, such as real photographs).
+    /// Image sizes are still checked against the transforms file.
+    #[arg(long)]
+    pub no_manifest: bool,
+    /// Accept a `file_path` in a transforms file that leaves the dataset folder (absolute, or
+    /// through `..`).
+    #[arg(long)]
+    pub allow_outside: bool,
+}
+
+impl DatasetArgs {
+    /// The capture options these flags ask for.
+    pub fn options(&self) -> plf_io::capture::CaptureOptions {
+        plf_io::capture::CaptureOptions {
+            require_manifest: !self.no_manifest,
+            allow_outside: self.allow_outside,
+        }
+    }
+}
+
+/// The files a command reading `input` (a dataset folder, a scene file or any other file) may
+/// read, so that an output can be refused when it is one of them: a dataset's files, a scene
+/// and its mesh, or the file itself.
+pub fn input_files(input: &Path) -> Vec<PathBuf> {
+    if input.is_dir() {
+        return plf_io::capture::dataset_files(input);
+    }
+    let mut files = vec![input.to_path_buf()];
+    if input.extension().is_some_and(|e| e == "toml")
+        && let Ok(f) = SceneFile::load(input)
+        && let crate::scene::GeometrySpec::Mesh { path, .. } = &f.geometry
+    {
+        files.push(input.parent().unwrap_or(Path::new(".")).join(path));
+    }
+    files
+}
+
+/// Load a scene file to be simulated `chunk` points at a time (`usize::MAX`: all at once),
+/// refusing one whose memory estimate for that exceeds the budget before anything is built.
+///
+/// # Errors
+/// The scene's error, naming the file, the field and its line.
+pub fn load_scene(path: &Path, chunk: usize) -> Result<Scene, String> {
+    let f = SceneFile::load(path).map_err(|e| e.to_string())?;
+    f.check_memory(path, chunk).map_err(|e| e.to_string())?;
+    Scene::build(f, path.parent().unwrap_or(Path::new(".")), path).map_err(|e| e.to_string())
+}
+
 /// Load what a matrix or score runs on: a scene (simulated: training samples and held-out
 /// ground truth) or a dataset folder (train split captured; `split` captured as ground truth).
 fn load_input(
     input: Option<&Path>,
     split: &str,
     quiet: bool,
+    dataset_args: &DatasetArgs,
 ) -> Result<(Evaluation, Option<Scene>), String> {
     match input {
         None => {
@@ -41,9 +92,15 @@ fn load_input(
             from_scene(s, quiet)
         }
         Some(p) if p.is_dir() => {
-            let train = plf_io::capture::Dataset::load(p, "train").map_err(|e| e.to_string())?;
-            let (samples, _, _) = train.capture().map_err(|e| e.to_string())?;
-            let test = plf_io::capture::Dataset::load(p, split).map_err(|e| e.to_string())?;
+            let opts = dataset_args.options();
+            let train = plf_io::capture::Dataset::load_with(p, "train", &opts)
+                .map_err(|e| e.to_string())?;
+            let (samples, _, r) = train.capture().map_err(|e| e.to_string())?;
+            for w in r.warnings() {
+                eprintln!("warning: {} (train): {w}", p.display());
+            }
+            let test =
+                plf_io::capture::Dataset::load_with(p, split, &opts).map_err(|e| e.to_string())?;
             let (truth, _, _) = test.capture().map_err(|e| e.to_string())?;
             let mut heldout = HeldOut {
                 offsets: vec![0],
@@ -64,7 +121,7 @@ fn load_input(
                 None,
             ))
         }
-        Some(p) => from_scene(Scene::load(p).map_err(|e| e.to_string())?, quiet),
+        Some(p) => from_scene(load_scene(p, usize::MAX)?, quiet),
     }
 }
 
@@ -177,10 +234,16 @@ pub fn matrix(
     spec: Option<&Path>,
     out: &Path,
     quiet: bool,
+    dataset_args: &DatasetArgs,
 ) -> Result<(), String> {
+    let mut inputs = input.map(input_files).unwrap_or_default();
+    inputs.extend(spec.map(Path::to_path_buf));
+    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    plf_io::files::check_output_dir(out, &refs).map_err(|e| e.to_string())?;
     let rows: Vec<RowSpec> = match spec {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| err(p, e))?;
+            let text = plf_io::files::read_regular_text(p, plf_io::files::MAX_TEXT_BYTES)
+                .map_err(|e| e.to_string())?;
             toml::from_str::<MatrixFile>(&text)
                 .map_err(|e| err(p, e))?
                 .rows
@@ -192,7 +255,7 @@ pub fn matrix(
     }
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let t0 = std::time::Instant::now();
-    let (eval, scene) = load_input(input, "test", quiet)?;
+    let (eval, scene) = load_input(input, "test", quiet, dataset_args)?;
     let cloud = eval.samples.points().clone();
     let eyes: Vec<Vec3> = match &scene {
         Some(s) => s.test_cameras.iter().take(4).map(|c| c.position).collect(),
@@ -257,18 +320,6 @@ pub fn matrix(
     Ok(())
 }
 
-#[derive(Deserialize)]
-struct FrameJson {
-    file_path: String,
-    transform_matrix: [[f32; 4]; 4],
-}
-
-#[derive(Deserialize)]
-struct TransformsJson {
-    camera_angle_x: f32,
-    frames: Vec<FrameJson>,
-}
-
 /// `plf-eval render`.
 ///
 /// # Errors
@@ -279,14 +330,16 @@ pub fn render(field: &Path, cameras: &Path, size: &str, out: &Path) -> Result<()
         .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
         .filter(|&(w, h)| w > 0 && h > 0 && w <= 8192 && h <= 8192)
         .ok_or_else(|| format!("--size `{size}`: expected WxH, each 1..=8192"))?;
+    plf_io::files::check_output_dir(out, &[field, cameras]).map_err(|e| e.to_string())?;
     let f = plf_io::read_field(field, &registry()).map_err(|e| e.to_string())?;
-    let text = std::fs::read_to_string(cameras).map_err(|e| err(cameras, e))?;
-    let t: TransformsJson = serde_json::from_str(&text).map_err(|e| err(cameras, e))?;
+    // The same validation as capture: frames, intrinsics, finite non-degenerate poses.
+    let t = plf_io::capture::Transforms::read(cameras).map_err(|e| e.to_string())?;
+    let fov = t.fov_x(t.w.unwrap_or(w));
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let params = SplatParams::for_cloud(&f.points);
     let mut colours = vec![[0.0f32; 3]; f.points.len()];
     for fr in &t.frames {
-        let cam = Camera::from_transform(fr.transform_matrix, t.camera_angle_x, w, h);
+        let cam = Camera::from_transform(fr.transform_matrix, fov, w, h);
         f.representation
             .par_reconstruct_all(&f.points, cam.position, &mut colours)
             .map_err(|e| e.to_string())?;
@@ -309,9 +362,20 @@ pub fn render(field: &Path, cameras: &Path, size: &str, out: &Path) -> Result<()
 ///
 /// # Errors
 /// A message naming the field or the input that failed.
-pub fn score(field: &Path, input: &Path, split: &str) -> Result<(), String> {
+pub fn score(
+    field: &Path,
+    input: &Path,
+    split: &str,
+    dataset_args: &DatasetArgs,
+) -> Result<(), String> {
     let f = plf_io::read_field(field, &registry()).map_err(|e| e.to_string())?;
-    let (eval, scene) = load_input(Some(input), split, true)?;
+    if f.points.is_empty() {
+        return Err(format!(
+            "{}: the field has no points, so there is nothing to score",
+            field.display()
+        ));
+    }
+    let (eval, scene) = load_input(Some(input), split, true, dataset_args)?;
     if eval.samples.point_count() != f.points.len() {
         return Err(format!(
             "{}: {} points, but {} has {}",
@@ -346,7 +410,8 @@ pub fn score(field: &Path, input: &Path, split: &str) -> Result<(), String> {
     let mut images = Vec::new();
     let params = SplatParams::for_cloud(&f.points);
     if input.is_dir() {
-        let d = plf_io::capture::Dataset::load(input, split).map_err(|e| e.to_string())?;
+        let d = plf_io::capture::Dataset::load_with(input, split, &dataset_args.options())
+            .map_err(|e| e.to_string())?;
         let mut colours = vec![[0.0f32; 3]; f.points.len()];
         for v in &d.views {
             let cam = Camera {

@@ -65,7 +65,14 @@ struct Transforms {
     frames: Vec<Frame>,
 }
 
-fn write_split(scene: &Scene, dir: &Path, split: &str, cams: &[Camera]) -> Result<(), IoError> {
+/// Write one split's images and transforms file into `dir`; returns the files written,
+/// relative to `dir`.
+fn write_split(
+    scene: &Scene,
+    dir: &Path,
+    split: &str,
+    cams: &[Camera],
+) -> Result<Vec<String>, IoError> {
     let sub = dir.join(split);
     std::fs::create_dir_all(&sub).map_err(|e| IoError::io(&sub, e))?;
     cams.par_iter().enumerate().try_for_each(|(i, cam)| {
@@ -91,43 +98,56 @@ fn write_split(scene: &Scene, dir: &Path, split: &str, cams: &[Camera]) -> Resul
             })
             .collect(),
     };
-    let path = dir.join(format!("transforms_{split}.json"));
+    let name = format!("transforms_{split}.json");
+    let path = dir.join(&name);
     write_atomically(&path, |w: &mut dyn Write| {
         serde_json::to_writer_pretty(&mut *w, &t).map_err(|e| IoError::format(&path, e.to_string()))
-    })
+    })?;
+    let mut files: Vec<String> = (0..cams.len())
+        .map(|i| format!("{split}/r_{i:03}.png"))
+        .collect();
+    files.push(name);
+    Ok(files)
 }
 
-/// Write the scene as a dataset folder (created if needed).
+/// Write the scene as a dataset folder, as a unit: every file goes into a temporary folder
+/// beside `dir`, a manifest (`plf-manifest.json`, every file with its size and CRC-32) is
+/// written last, and the folder then takes `dir`'s place ([`plf_io::manifest::write_folder_as_unit`]).
+/// A killed run leaves no half-written dataset that capture would accept.
 ///
 /// # Errors
-/// [`IoError`] naming the file that could not be written.
+/// [`IoError`] naming the file that could not be written, or [`IoError::Output`] when `dir`
+/// exists and is not an empty folder or a dataset this program wrote.
 pub fn write_dataset(scene: &Scene, dir: &Path) -> Result<(), IoError> {
-    std::fs::create_dir_all(dir).map_err(|e| IoError::io(dir, e))?;
-    let points = PlyData {
-        positions: scene.positions.clone(),
-        normals: Some(scene.normals.clone()),
-        faces: Vec::new(),
-    };
-    write_ply(
-        &dir.join("points.ply"),
-        &points,
-        PlyEncoding::BinaryLittleEndian,
-    )?;
-    if let Some(m) = &scene.mesh {
-        let mesh = PlyData {
-            positions: m.vertices.clone(),
-            normals: Some(m.normals.clone()),
-            faces: m.faces.clone(),
+    plf_io::manifest::write_folder_as_unit(dir, |tmp| {
+        let points = PlyData {
+            positions: scene.positions.clone(),
+            normals: Some(scene.normals.clone()),
+            faces: Vec::new(),
         };
         write_ply(
-            &dir.join("mesh.ply"),
-            &mesh,
+            &tmp.join("points.ply"),
+            &points,
             PlyEncoding::BinaryLittleEndian,
         )?;
-    }
-    write_split(scene, dir, "train", &scene.cameras)?;
-    write_split(scene, dir, "test", &scene.test_cameras)?;
-    Ok(())
+        let mut files = vec!["points.ply".to_owned()];
+        if let Some(m) = &scene.mesh {
+            let mesh = PlyData {
+                positions: m.vertices.clone(),
+                normals: Some(m.normals.clone()),
+                faces: m.faces.clone(),
+            };
+            write_ply(
+                &tmp.join("mesh.ply"),
+                &mesh,
+                PlyEncoding::BinaryLittleEndian,
+            )?;
+            files.push("mesh.ply".into());
+        }
+        files.extend(write_split(scene, tmp, "train", &scene.cameras)?);
+        files.extend(write_split(scene, tmp, "test", &scene.test_cameras)?);
+        Ok(files)
+    })
 }
 
 /// Mean colour over an image's foreground, for quick checks and reports.

@@ -8,12 +8,13 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use plf_color::ColorSpace;
 use plf_core::SampleSet;
+use plf_eval::cli::{DatasetArgs, input_files, load_scene};
 use plf_eval::dataset::write_dataset;
 use plf_eval::export::{to_splats, write_splats};
-use plf_eval::scene::Scene;
 use plf_eval::simulate::{simulate, simulate_chunks};
 use plf_eval::spec::{BackendSpec, SpecOptions, registry};
-use plf_io::capture::Dataset;
+use plf_io::capture::{Dataset, dataset_files};
+use plf_io::files::{check_output_dir, check_output_file, escape_control};
 use plf_io::plf::Field;
 use plf_io::samples::{read_samples, write_samples};
 use plf_sh::{BandWindow, ShField, ShFit};
@@ -103,6 +104,8 @@ enum Command {
         /// The samples file to write (.plfs), for `encode`.
         #[arg(short, long)]
         output: PathBuf,
+        #[command(flatten)]
+        dataset_args: DatasetArgs,
     },
     /// Encode samples into a .plf file with one backend.
     Encode {
@@ -141,6 +144,8 @@ enum Command {
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
+        #[command(flatten)]
+        dataset_args: DatasetArgs,
     },
     /// Show a .plf file: header, kind, parameters, size, and per-channel rank or order.
     Inspect {
@@ -168,6 +173,8 @@ enum Command {
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
+        #[command(flatten)]
+        dataset_args: DatasetArgs,
     },
     /// Render a field with the CPU point renderer (visibility splatting, blending within
     /// epsilon, normalisation) for every camera of a transforms file; one PNG per frame, named
@@ -196,6 +203,8 @@ enum Command {
         /// The split: test (held-out) or train.
         #[arg(long, default_value = "test")]
         split: String,
+        #[command(flatten)]
+        dataset_args: DatasetArgs,
     },
     /// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for SH l = 2,
     /// 3, 4, 8 and SVD 40x40 20 % (RGB); one thread and all threads, median of repeated runs
@@ -241,6 +250,7 @@ fn encode_input(
     spec: &BackendSpec,
     chunk: usize,
     quiet: bool,
+    dataset_args: &DatasetArgs,
 ) -> Result<(Field, plf_core::EncodeReport), String> {
     let encode = |chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
                   points: usize,
@@ -258,7 +268,8 @@ fn encode_input(
         Ok::<_, String>((field, report))
     };
     if input.is_dir() {
-        let d = Dataset::load(input, "train").map_err(|e| e.to_string())?;
+        let d = Dataset::load_with(input, "train", &dataset_args.options())
+            .map_err(|e| e.to_string())?;
         let mut chunks = d.capture_chunks(chunk);
         let mut failed = None;
         let mut samples = chunks.by_ref().map_while(|c| match c {
@@ -273,7 +284,14 @@ fn encode_input(
         if let Some(e) = failed {
             return Err(e.to_string());
         }
+        // The item after the last chunk says whether the capture kept any sample at all.
+        if let Some(Err(e)) = chunks.next() {
+            return Err(e.to_string());
+        }
         let r = chunks.report();
+        for w in r.warnings() {
+            eprintln!("warning: {}: {w}", input.display());
+        }
         if !quiet {
             eprintln!(
                 "captured {} samples ({} facing, {} frame, {} alpha, {} depth removed)",
@@ -282,7 +300,7 @@ fn encode_input(
         }
         Ok(out)
     } else if input.extension().is_some_and(|e| e == "toml") {
-        let s = Scene::load(input).map_err(|e| e.to_string())?;
+        let s = load_scene(input, chunk)?;
         let mut chunks = simulate_chunks(&s, chunk, true);
         let source = format!("scene {} ({})", s.file.name, input.display());
         let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
@@ -345,19 +363,18 @@ fn inspect(path: &Path, json: bool) -> Result<(), String> {
         "channels": channels,
     });
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
-        );
+        let text = serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?;
+        println!("{}", plf_io::files::escape_json_for_terminal(&text));
     } else {
+        // The strings come from the file: shown with control characters escaped.
         println!(
             "{}: .plf version {}, kind `{}`",
-            path.display(),
+            escape_control(&path.display().to_string(), false),
             head.version,
             head.kind
         );
-        println!("  parameters: {}", head.parameters);
-        println!("  source:     {}", head.source);
+        println!("  parameters: {}", escape_control(&head.parameters, false));
+        println!("  source:     {}", escape_control(&head.source, false));
         println!("  points:     {}", head.points);
         println!(
             "  size:       {} bytes = {:.1} KiB, {:.1} bytes per point (payload {} bytes)",
@@ -458,7 +475,13 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
             quiet,
         } => {
-            let s = Scene::load(&scene).map_err(|e| e.to_string())?;
+            if let Some(dir) = &output {
+                let inputs = input_files(&scene);
+                let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+                check_output_dir(dir, &refs).map_err(|e| e.to_string())?;
+            }
+            // The whole scene is simulated at once here: its memory is checked for that.
+            let s = load_scene(&scene, usize::MAX)?;
             let sim = simulate(&s, quiet).map_err(|e| format!("{}: {e}", scene.display()))?;
             for w in &sim.report.warnings {
                 eprintln!("warning: {w}");
@@ -488,9 +511,17 @@ fn run(cli: Cli) -> Result<(), String> {
             dataset,
             split,
             output,
+            dataset_args,
         } => {
-            let d = Dataset::load(&dataset, &split).map_err(|e| e.to_string())?;
+            let inputs = dataset_files(&dataset);
+            let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+            check_output_file(&output, &refs).map_err(|e| e.to_string())?;
+            let d = Dataset::load_with(&dataset, &split, &dataset_args.options())
+                .map_err(|e| e.to_string())?;
             let (set, _, r) = d.capture().map_err(|e| e.to_string())?;
+            for w in r.warnings() {
+                eprintln!("warning: {}: {w}", dataset.display());
+            }
             println!(
                 "{}",
                 serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?
@@ -514,7 +545,11 @@ fn run(cli: Cli) -> Result<(), String> {
             output,
             chunk_points,
             quiet,
+            dataset_args,
         } => {
+            let inputs = input_files(&input);
+            let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+            check_output_file(&output, &refs).map_err(|e| e.to_string())?;
             let space = match color {
                 ColorArg::Rgb => ColorSpace::Rgb,
                 ColorArg::Yiq => ColorSpace::Yiq,
@@ -538,7 +573,13 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             let spec = BackendSpec::parse(&backend, space, opts)?;
             let t = Instant::now();
-            let (field, report) = encode_input(&input, &spec, chunk_points as usize, quiet)?;
+            let (field, report) = encode_input(
+                &input,
+                &spec,
+                usize::try_from(chunk_points).unwrap_or(usize::MAX),
+                quiet,
+                &dataset_args,
+            )?;
             let secs = t.elapsed().as_secs_f64();
             plf_io::write_field(&output, &field).map_err(|e| e.to_string())?;
             let bytes = std::fs::metadata(&output).map_err(|e| e.to_string())?.len();
@@ -567,7 +608,14 @@ fn run(cli: Cli) -> Result<(), String> {
             spec,
             output,
             quiet,
-        } => plf_eval::cli::matrix(input.as_deref(), spec.as_deref(), &output, quiet),
+            dataset_args,
+        } => plf_eval::cli::matrix(
+            input.as_deref(),
+            spec.as_deref(),
+            &output,
+            quiet,
+            &dataset_args,
+        ),
         Command::Render {
             field,
             cameras,
@@ -578,12 +626,14 @@ fn run(cli: Cli) -> Result<(), String> {
             field,
             input,
             split,
-        } => plf_eval::cli::score(&field, &input, &split),
+            dataset_args,
+        } => plf_eval::cli::score(&field, &input, &split, &dataset_args),
         Command::Export {
             field,
             format,
             output,
         } => {
+            check_output_file(&output, &[&field]).map_err(|e| e.to_string())?;
             let f = plf_io::read_field(&field, &registry()).map_err(|e| e.to_string())?;
             match format {
                 FormatArg::Gs => {
@@ -613,7 +663,9 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            // Messages may quote untrusted text (file names, strings from files): control
+            // characters are shown escaped, never sent to the terminal.
+            eprintln!("error: {}", escape_control(&e, true));
             ExitCode::FAILURE
         }
     }

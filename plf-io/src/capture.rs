@@ -43,22 +43,138 @@ pub fn linear_to_srgb8(c: f32) -> u8 {
     (s * 255.0 + 0.5) as u8
 }
 
-#[derive(Debug, Deserialize)]
-struct FrameJson {
-    file_path: String,
-    transform_matrix: [[f32; 4]; 4],
+/// One frame of a transforms file.
+#[derive(Debug, Clone, Deserialize)]
+pub struct FrameJson {
+    /// The image, relative to the dataset folder, with or without `.png`.
+    pub file_path: String,
+    /// Camera-to-world, OpenGL convention (row-major).
+    pub transform_matrix: [[f32; 4]; 4],
 }
 
-#[derive(Debug, Deserialize)]
-struct TransformsJson {
-    camera_angle_x: Option<f32>,
-    fl_x: Option<f32>,
-    fl_y: Option<f32>,
-    cx: Option<f32>,
-    cy: Option<f32>,
-    w: Option<u32>,
-    h: Option<u32>,
-    frames: Vec<FrameJson>,
+/// A `transforms_{split}.json` (DESIGN 5), read and validated by [`Transforms::read`]: the
+/// same rules for capture and for every other command that takes cameras from such a file.
+#[derive(Debug, Clone, Deserialize)]
+pub struct Transforms {
+    /// Horizontal field of view, radians, in (0, pi) (needed unless `fl_x` is given).
+    pub camera_angle_x: Option<f32>,
+    /// Focal length in pixels along x (overrides `camera_angle_x`).
+    pub fl_x: Option<f32>,
+    /// Focal length in pixels along y (default `fl_x`).
+    pub fl_y: Option<f32>,
+    /// Principal point x, pixels.
+    pub cx: Option<f32>,
+    /// Principal point y, pixels.
+    pub cy: Option<f32>,
+    /// Image width, pixels (checked against every image).
+    pub w: Option<u32>,
+    /// Image height, pixels (checked against every image).
+    pub h: Option<u32>,
+    /// The views.
+    pub frames: Vec<FrameJson>,
+}
+
+impl Transforms {
+    /// Read and validate a transforms file: at least one frame; focal lengths finite and
+    /// positive; `cx`, `cy` finite; `w`, `h` not 0; `camera_angle_x` in (0, pi) when there is
+    /// no `fl_x`; every `transform_matrix` finite with non-degenerate axes.
+    ///
+    /// # Errors
+    /// [`IoError`] naming the file and the frame or key at fault.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = crate::files::read_regular_text(path, crate::files::MAX_TEXT_BYTES)?;
+        let t: Transforms =
+            serde_json::from_str(&text).map_err(|e| IoError::format(path, e.to_string()))?;
+        t.validate(path)?;
+        Ok(t)
+    }
+
+    fn validate(&self, tpath: &Path) -> Result<()> {
+        let t = self;
+        if t.frames.is_empty() {
+            return Err(IoError::format(
+                tpath,
+                "`frames` is empty: a split needs at least one calibrated view",
+            ));
+        }
+        if !(positive_finite(t.fl_x) && positive_finite(t.fl_y)) {
+            return Err(IoError::format(
+                tpath,
+                format!(
+                    "fl_x = {:?}, fl_y = {:?}: focal lengths must be finite and > 0",
+                    t.fl_x, t.fl_y
+                ),
+            ));
+        }
+        for (name, v) in [("cx", t.cx), ("cy", t.cy)] {
+            if v.is_some_and(|x| !x.is_finite()) {
+                return Err(IoError::format(
+                    tpath,
+                    format!("{name} = {v:?} is not finite"),
+                ));
+            }
+        }
+        for (name, v) in [("w", t.w), ("h", t.h)] {
+            if v == Some(0) {
+                return Err(IoError::format(
+                    tpath,
+                    format!("{name} = 0: an image needs pixels"),
+                ));
+            }
+        }
+        if t.fl_x.is_none() {
+            match t.camera_angle_x {
+                Some(a) if a.is_finite() && a > 0.0 && a < std::f32::consts::PI => {}
+                a => {
+                    return Err(IoError::format(
+                        tpath,
+                        format!(
+                            "camera_angle_x = {a:?}: without fl_x it must be a horizontal field of view in (0, pi) radians"
+                        ),
+                    ));
+                }
+            }
+        }
+        for (i, f) in t.frames.iter().enumerate() {
+            f.axes(i, tpath)?;
+        }
+        Ok(())
+    }
+
+    /// Horizontal field of view in radians for images `width` pixels wide: `camera_angle_x`, or
+    /// from `fl_x`.
+    pub fn fov_x(&self, width: u32) -> f32 {
+        match (self.fl_x, self.camera_angle_x) {
+            (Some(f), _) => 2.0 * (0.5 * width as f32 / f).atan(),
+            (None, Some(a)) => a,
+            (None, None) => std::f32::consts::FRAC_PI_2,
+        }
+    }
+}
+
+impl FrameJson {
+    /// Camera centre and unit axes (+X, +Y, +Z backward) of the frame.
+    ///
+    /// # Errors
+    /// [`IoError::Format`] naming `tpath` and frame `i` for a non-finite matrix or a zero axis.
+    pub fn axes(&self, i: usize, tpath: &Path) -> Result<(Vec3, [Vec3; 3])> {
+        let m = self.transform_matrix;
+        if m.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(IoError::format(
+                tpath,
+                format!("frame {i}: transform_matrix is not finite"),
+            ));
+        }
+        let col = |j: usize| Vec3::new(m[0][j], m[1][j], m[2][j]);
+        let axes = [col(0), col(1), col(2)].map(|a| a.normalize_or_zero());
+        if axes.contains(&Vec3::ZERO) {
+            return Err(IoError::format(
+                tpath,
+                format!("frame {i}: degenerate camera axes"),
+            ));
+        }
+        Ok((col(3), axes))
+    }
 }
 
 /// A calibrated view: pinhole intrinsics, camera-to-world pose (OpenGL convention) and image.
@@ -144,6 +260,38 @@ pub struct CaptureReport {
     pub samples: u64,
     /// Whether the depth test used the mesh.
     pub mesh_depth: bool,
+    /// Points that no view kept a sample of.
+    pub points_without_samples: u64,
+}
+
+impl CaptureReport {
+    /// Warnings a user should see: more than [`UNSEEN_WARNING_SHARE`] of the points have no
+    /// sample (their colour will be the fallback of an empty interpolant).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.points > 0
+            && self.points_without_samples as f64 > UNSEEN_WARNING_SHARE * self.points as f64
+        {
+            w.push(format!(
+                "{} of {} points ({:.0} %) were seen by no camera and get no colour: check the camera poses, intrinsics and image masks",
+                self.points_without_samples,
+                self.points,
+                100.0 * self.points_without_samples as f64 / self.points as f64
+            ));
+        }
+        w
+    }
+
+    /// The error for a capture that kept no sample at all.
+    fn no_samples(&self, transforms: &Path) -> IoError {
+        IoError::format(
+            transforms,
+            format!(
+                "no point was seen by any camera ({} points x {} views: {} facing away, {} outside the frame, {} background, {} hidden): check the transform_matrix convention (camera-to-world, OpenGL: the camera looks down -Z) and camera_angle_x / fl_x",
+                self.points, self.views, self.facing, self.frame, self.alpha, self.depth
+            ),
+        )
+    }
 }
 
 /// One view's kept samples (point, colour) and its removals (facing, frame, alpha, depth).
@@ -160,6 +308,8 @@ pub struct Dataset {
     pub mesh: Option<TriMesh>,
     /// The views of the split.
     pub views: Vec<View>,
+    /// The transforms file the views came from (named in errors).
+    pub transforms: PathBuf,
 }
 
 fn find_image(dir: &Path, file_path: &str) -> PathBuf {
@@ -171,21 +321,141 @@ fn find_image(dir: &Path, file_path: &str) -> PathBuf {
     if with.exists() { with } else { p }
 }
 
+/// The files a capture of the dataset `dir` may read: points, mesh, manifest, every
+/// `transforms_*.json` and the images they name (as far as they can be read), so that a command
+/// can refuse an output that would replace one of them.
+pub fn dataset_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = ["points.ply", "mesh.ply", crate::manifest::MANIFEST_NAME]
+        .iter()
+        .map(|f| dir.join(f))
+        .collect();
+    for split in ["train", "val", "test"] {
+        let t = dir.join(format!("transforms_{split}.json"));
+        if let Ok(text) = crate::files::read_regular_text(&t, crate::files::MAX_TEXT_BYTES)
+            && let Ok(tj) = serde_json::from_str::<Transforms>(&text)
+        {
+            files.extend(tj.frames.iter().map(|f| find_image(dir, &f.file_path)));
+        }
+        files.push(t);
+    }
+    files
+}
+
+/// How strictly a dataset is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CaptureOptions {
+    /// Refuse a dataset without a manifest ([`crate::manifest`]) or one whose files disagree
+    /// with it (the default). Turn off for a hand-made dataset such as real photographs; image
+    /// sizes are still checked against the transforms file.
+    pub require_manifest: bool,
+    /// Accept a `file_path` that leaves the dataset folder (absolute, or through `..`). Off by
+    /// default: a transforms file should not make the program read files elsewhere.
+    pub allow_outside: bool,
+}
+
+impl Default for CaptureOptions {
+    fn default() -> Self {
+        Self {
+            require_manifest: true,
+            allow_outside: false,
+        }
+    }
+}
+
+/// Share of points without any sample above which capture warns.
+pub const UNSEEN_WARNING_SHARE: f64 = 0.2;
+
+/// Whether a `file_path` stays inside the dataset folder: relative, with no `..`.
+fn stays_inside(file_path: &str) -> bool {
+    Path::new(file_path).components().all(|c| {
+        matches!(
+            c,
+            std::path::Component::Normal(_) | std::path::Component::CurDir
+        )
+    })
+}
+
+/// `path` relative to `dir`, `/`-separated, when it lies inside it.
+fn relative_to(path: &Path, dir: &Path) -> Option<String> {
+    path.strip_prefix(dir).ok().map(|r| {
+        r.components()
+            .filter_map(|c| match c {
+                std::path::Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+            .join("/")
+    })
+}
+
+fn positive_finite(v: Option<f32>) -> bool {
+    v.is_none_or(|x| x.is_finite() && x > 0.0)
+}
+
+/// Decode an image that is a regular file (never a FIFO or a device), under the image crate's
+/// default memory limits.
+fn open_image(path: &Path) -> Result<RgbaImage> {
+    let (file, _) = crate::files::open_regular(path)?;
+    image::ImageReader::new(std::io::BufReader::new(file))
+        .with_guessed_format()
+        .map_err(|e| IoError::io(path, e))?
+        .decode()
+        .map_err(|e| IoError::format(path, e.to_string()))
+        .map(|i| i.to_rgba8())
+}
+
 impl Dataset {
+    /// Load `dir`'s points, mesh (if any) and the views of `split` (`train`, `val` or `test`)
+    /// with the default [`CaptureOptions`]: the manifest is required, and every `file_path`
+    /// stays inside `dir`.
+    ///
+    /// # Errors
+    /// As [`Dataset::load_with`].
+    pub fn load(dir: &Path, split: &str) -> Result<Self> {
+        Self::load_with(dir, split, &CaptureOptions::default())
+    }
+
     /// Load `dir`'s points, mesh (if any) and the views of `split` (`train`, `val` or `test`).
     ///
     /// # Errors
-    /// [`IoError`] naming the file: a missing or malformed `transforms_{split}.json`, points
-    /// without normals, an unreadable image, or intrinsics that cannot be determined.
-    pub fn load(dir: &Path, split: &str) -> Result<Self> {
+    /// [`IoError`] naming the file: a missing or malformed `transforms_{split}.json`, one with
+    /// no frames, a `file_path` outside `dir` (unless allowed), a missing manifest or files that
+    /// disagree with it (when required), points without normals, an unreadable image, an image
+    /// whose size disagrees with `w` / `h`, or intrinsics that cannot be determined or are not
+    /// finite and positive.
+    pub fn load_with(dir: &Path, split: &str, options: &CaptureOptions) -> Result<Self> {
+        let tpath = dir.join(format!("transforms_{split}.json"));
+        let t = Transforms::read(&tpath)?;
+        let mut images = Vec::with_capacity(t.frames.len().min(1 << 16));
+        for (i, f) in t.frames.iter().enumerate() {
+            if !options.allow_outside && !stays_inside(&f.file_path) {
+                return Err(IoError::format(
+                    &tpath,
+                    format!(
+                        "frame {i}: file_path {:?} leaves the dataset folder (absolute or through ..); pass --allow-outside to read it anyway",
+                        f.file_path
+                    ),
+                ));
+            }
+            images.push(find_image(dir, &f.file_path));
+        }
         let points_path = dir.join("points.ply");
+        let mesh_path = dir.join("mesh.ply");
+        let has_mesh = mesh_path.exists();
+        if options.require_manifest {
+            let mut used = vec!["points.ply".to_owned(), format!("transforms_{split}.json")];
+            if has_mesh {
+                used.push("mesh.ply".into());
+            }
+            used.extend(images.iter().filter_map(|p| relative_to(p, dir)));
+            crate::manifest::verify_manifest(dir, &used)?;
+        }
         let pts = read_ply(&points_path)?;
         let normals = pts.normals.ok_or_else(|| IoError::Missing {
             path: points_path.clone(),
             what: "vertex properties nx, ny, nz (normals); a capture needs them".into(),
         })?;
-        let mesh_path = dir.join("mesh.ply");
-        let mesh = if mesh_path.exists() {
+        let mesh = if has_mesh {
             let m = read_ply(&mesh_path)?;
             Some(
                 TriMesh::new(m.positions, m.faces)
@@ -194,53 +464,43 @@ impl Dataset {
         } else {
             None
         };
-        let tpath = dir.join(format!("transforms_{split}.json"));
-        let text = std::fs::read_to_string(&tpath).map_err(|e| IoError::io(&tpath, e))?;
-        let t: TransformsJson =
-            serde_json::from_str(&text).map_err(|e| IoError::format(&tpath, e.to_string()))?;
         let views = t
             .frames
             .par_iter()
+            .zip(images)
             .enumerate()
-            .map(|(i, f)| {
-                let path = find_image(dir, &f.file_path);
-                let image = image::open(&path)
-                    .map_err(|e| IoError::format(&path, e.to_string()))?
-                    .to_rgba8();
-                let (w, h) = (
-                    t.w.unwrap_or(image.width()) as f32,
-                    t.h.unwrap_or(image.height()) as f32,
-                );
+            .map(|(i, (f, path))| {
+                let image = open_image(&path)?;
+                if t.w.is_some_and(|w| w != image.width())
+                    || t.h.is_some_and(|h| h != image.height())
+                {
+                    return Err(IoError::format(
+                        &path,
+                        format!(
+                            "frame {i}: the image is {}x{} but {} says w = {}, h = {}",
+                            image.width(),
+                            image.height(),
+                            tpath.display(),
+                            t.w.map_or("-".into(), |w| w.to_string()),
+                            t.h.map_or("-".into(), |h| h.to_string())
+                        ),
+                    ));
+                }
+                let (w, h) = (image.width() as f32, image.height() as f32);
                 let fx = match (t.fl_x, t.camera_angle_x) {
                     (Some(f), _) => f,
-                    (None, Some(a)) if a > 0.0 && a < std::f32::consts::PI => {
-                        0.5 * w / (0.5 * a).tan()
-                    }
-                    _ => {
+                    (None, Some(a)) => 0.5 * w / (0.5 * a).tan(),
+                    (None, None) => {
                         return Err(IoError::format(
                             &tpath,
-                            format!("frame {i}: neither fl_x nor a valid camera_angle_x"),
+                            format!("frame {i}: neither fl_x nor camera_angle_x"),
                         ));
                     }
                 };
-                let m = f.transform_matrix;
-                if m.iter().flatten().any(|x| !x.is_finite()) {
-                    return Err(IoError::format(
-                        &tpath,
-                        format!("frame {i}: transform_matrix is not finite"),
-                    ));
-                }
-                let col = |j: usize| Vec3::new(m[0][j], m[1][j], m[2][j]);
-                let axes = [col(0), col(1), col(2)].map(|a| a.normalize_or_zero());
-                if axes.contains(&Vec3::ZERO) {
-                    return Err(IoError::format(
-                        &tpath,
-                        format!("frame {i}: degenerate camera axes"),
-                    ));
-                }
+                let (position, axes) = f.axes(i, &tpath)?;
                 Ok(View {
                     path,
-                    position: col(3),
+                    position,
                     axes,
                     focal: [fx, t.fl_y.unwrap_or(fx)],
                     centre: [t.cx.unwrap_or(0.5 * w), t.cy.unwrap_or(0.5 * h)],
@@ -253,6 +513,7 @@ impl Dataset {
             normals,
             mesh,
             views,
+            transforms: tpath,
         })
     }
 
@@ -297,13 +558,18 @@ impl Dataset {
     /// of points' samples at a time instead.
     ///
     /// # Errors
-    /// [`IoError::Data`] when the points are invalid (a zero normal, naming the point).
+    /// [`IoError::Data`] when the points are invalid (a zero normal, naming the point);
+    /// [`IoError::Format`] naming the transforms file when no view kept any sample.
     pub fn capture(&self) -> Result<(SampleSet, Vec<u32>, CaptureReport)> {
         let mut chunks = self.capture_chunks(self.positions.len().max(1));
         let (set, cams) = match chunks.next() {
             Some(c) => c?,
             None => (SampleSet::default(), Vec::new()),
         };
+        // The item after the last chunk is the error of a capture that kept nothing.
+        if let Some(Err(e)) = chunks.next() {
+            return Err(e);
+        }
         Ok((set, cams, chunks.report()))
     }
 
@@ -312,7 +578,8 @@ impl Dataset {
     /// the view of each sample. Memory holds one chunk's samples and, without a mesh, one depth
     /// map per view (computed once, from every point), never every point's times every view's.
     /// [`CaptureChunks::report`] sums the chunks read so far; the chunks, concatenated, equal
-    /// [`Dataset::capture`]'s samples.
+    /// [`Dataset::capture`]'s samples. When no view kept any sample, one more item follows the
+    /// last chunk: the error saying so.
     ///
     /// # Panics
     /// When `chunk` is 0.
@@ -336,6 +603,7 @@ impl Dataset {
             next: 0,
             spacing,
             depth_maps,
+            checked: false,
             report: CaptureReport {
                 views: self.views.len(),
                 mesh_depth: self.mesh.is_some(),
@@ -448,6 +716,7 @@ impl Dataset {
             r.depth += rm[3];
         }
         r.samples += set.sample_count() as u64;
+        r.points_without_samples += counts.iter().filter(|&&c| c == 0).count() as u64;
         Ok((set, cams))
     }
 }
@@ -459,6 +728,7 @@ pub struct CaptureChunks<'a> {
     next: usize,
     spacing: f32,
     depth_maps: Vec<Vec<f32>>,
+    checked: bool,
     report: CaptureReport,
 }
 
@@ -475,6 +745,12 @@ impl Iterator for CaptureChunks<'_> {
     fn next(&mut self) -> Option<Self::Item> {
         let n = self.dataset.positions.len();
         if self.next >= n {
+            if !self.checked {
+                self.checked = true;
+                if self.report.samples == 0 {
+                    return Some(Err(self.report.no_samples(&self.dataset.transforms)));
+                }
+            }
             return None;
         }
         let range = self.next..(self.next + self.chunk).min(n);

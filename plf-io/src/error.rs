@@ -33,6 +33,23 @@ pub enum IoError {
         /// What is missing (for example "vertex properties nx, ny, nz (normals)").
         what: String,
     },
+    /// An output path is refused before any work: it is an input, or an existing file that is
+    /// not a regular file.
+    #[error("{path}: refused as an output: {reason}")]
+    Output {
+        /// The output path as the user gave it.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// A size (of a file, or one a file or flag asks for) exceeds what this program allows.
+    #[error("{path}: {reason}")]
+    Limit {
+        /// The file (or flag) the size comes from.
+        path: PathBuf,
+        /// The size, the limit and the estimate.
+        reason: String,
+    },
     /// The data read are invalid for the core (a zero normal, a NaN position, ...).
     #[error("{path}: {source}")]
     Data {

@@ -8,6 +8,8 @@
 mod atomic;
 pub mod capture;
 mod error;
+pub mod files;
+pub mod manifest;
 pub mod plf;
 pub mod ply;
 pub mod samples;

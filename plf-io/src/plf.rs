@@ -41,6 +41,11 @@ pub enum PlfError {
     /// Written by a newer version of the format.
     #[error("format version {0} is newer than this reader's {VERSION}")]
     UnsupportedVersion(u32),
+    /// Version 0: no such version was ever written (versions start at 1).
+    #[error(
+        "format version 0 does not exist (versions start at 1; this reader reads 1 to {VERSION})"
+    )]
+    InvalidVersion,
     /// The file ends before a field that its lengths announce.
     #[error("truncated: {what} needs {need} bytes at offset {at}, only {have} remain")]
     Truncated {
@@ -206,7 +211,10 @@ fn check(
         return Err(PlfError::BadMagic);
     }
     let version = c.u32("version")?;
-    if version > VERSION || version == 0 {
+    if version == 0 {
+        return Err(PlfError::InvalidVersion);
+    }
+    if version > VERSION {
         return Err(PlfError::UnsupportedVersion(version));
     }
     let hlen = c.u32("header length")?;
@@ -224,6 +232,11 @@ fn check(
     let klen = h.u8("kind length")?;
     let kind = String::from_utf8(h.take(u64::from(klen), "kind")?.to_vec())
         .map_err(|_| PlfError::Header("kind is not UTF-8".into()))?;
+    if !plf_core::is_valid_kind(&kind) {
+        return Err(PlfError::Header(format!(
+            "kind {kind:?} is not a lowercase name (a-z, 0-9, -, _)"
+        )));
+    }
     let parameters = h.string("parameters")?;
     let source = h.string("source")?;
     let points_at = c.at;
@@ -292,10 +305,31 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
     let normals = floats(points_at + 12 * n, n);
     let points =
         PointCloud::new(positions, normals).map_err(|e| PlfError::Points(e.to_string()))?;
-    let mut de = postcard::Deserializer::from_bytes(&bytes[payload.clone()]);
-    let mut erased = <dyn erased_serde::Deserializer<'_>>::erase(&mut de);
-    let representation =
-        (reg.deserialize)(&mut erased).map_err(|e| PlfError::Payload(e.to_string()))?;
+    let payload_bytes = &bytes[payload.clone()];
+    let mut de = postcard::Deserializer::from_bytes(payload_bytes);
+    let decoded = {
+        let mut erased = <dyn erased_serde::Deserializer<'_>>::erase(&mut de);
+        (reg.deserialize)(&mut erased)
+    };
+    // Where decoding stopped: the bytes the deserializer did not consume.
+    let used = payload_bytes.len() - de.finalize().map_or(0, <[u8]>::len);
+    let representation = decoded.map_err(|e| {
+        PlfError::Payload(format!(
+            "does not decode as `{}` (stopped at payload byte {used} of {}, file offset {}): {e}",
+            head.kind,
+            payload_bytes.len(),
+            payload.start + used
+        ))
+    })?;
+    if used != payload_bytes.len() {
+        return Err(PlfError::Payload(format!(
+            "{} unexpected bytes after the `{}` data (payload byte {used} of {}, file offset {})",
+            payload_bytes.len() - used,
+            head.kind,
+            payload_bytes.len(),
+            payload.start + used
+        )));
+    }
     if representation.point_count() != n {
         return Err(PlfError::Payload(format!(
             "{} points in the payload, {n} in the header",
@@ -319,9 +353,10 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
 ///
 /// # Errors
 /// [`IoError::Io`] when the file cannot be read, [`IoError::Format`] naming the file and the
-/// [`PlfError`].
+/// [`PlfError`] (also for a FIFO, a device or a folder, which are never read),
+/// [`IoError::Limit`] for a file larger than [`crate::files::max_binary_bytes`].
 pub fn read_field(path: &Path, registry: &Registry) -> Result<Field> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
     from_bytes(&bytes, registry).map_err(|e| IoError::format(path, e.to_string()))
 }
 
@@ -330,6 +365,6 @@ pub fn read_field(path: &Path, registry: &Registry) -> Result<Field> {
 /// # Errors
 /// As [`read_field`].
 pub fn read_header(path: &Path) -> Result<PlfHeader> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
     header_from_bytes(&bytes).map_err(|e| IoError::format(path, e.to_string()))
 }

@@ -1,7 +1,6 @@
 //! PLY point clouds and triangle meshes (ascii and binary little endian), through `ply-rs-bw`.
 
-use std::fs::File;
-use std::io::{BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::path::Path;
 
 use plf_core::glam::Vec3;
@@ -67,10 +66,53 @@ fn index_list(p: &Property) -> Option<Vec<i64>> {
 /// # Errors
 /// [`IoError::Io`] when the file cannot be read, [`IoError::Format`] for a malformed file, a
 /// non-finite coordinate (naming the vertex) or a face index out of range (naming the face),
-/// [`IoError::Missing`] when there is no `vertex` element with `x, y, z`.
+/// [`IoError::Missing`] when there is no `vertex` element with `x, y, z`; [`IoError::Format`]
+/// too for a path that is not a regular file (a FIFO, a device) or a header whose element
+/// counts exceed the file; [`IoError::Limit`] for a file over
+/// [`crate::files::max_binary_bytes`].
 pub fn read_ply(path: &Path) -> Result<PlyData> {
-    let file = File::open(path).map_err(|e| IoError::io(path, e))?;
-    read_ply_from(&mut BufReader::new(file), path)
+    let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
+    check_element_counts(&bytes, path)?;
+    read_ply_from(&mut &bytes[..], path)
+}
+
+/// Refuse a header whose element counts cannot fit in the bytes after it (every element takes
+/// at least one byte in any encoding), before a parser allocates for them.
+fn check_element_counts(bytes: &[u8], path: &Path) -> Result<()> {
+    const END: &[u8] = b"end_header";
+    let Some(end) = bytes.windows(END.len()).position(|w| w == END) else {
+        return Err(IoError::format(path, "not a PLY file: no end_header line"));
+    };
+    let body = (bytes.len() - end - END.len()) as u64;
+    let header = String::from_utf8_lossy(&bytes[..end]);
+    for (line_no, line) in header.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() != Some("element") {
+            continue;
+        }
+        let (name, count) = (words.next().unwrap_or(""), words.next().unwrap_or(""));
+        let Ok(count) = count.parse::<u64>() else {
+            return Err(IoError::format(
+                path,
+                format!(
+                    "header line {}: element `{}` has count {count:?}, not a whole number",
+                    line_no + 1,
+                    crate::files::escape_control(name, false)
+                ),
+            ));
+        };
+        if count > body {
+            return Err(IoError::format(
+                path,
+                format!(
+                    "header line {}: element `{}` declares {count} entries but only {body} bytes follow the header",
+                    line_no + 1,
+                    crate::files::escape_control(name, false)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// As [`read_ply`], from any reader; `path` names the source in errors.
@@ -275,6 +317,18 @@ mod tests {
         );
         let e = read_ply_from(&mut &b"not a ply"[..], Path::new("junk.ply")).unwrap_err();
         assert!(e.to_string().contains("junk.ply"), "{e}");
+    }
+
+    #[test]
+    fn absurd_element_counts_and_special_files_are_refused_before_parsing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("huge.ply");
+        let text = "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+        std::fs::write(&p, text).unwrap();
+        let e = read_ply(&p).unwrap_err().to_string();
+        assert!(e.contains("1000000000000") && e.contains("line 3"), "{e}");
+        let e = read_ply(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(e.contains("character device"), "{e}");
     }
 
     #[test]

@@ -64,9 +64,11 @@ pub fn write_samples(path: &Path, set: &SampleSet, source: &str) -> Result<()> {
 ///
 /// # Errors
 /// [`IoError::Format`] naming the file for a wrong magic, a newer version, a truncated or
-/// damaged file; [`IoError::Data`] for invalid samples (naming the point and sample).
+/// damaged file, trailing bytes inside the payload, or a path that is not a regular file;
+/// [`IoError::Limit`] for a file larger than [`crate::files::max_binary_bytes`];
+/// [`IoError::Data`] for invalid samples (naming the point and sample).
 pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
-    let bytes = std::fs::read(path).map_err(|e| IoError::io(path, e))?;
+    let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
     let bad = |m: &str| IoError::format(path, m.to_owned());
     if bytes.len() < 24 || bytes[..8] != SAMPLES_MAGIC {
         return Err(bad("not a samples file (wrong magic or too short)"));
@@ -91,8 +93,15 @@ pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
     if stored != crc32fast::hash(&bytes[..end]) {
         return Err(bad("checksum mismatch: the file is damaged"));
     }
-    let d: SamplesData =
-        postcard::from_bytes(&bytes[20..end]).map_err(|e| bad(&format!("payload: {e}")))?;
+    let (d, rest): (SamplesData, _) = postcard::take_from_bytes(&bytes[20..end])
+        .map_err(|e| bad(&format!("payload (file offset 20): {e}")))?;
+    if !rest.is_empty() {
+        return Err(bad(&format!(
+            "{} unexpected bytes after the payload's data (file offset {})",
+            rest.len(),
+            end - rest.len()
+        )));
+    }
     let v = |a: Vec<[f32; 3]>| a.into_iter().map(Vec3::from_array).collect::<Vec<_>>();
     let data_err = |e| IoError::Data {
         path: path.into(),

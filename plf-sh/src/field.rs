@@ -76,6 +76,18 @@ impl From<ShField> for ShFieldData {
     }
 }
 
+impl ShField {
+    /// Read the stored form and validate it, keeping the validation's message in the error
+    /// (a serde `try_from` would lose it in formats such as postcard, whose custom errors carry
+    /// no text).
+    pub(crate) fn deserialize_stored(
+        de: &mut dyn erased_serde::Deserializer<'_>,
+    ) -> std::result::Result<Self, erased_serde::Error> {
+        let d: ShFieldData = erased_serde::deserialize(de)?;
+        Self::try_from(d).map_err(<erased_serde::Error as serde::de::Error>::custom)
+    }
+}
+
 impl TryFrom<ShFieldData> for ShField {
     type Error = Error;
     fn try_from(d: ShFieldData) -> Result<Self> {
@@ -88,8 +100,8 @@ impl ShField {
     ///
     /// # Errors
     /// [`Error::Layout`] when an order exceeds [`MAX_FIELD_ORDER`], the level exceeds the
-    /// deepest, the coefficient count is not a whole number of points, or a coefficient is not
-    /// finite.
+    /// deepest, the coefficient count is not a whole number of points, a coefficient is not
+    /// finite, or a stored fit parameter (the damping) is not finite and >= 0.
     pub fn from_parts(
         plan: ChannelPlan,
         fit: ShFit,
@@ -99,6 +111,13 @@ impl ShField {
         coeffs: Vec<f32>,
     ) -> Result<Self> {
         let orders = plan.budgets();
+        if let ShFit::LeastSquares { damping } = fit
+            && !(damping.is_finite() && damping >= 0.0)
+        {
+            return Err(Error::Layout(format!(
+                "sh: stored least-squares damping {damping} is not a finite value >= 0"
+            )));
+        }
         if let Some(&o) = orders.iter().find(|&&o| o > MAX_FIELD_ORDER) {
             return Err(Error::Layout(format!(
                 "sh: order {o} exceeds {MAX_FIELD_ORDER}"

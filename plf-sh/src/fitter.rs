@@ -188,11 +188,18 @@ fn fit_matrix(params: &ValidShParams, rs: &SphereResampler, order: usize) -> Res
                 g[(i, i)] += damping * lap * lap;
             }
         }
-        let llt = g.llt(Side::Lower).map_err(|e| Error::Numerical {
-            point: usize::MAX,
-            reason: format!(
-                "least-squares normal matrix of order {order} on {n} directions is not positive definite ({e:?}); use more directions or damping > 0"
-            ),
+        let llt = g.llt(Side::Lower).map_err(|e| Error::InvalidParameter {
+            name: "fit",
+            reason: if damping == 0.0 {
+                format!(
+                    "the least-squares normal matrix of order {order} on {n} directions is not positive definite without damping ({e:?}); use more directions or damping > 0"
+                )
+            } else {
+                format!(
+                    "the least-squares normal matrix of order {order} on {n} directions with damping {damping} is not positive definite ({e:?}); use more directions or a damping near the default {}",
+                    ShFit::DEFAULT_DAMPING
+                )
+            },
         })?;
         m = llt.solve(&m);
     }

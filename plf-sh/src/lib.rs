@@ -23,7 +23,7 @@ pub use basis::{
 };
 pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
-pub use params::{BandWindow, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
+pub use params::{BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
 pub use rotate::{ShRotation, gauss_legendre};
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
 
@@ -32,7 +32,7 @@ use plf_core::{Registration, Representation};
 fn deserialize(
     de: &mut dyn erased_serde::Deserializer<'_>,
 ) -> Result<Box<dyn Representation>, erased_serde::Error> {
-    let field: ShField = erased_serde::deserialize(de)?;
+    let field = ShField::deserialize_stored(de)?;
     Ok(Box::new(field))
 }
 

@@ -10,6 +10,10 @@ use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 /// Highest SH order a field may store (u16 in the file; 65,536 coefficients per channel).
 pub const MAX_FIELD_ORDER: u32 = 255;
 
+/// Largest damping term damping (L (L + 1))^2 that [`ShParams::check`] accepts: far beyond any
+/// useful damping (1e12 already leaves only band 0), far below overflow.
+pub const MAX_DAMPING_TERM: f64 = 1e200;
+
 /// How the coefficients are computed from the resampled sphere values.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -111,7 +115,7 @@ impl ShParams {
     /// # Errors
     /// [`Error::InvalidParameter`] naming `order` (each channel's, at most [`MAX_FIELD_ORDER`]),
     /// `directions` (1 to the largest level; for least squares at least (L + 1)^2), or
-    /// `damping` (finite, >= 0).
+    /// `damping` (finite, >= 0, and damping (L (L + 1))^2 at most [`MAX_DAMPING_TERM`]).
     pub fn check(self) -> Result<ValidShParams> {
         for (c, &b) in self.plan.budgets().iter().enumerate() {
             if b > MAX_FIELD_ORDER {
@@ -144,6 +148,20 @@ impl ShParams {
                 return Err(Error::InvalidParameter {
                     name: "damping",
                     reason: format!("{damping} is not a finite value >= 0"),
+                });
+            }
+            // The damping enters the normal matrix as damping (l (l + 1))^2 beside entries of
+            // order 1; past 1e12 it already zeroes every band above 0, and near f64::MAX it
+            // overflows to infinity.
+            let lap = (max_order * (max_order + 1)) as f64;
+            if damping * lap * lap > MAX_DAMPING_TERM {
+                return Err(Error::InvalidParameter {
+                    name: "damping",
+                    reason: format!(
+                        "{damping} is too large: damping (L (L + 1))^2 = {:e} exceeds {MAX_DAMPING_TERM:e} at order {max_order}; the default is {}",
+                        damping * lap * lap,
+                        ShFit::DEFAULT_DAMPING
+                    ),
                 });
             }
             if damping == 0.0 && n < sh_count(max_order) {

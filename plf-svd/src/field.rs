@@ -78,6 +78,18 @@ impl From<SvdField> for SvdFieldData {
     }
 }
 
+impl SvdField {
+    /// Read the stored form and validate it, keeping the validation's message in the error
+    /// (a serde `try_from` would lose it in formats such as postcard, whose custom errors carry
+    /// no text).
+    pub(crate) fn deserialize_stored(
+        de: &mut dyn erased_serde::Deserializer<'_>,
+    ) -> std::result::Result<Self, erased_serde::Error> {
+        let d: SvdFieldData = erased_serde::deserialize(de)?;
+        Self::try_from(d).map_err(<erased_serde::Error as serde::de::Error>::custom)
+    }
+}
+
 impl TryFrom<SvdFieldData> for SvdField {
     type Error = Error;
     fn try_from(d: SvdFieldData) -> Result<Self> {
@@ -100,7 +112,8 @@ impl SvdField {
     ///
     /// # Errors
     /// [`Error::Layout`] when the grid is out of range, a rank exceeds min(m, n), the arrays
-    /// disagree in length, or a stored number is not finite.
+    /// disagree in length, a stored number is not finite, or the stored truncation is out of
+    /// range (a threshold outside [0, 1] or NaN).
     #[allow(clippy::too_many_arguments)]
     pub fn from_parts(
         rows: u32,
@@ -116,6 +129,14 @@ impl SvdField {
         let (m, n) = (rows as usize, cols as usize);
         if m == 0 || n == 0 || m > MAX_GRID_SIDE || n > MAX_GRID_SIDE {
             return Err(Error::Layout(format!("svd grid {m}x{n} is out of range")));
+        }
+        match truncation {
+            Truncation::Threshold { tau } if !(0.0..=1.0).contains(&tau) => {
+                return Err(Error::Layout(format!(
+                    "svd: stored threshold {tau} is not a finite value in [0, 1]"
+                )));
+            }
+            _ => {}
         }
         if means.len() != ranks.len() {
             return Err(Error::Layout(format!(

@@ -27,7 +27,7 @@ use plf_core::{Registration, Representation};
 fn deserialize(
     de: &mut dyn erased_serde::Deserializer<'_>,
 ) -> Result<Box<dyn Representation>, erased_serde::Error> {
-    let field: SvdField = erased_serde::deserialize(de)?;
+    let field = SvdField::deserialize_stored(de)?;
     Ok(Box::new(field))
 }
 

@@ -273,13 +273,27 @@ pub enum SceneError {
         message: String,
     },
     /// A value is out of range.
-    #[error("{path}: field `{field}`: {reason}")]
+    #[error("{path}{loc}: field `{field}`: {reason}", path = .path.display(), loc = line_suffix(*.line))]
     Invalid {
         /// The file.
         path: PathBuf,
-        /// The field, dotted (`cameras.count`).
+        /// The field, dotted (`cameras.count`, `lights[0].position`).
         field: String,
+        /// The line of the field in the file (1-based), where it is written there.
+        line: Option<usize>,
         /// What is wrong.
+        reason: String,
+    },
+    /// The scene asks for more memory than this program allows; the message gives the estimate.
+    #[error("{path}{loc}: field `{field}`: {reason}", path = .path.display(), loc = line_suffix(*.line))]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// The field whose size is too large.
+        field: String,
+        /// Its line in the file.
+        line: Option<usize>,
+        /// The estimate and the limit.
         reason: String,
     },
     /// A file the scene refers to could not be read.
@@ -292,39 +306,278 @@ pub enum SceneError {
     },
 }
 
+fn line_suffix(line: Option<usize>) -> String {
+    line.map_or_else(String::new, |l| format!(":{l}"))
+}
+
+/// Line (1-based) of byte `at` in `text`.
+fn line_of(text: &str, at: usize) -> usize {
+    1 + text.as_bytes()[..at.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+}
+
+/// The line where a dotted field (`lights[1].position`, `cameras.count`) is written, if it is.
+fn locate_field(text: &str, field: &str) -> Option<usize> {
+    use toml::de::{DeTable, DeValue};
+    let doc = DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let mut found = None;
+    for part in field.split('.') {
+        let (name, index) = match part.split_once('[') {
+            Some((n, i)) => (n, i.trim_end_matches(']').parse::<usize>().ok()),
+            None => (part, None),
+        };
+        let (key, value) = table.get_key_value(name)?;
+        let mut value = value;
+        found = Some(key.span().start);
+        if let Some(i) = index {
+            let DeValue::Array(a) = value.get_ref() else {
+                return found.map(|at| line_of(text, at));
+            };
+            value = a.get(i)?;
+            found = Some(value.span().start);
+        }
+        match value.get_ref() {
+            DeValue::Table(t) => table = t,
+            _ => break,
+        }
+    }
+    found.map(|at| line_of(text, at))
+}
+
+/// Every float in the file must be finite and within `f32` (every number of a scene is an
+/// `f32`): `nan`, `inf` or `1e39` anywhere is an error naming the field and line.
+fn check_numbers(text: &str, path: &Path) -> Result<(), SceneError> {
+    use toml::de::{DeTable, DeValue};
+    fn walk(
+        v: &DeValue<'_>,
+        at: usize,
+        field: &str,
+        text: &str,
+        path: &Path,
+    ) -> Result<(), SceneError> {
+        match v {
+            DeValue::Float(f) => {
+                let x: f64 = f.as_str().replace('_', "").parse().unwrap_or(f64::NAN);
+                if !x.is_finite() || x.abs() > f64::from(f32::MAX) {
+                    return Err(SceneError::Invalid {
+                        path: path.into(),
+                        field: field.into(),
+                        line: Some(line_of(text, at)),
+                        reason: format!("{} is not a finite number within f32 range", f.as_str()),
+                    });
+                }
+                Ok(())
+            }
+            DeValue::Array(a) => {
+                for (i, e) in a.iter().enumerate() {
+                    walk(
+                        e.get_ref(),
+                        e.span().start,
+                        &format!("{field}[{i}]"),
+                        text,
+                        path,
+                    )?;
+                }
+                Ok(())
+            }
+            DeValue::Table(t) => {
+                for (k, e) in t {
+                    let name = if field.is_empty() {
+                        k.get_ref().to_string()
+                    } else {
+                        format!("{field}.{}", k.get_ref())
+                    };
+                    walk(e.get_ref(), e.span().start, &name, text, path)?;
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+    let Ok(doc) = DeTable::parse(text) else {
+        return Ok(()); // the typed parse reports syntax errors with their line
+    };
+    walk(&DeValue::Table(doc.into_inner()), 0, "", text, path)
+}
+
+/// Points simulated at a time when checking a scene's memory estimate in
+/// [`SceneFile::parse`] (the default chunk of `encode`).
+pub const DEFAULT_CHUNK_POINTS: usize = 65_536;
+
 impl SceneFile {
     /// Parse scene text; `path` names it in errors.
     ///
     /// # Errors
-    /// [`SceneError::Parse`] with the parser's line and column, [`SceneError::Invalid`] for a
-    /// value out of range.
+    /// [`SceneError::Parse`] with the parser's line and column; [`SceneError::Invalid`] naming
+    /// the field and its line for a value out of range or a number that is not finite
+    /// anywhere in the file; [`SceneError::TooLarge`] when a count would need more memory than
+    /// this program allows when simulated in chunks of [`DEFAULT_CHUNK_POINTS`] points.
     pub fn parse(text: &str, path: &Path) -> Result<Self, SceneError> {
+        check_numbers(text, path)?;
         let f: SceneFile = toml::from_str(text).map_err(|e| SceneError::Parse {
             path: path.into(),
             message: e.to_string().trim_end().to_owned(),
         })?;
-        f.validate(path)?;
+        let with_line = |e: SceneError| match e {
+            SceneError::Invalid {
+                path,
+                field,
+                line: None,
+                reason,
+            } => SceneError::Invalid {
+                line: locate_field(text, &field),
+                path,
+                field,
+                reason,
+            },
+            SceneError::TooLarge {
+                path,
+                field,
+                line: None,
+                reason,
+            } => SceneError::TooLarge {
+                line: locate_field(text, &field),
+                path,
+                field,
+                reason,
+            },
+            e => e,
+        };
+        f.validate(path).map_err(with_line)?;
+        f.check_memory(path, DEFAULT_CHUNK_POINTS)
+            .map_err(with_line)?;
         Ok(f)
     }
 
-    /// Read and parse a scene file.
+    /// Read and parse a scene file (a regular file of at most
+    /// [`plf_io::files::MAX_TEXT_BYTES`]).
     ///
     /// # Errors
-    /// As [`SceneFile::parse`], and [`SceneError::Io`].
+    /// As [`SceneFile::parse`], and [`SceneError::Input`] when the file cannot be read, is not
+    /// a regular file or is too large.
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            path: path.into(),
-            source: e,
-        })?;
+        let text =
+            plf_io::files::read_regular_text(path, plf_io::files::MAX_TEXT_BYTES).map_err(|e| {
+                SceneError::Input {
+                    path: path.into(),
+                    source: e,
+                }
+            })?;
         Self::parse(&text, path)
+    }
+
+    /// Number of points the geometry asks for.
+    pub fn point_count(&self) -> usize {
+        match self.geometry {
+            GeometrySpec::Sphere { points, .. }
+            | GeometrySpec::Mesh { points, .. }
+            | GeometrySpec::Cup { points, .. } => points,
+        }
+    }
+
+    /// Estimated peak memory in bytes of simulating the scene `chunk_points` points at a time:
+    /// the points, the cameras, the cup's mesh, and one chunk's (point, camera) pairs and
+    /// held-out directions. An estimate for refusing absurd scenes before allocation, not a
+    /// measurement.
+    pub fn memory_estimate(&self, chunk_points: usize) -> f64 {
+        let points = self.point_count() as f64;
+        let chunk = points.min(chunk_points.max(1) as f64);
+        let cameras = self.cameras.count as f64;
+        let segments = match self.geometry {
+            GeometrySpec::Cup { segments, .. } => segments as f64,
+            _ => 0.0,
+        };
+        points * 96.0
+            + (cameras + self.heldout.cameras as f64) * 160.0
+            + segments * 1024.0
+            + chunk * (cameras * 32.0 + self.heldout.directions as f64 * 28.0)
+    }
+
+    /// Refuse a scene whose [`SceneFile::memory_estimate`] for chunks of `chunk_points` points
+    /// exceeds [`plf_io::files::memory_budget`], naming the largest count.
+    ///
+    /// # Errors
+    /// [`SceneError::TooLarge`] with the estimate.
+    pub fn check_memory(&self, path: &Path, chunk_points: usize) -> Result<(), SceneError> {
+        let estimate = self.memory_estimate(chunk_points);
+        let budget = plf_io::files::memory_budget() as f64;
+        if estimate <= budget {
+            return Ok(());
+        }
+        let points = self.point_count();
+        let segments = match self.geometry {
+            GeometrySpec::Cup { segments, .. } => segments,
+            _ => 0,
+        };
+        let mut counts = [
+            ("cameras.count", "cameras", self.cameras.count),
+            (
+                "heldout.directions",
+                "held-out directions per point",
+                self.heldout.directions,
+            ),
+            ("heldout.cameras", "held-out cameras", self.heldout.cameras),
+            ("geometry.segments", "cup segments", segments),
+            ("geometry.points", "points", points),
+        ];
+        counts.sort_by_key(|c| std::cmp::Reverse(c.2));
+        let (field, label, value) = counts[0];
+        let reason = plf_io::files::check_memory(
+            path,
+            &format!(
+                "{value} {label} with {points} points (simulated {} points at a time)",
+                points.min(chunk_points.max(1))
+            ),
+            estimate,
+        )
+        .err()
+        .map_or_else(String::new, |e| match e {
+            plf_io::IoError::Limit { reason, .. } => reason,
+            e => e.to_string(),
+        });
+        Err(SceneError::TooLarge {
+            path: path.into(),
+            field: field.into(),
+            line: None,
+            reason,
+        })
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
         let bad = |field: &str, reason: String| SceneError::Invalid {
             path: path.into(),
             field: field.into(),
+            line: None,
             reason,
         };
+        let non_negative = |field: &str, v: &[f32]| -> Result<(), SceneError> {
+            if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v:?} must be finite and >= 0")))
+            }
+        };
+        let finite = |field: &str, v: &[f32]| -> Result<(), SceneError> {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v:?} is not finite")))
+            }
+        };
+        non_negative("ambient", &self.ambient)?;
+        if !self.material.albedo.iter().all(|a| (0.0..=1.0).contains(a)) {
+            return Err(bad(
+                "material.albedo",
+                format!("{:?} must lie in [0, 1] per channel", self.material.albedo),
+            ));
+        }
+        non_negative("material.specular", &self.material.specular)?;
+        if let GeometrySpec::Sphere { center, .. } = self.geometry {
+            finite("geometry.center", &center)?;
+        }
         let points = match self.geometry {
             GeometrySpec::Sphere { points, radius, .. } => {
                 if !(radius > 0.0 && radius.is_finite()) {
@@ -405,6 +658,26 @@ impl SceneFile {
             ));
         }
         for (i, l) in self.lights.iter().enumerate() {
+            match l {
+                LightSpec::Point { position, .. } => {
+                    finite(&format!("lights[{i}].position"), position)?;
+                }
+                LightSpec::Directional { direction, .. } => {
+                    finite(&format!("lights[{i}].direction"), direction)?;
+                }
+                LightSpec::Spot {
+                    position, target, ..
+                } => {
+                    finite(&format!("lights[{i}].position"), position)?;
+                    finite(&format!("lights[{i}].target"), target)?;
+                    if position == target {
+                        return Err(bad(
+                            &format!("lights[{i}].target"),
+                            "a spot light's target equals its position: it aims nowhere".into(),
+                        ));
+                    }
+                }
+            }
             let (LightSpec::Point { intensity, .. }
             | LightSpec::Directional { intensity, .. }
             | LightSpec::Spot { intensity, .. }) = l;

@@ -330,6 +330,7 @@ impl Scene {
         let invalid = |field: &str, reason: String| SceneError::Invalid {
             path: path.into(),
             field: field.into(),
+            line: None,
             reason,
         };
         let (positions, normals, offset_normals, mesh, occluder, convex, scale) = match &file
