@@ -540,6 +540,106 @@ mod tests {
         a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= tol)
     }
 
+    /// The worst conditioning of the triangulation's faces, (longest edge)^2 / (2 area): about
+    /// 1.15 for an equilateral triangle, unbounded for a sliver. Barycentric coordinates, and so
+    /// the interpolated value, carry a rounding error of about eps times this.
+    fn worst_condition(f: &TangentInterpolant) -> f64 {
+        let Inner::Delaunay { tri, .. } = &f.inner else {
+            return 1.0;
+        };
+        tri.inner_faces()
+            .map(|face| {
+                let [a, b, c] = face.positions();
+                let e2 = |p: Point2<f64>, q: Point2<f64>| (p.x - q.x).powi(2) + (p.y - q.y).powi(2);
+                let longest = e2(a, b).max(e2(b, c)).max(e2(c, a));
+                let area2 = ((b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y)).abs();
+                if area2 > 0.0 {
+                    longest / area2
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(1.0, f64::max)
+    }
+
+    /// An upper bound on the slope of the interpolant (per channel, per unit of (u, v)): over
+    /// every face, 1.5 (value range) (longest edge) / area, which bounds the gradient of the
+    /// barycentric interpolant on it (each barycentric coordinate has a gradient of (opposite
+    /// edge) / (2 area)); outside the hull the closest-point rule is no steeper than the hull's
+    /// faces. A sliver with different values at its corners is steep, and continuity tests
+    /// must allow for it.
+    fn slope_bound(f: &TangentInterpolant) -> f64 {
+        let Inner::Delaunay { tri, .. } = &f.inner else {
+            return 0.0;
+        };
+        tri.inner_faces()
+            .map(|face| {
+                let [a, b, c] = face.positions();
+                let e2 = |p: Point2<f64>, q: Point2<f64>| (p.x - q.x).powi(2) + (p.y - q.y).powi(2);
+                let longest = e2(a, b).max(e2(b, c)).max(e2(c, a)).sqrt();
+                let area = 0.5 * ((b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y)).abs();
+                let vals = face.vertices().map(|v| v.data().value);
+                let range = (0..3)
+                    .map(|k| {
+                        let (lo, hi) = vals
+                            .iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                                (lo.min(v[k]), hi.max(v[k]))
+                            });
+                        hi - lo
+                    })
+                    .fold(0.0, f64::max);
+                if area > 0.0 {
+                    1.5 * range * longest / area
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Tolerance of an affine reproduction test: 640 eps (values up to about 14 in size, a few
+    /// operations) times the worst face's conditioning.
+    fn affine_tolerance(f: &TangentInterpolant) -> f64 {
+        640.0 * f64::EPSILON * worst_condition(f)
+    }
+
+    /// The case that failed once on a fresh clone with an absolute tolerance (proptest seed
+    /// cc 38ee485e...): a nearly collinear, thin triangle, where the barycentric coordinates
+    /// lose digits in proportion to its conditioning. The error is rounding, within the
+    /// conditioning-scaled tolerance.
+    #[test]
+    fn affine_reproduction_on_a_thin_triangle_is_exact_to_its_conditioning() {
+        let pts = [
+            [0.02536, -0.15357],
+            [-0.27388, -0.68282],
+            [0.51899, 0.71931],
+        ];
+        let wts = [0.0, 0.23978, 0.20879];
+        let vals: Vec<Value3> = pts.iter().map(|&p| affine(p)).collect();
+        let f = TangentInterpolant::new(&pts, &vals).unwrap();
+        assert_eq!(f.shape(), InterpolantShape::Triangulated);
+        let cond = worst_condition(&f);
+        assert!(cond > 10.0, "the triangle is thin: condition {cond}");
+        let s: f64 = wts.iter().sum();
+        let q = [0usize, 1, 2].iter().fold([0.0, 0.0], |acc, &k| {
+            [
+                acc[0] + wts[k] / s * pts[k][0],
+                acc[1] + wts[k] / s * pts[k][1],
+            ]
+        });
+        let tol = affine_tolerance(&f);
+        assert!(
+            close(f.eval(q), affine(q), tol),
+            "{:?} vs {:?} (tol {tol:e})",
+            f.eval(q),
+            affine(q)
+        );
+        for p in &pts {
+            assert!(close(f.eval(*p), affine(*p), tol));
+        }
+    }
+
     fn disk_point() -> impl Strategy<Value = [f64; 2]> {
         (0.0f64..=1.0, 0.0f64..std::f64::consts::TAU).prop_map(|(r, a)| {
             let r = r.sqrt();
@@ -602,9 +702,12 @@ mod tests {
             let mut out = Vec::new();
             f.eval_indexed(&TargetIndex::new(&g), &mut out);
             prop_assert_eq!(out.len(), g.len());
+            // Both paths compute barycentric coordinates, possibly in neighbouring faces: they
+            // agree to rounding scaled by the faces' conditioning.
+            let tol = 256.0 * f64::EPSILON * worst_condition(&f);
             for (k, t) in g.iter().enumerate() {
                 let want = f.eval(*t);
-                prop_assert!(close(out[k], want, 256.0 * f64::EPSILON), "cell {} at {:?}: {:?} vs {:?}", k, t, out[k], want);
+                prop_assert!(close(out[k], want, tol), "cell {} at {:?}: {:?} vs {:?} (tol {:e})", k, t, out[k], want, tol);
             }
         }
 
@@ -621,8 +724,8 @@ mod tests {
             let q = [0usize, 1, 2].iter().fold([0.0, 0.0], |acc, &k| {
                 [acc[0] + wts[k] / s * pts[k][0], acc[1] + wts[k] / s * pts[k][1]]
             });
-            let tol = 64.0 * f64::EPSILON * 10.0;
-            prop_assert!(close(f.eval(q), affine(q), tol), "{:?} vs {:?}", f.eval(q), affine(q));
+            let tol = affine_tolerance(&f);
+            prop_assert!(close(f.eval(q), affine(q), tol), "{:?} vs {:?} (tol {:e})", f.eval(q), affine(q), tol);
             for p in &pts {
                 prop_assert!(close(f.eval(*p), affine(*p), tol));
             }
@@ -647,9 +750,12 @@ mod tests {
             let len = (dx * dx + dy * dy).sqrt();
             let h = 1e-9;
             let v_on = f.eval(on);
+            // A step of h moves the value by at most h times the steepest face's slope (a
+            // sliver is steep), plus rounding scaled by the worst conditioning.
+            let tol = 1e-6 + 2.0 * h * slope_bound(&f) + affine_tolerance(&f);
             for s in [1.0, -1.0] {
                 let q = [on[0] + s * h * dy / len, on[1] - s * h * dx / len];
-                prop_assert!(close(f.eval(q), v_on, 1e-6), "{:?} vs {:?}", f.eval(q), v_on);
+                prop_assert!(close(f.eval(q), v_on, tol), "{:?} vs {:?} (tol {:e})", f.eval(q), v_on, tol);
             }
         }
     }

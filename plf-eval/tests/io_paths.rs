@@ -26,11 +26,18 @@ fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
     })
 }
 
+/// Capture options for a dataset edited by hand after it was written.
+const HAND_MADE: plf_io::capture::CaptureOptions = plf_io::capture::CaptureOptions {
+    require_manifest: false,
+    allow_outside: false,
+};
+
 /// Compare a capture with the simulation: the fraction of simulated samples the capture kept,
 /// and the mean and 95th-percentile colour difference over the pairs both have.
 fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::CaptureReport) {
     let sim = simulate(scene, true).unwrap();
-    let d = Dataset::load(dir, "train").unwrap();
+    // The dataset is edited by hand below (its mesh removed), so it is read as hand-made.
+    let d = Dataset::load_with(dir, "train", &HAND_MADE).unwrap();
     let (cap, cap_views, report) = d.capture().unwrap();
     let (mut ks, mut kc) = (0, 0);
     let (mut both, mut diffs) = (0usize, Vec::new());
@@ -67,7 +74,7 @@ fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::Captur
 /// The capture in chunks of several sizes, concatenated, equals the whole capture: samples,
 /// views and report.
 fn assert_chunks_equal_the_whole(dir: &Path) {
-    let d = Dataset::load(dir, "train").unwrap();
+    let d = Dataset::load_with(dir, "train", &HAND_MADE).unwrap();
     let (whole, views, report) = d.capture().unwrap();
     let bits = |s: &plf_core::SampleSet, p: usize| {
         let (dirs, vals) = s.point_samples(p);
@@ -132,7 +139,7 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
 fn capture_errors_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let e = Dataset::load(dir.path(), "train").unwrap_err().to_string();
-    assert!(e.contains("points.ply"), "{e}");
+    assert!(e.contains("transforms_train.json"), "{e}");
     let s = small("sphere", 200, 4, 16);
     write_dataset(&s, dir.path()).unwrap();
     let e = Dataset::load(dir.path(), "val").unwrap_err().to_string();
@@ -149,7 +156,13 @@ fn capture_errors_name_the_file() {
         plf_io::ply::PlyEncoding::Ascii,
     )
     .unwrap();
+    // The manifest notices the rewritten points first; read as hand-made, the missing
+    // normals are named.
     let e = Dataset::load(dir.path(), "train").unwrap_err().to_string();
+    assert!(e.contains("points.ply") && e.contains("manifest"), "{e}");
+    let e = Dataset::load_with(dir.path(), "train", &HAND_MADE)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("points.ply") && e.contains("normals"), "{e}");
 }
 

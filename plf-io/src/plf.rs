@@ -314,6 +314,15 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
     // Where decoding stopped: the bytes the deserializer did not consume.
     let used = payload_bytes.len() - de.finalize().map_or(0, <[u8]>::len);
     let representation = decoded.map_err(|e| {
+        // postcard keeps no text for errors raised by serde's derived code (an enum tag or a
+        // value out of range): say what such an error means.
+        let e = match e.to_string() {
+            m if m == "Serde Deserialization Error" => {
+                "a malformed value (an enum tag, length or number out of range for its field)"
+                    .to_owned()
+            }
+            m => m,
+        };
         PlfError::Payload(format!(
             "does not decode as `{}` (stopped at payload byte {used} of {}, file offset {}): {e}",
             head.kind,

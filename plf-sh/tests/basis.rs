@@ -8,6 +8,7 @@ use plf_sh::{
     ShBasis, closed_form, eval_basis, eval_basis_batch, gauss_legendre, sh_count, sh_index,
 };
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 const PI: f64 = std::f64::consts::PI;
 
@@ -103,7 +104,12 @@ fn design_convention_values() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(256))]
+    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
+    // is named here, relative to the package root (where cargo runs tests); commit it.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/basis.txt"))),
+        ..ProptestConfig::with_cases(256)
+    })]
 
     #[test]
     fn closed_forms_match_the_recurrence(z in -1.0f64..=1.0, phi in 0.0f64..6.3) {

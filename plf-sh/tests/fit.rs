@@ -7,6 +7,7 @@ use plf_core::glam::Vec3;
 use plf_core::{Fitter, Reconstructor, Representation, SampleSetBuilder, Value3, encode};
 use plf_sh::{BandWindow, ShBasis, ShField, ShFit, ShFitter, ShParams, sh_count, sh_index};
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 fn fitter(order: u32, dirs: usize, fit: ShFit) -> ShFitter {
     let mut p = ShParams::paper(order, dirs, ColorSpace::Rgb);
@@ -55,7 +56,12 @@ fn eval_sum(order: usize, c: &[f64], d: [f64; 3]) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(16))]
+    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
+    // is named here, relative to the package root (where cargo runs tests); commit it.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/fit.txt"))),
+        ..ProptestConfig::with_cases(16)
+    })]
 
     /// A band-limited function of order L is reproduced by an undamped least-squares fit of
     /// order L' >= L, to f32 storage precision.

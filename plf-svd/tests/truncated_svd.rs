@@ -4,6 +4,7 @@
 
 use plf_svd::{SvdWorkspace, TruncatedSvd, Truncation, keep_count};
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 /// SplitMix64: a seeded generator for test matrices (ten lines, no crate needed).
 struct SplitMix(u64);
@@ -97,7 +98,12 @@ fn singular_vectors_are_orthonormal() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
+    // is named here, relative to the package root (where cargo runs tests); commit it.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/truncated_svd.txt"))),
+        ..ProptestConfig::with_cases(48)
+    })]
 
     /// Eckart-Young: the Frobenius error of the rank-k truncation is the norm of the dropped
     /// singular values.

@@ -11,6 +11,7 @@ use plf_sh::{ShFitter, ShParams};
 use plf_svd::{SvdFitter, SvdParams};
 use plf_tests::sphere_samples;
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 /// A coloured diffuse term and a white highlight around a random lobe: every channel varies.
 fn field(lobe: Vec3, exponent: f32, tint: [f32; 3]) -> SampleSet {
@@ -43,7 +44,12 @@ fn lobe() -> impl Strategy<Value = Vec3> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(8))]
+    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
+    // is named here, relative to the package root (where cargo runs tests); commit it.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/figure3_sizes.txt"))),
+        ..ProptestConfig::with_cases(8)
+    })]
 
     #[test]
     fn svd_yiq_is_smaller_than_rgb(l in lobe(), e in 4.0f32..60.0, t in prop::array::uniform3(0.2f32..0.9)) {

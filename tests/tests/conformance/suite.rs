@@ -15,6 +15,7 @@ use plf_core::{
 };
 use plf_tests::{max_diff, sphere_samples};
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 
 use super::backend;
 
@@ -51,7 +52,12 @@ fn kind_is_a_stable_lowercase_tag() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(12))]
+    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
+    // is named here, relative to the package root (where cargo runs tests); commit it.
+    #![proptest_config(ProptestConfig {
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/conformance.txt"))),
+        ..ProptestConfig::with_cases(12)
+    })]
 
     #[test]
     fn constant_colour_is_reproduced_in_every_direction(
