@@ -329,13 +329,16 @@ fn a_killed_simulate_leaves_no_dataset_that_capture_accepts() {
     ok(dir, &["capture", "other", "-o", "o.plfs", "--no-manifest"]);
 }
 
+/// An edit of a transforms file.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 #[test]
 fn datasets_whose_cameras_see_nothing_or_disagree_with_their_images_are_errors() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
     let ds = dataset(dir);
     let pristine = std::fs::read(ds.join("transforms_train.json")).unwrap();
-    let cases: Vec<(Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    let cases: Vec<(Edit, &str)> = vec![
         (
             Box::new(|v| v["camera_angle_x"] = 1e-6.into()),
             "no point was seen by any camera",
