@@ -332,3 +332,24 @@ pub fn peak_rss_bytes() -> Option<u64> {
         .ok()
         .map(|kb| kb * 1024)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bandwidth_probe_follows_the_field_and_the_machine() {
+        let budget = plf_io::files::memory_budget() as f64;
+        let small = probe_bytes(100.0) as f64;
+        assert!(
+            small <= (256 << 20) as f64 && small <= budget / 4.0,
+            "{small}"
+        );
+        let big = probe_bytes(1e12) as f64;
+        assert!(
+            big <= (2048u64 << 20) as f64 && big <= budget / 4.0,
+            "{big}"
+        );
+        assert!(probe_bytes(300e6) >= probe_bytes(100.0));
+    }
+}

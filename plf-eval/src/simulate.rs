@@ -48,13 +48,16 @@ pub struct SimulationReport {
     pub occluded: u64,
     /// Samples kept.
     pub samples: u64,
+    /// Points that no camera sampled.
+    pub points_without_samples: u64,
     /// Held-out directions with ground truth, over all points.
     pub heldout_directions: u64,
     /// Per effect, in [`Effect::ALL`] order.
     pub effects: Vec<EffectStat>,
     /// Wall time of the whole simulation, seconds.
     pub seconds: f64,
-    /// Warnings about effects the scene probably needs but does not list.
+    /// Warnings about effects the scene probably needs but does not list, and about points no
+    /// camera sees (above [`plf_io::capture::UNSEEN_WARNING_SHARE`] of them).
     pub warnings: Vec<String>,
 }
 
@@ -276,6 +279,7 @@ struct Counts {
     out_of_frame: u64,
     occluded: u64,
     samples: u64,
+    unseen: u64,
     heldout: u64,
 }
 
@@ -293,10 +297,24 @@ impl SimulationChunks<'_> {
             out_of_frame: self.counts.out_of_frame,
             occluded: self.counts.occluded,
             samples: self.counts.samples,
+            points_without_samples: self.counts.unseen,
             heldout_directions: self.counts.heldout,
             effects: self.stats.clone(),
             seconds: self.t0.elapsed().as_secs_f64(),
-            warnings: warnings(scene),
+            warnings: {
+                let mut w = warnings(scene);
+                if n > 0
+                    && self.counts.unseen as f64 > plf_io::capture::UNSEEN_WARNING_SHARE * n as f64
+                {
+                    w.push(format!(
+                        "scene `{}`: {} of {n} points ({:.0} %) are seen by no camera and get no colour: check the camera layout, distance and field of view",
+                        scene.file.name,
+                        self.counts.unseen,
+                        100.0 * self.counts.unseen as f64 / n as f64
+                    ));
+                }
+                w
+            },
         }
     }
 }
@@ -561,6 +579,9 @@ fn simulate_range(
     counts.out_of_frame += out.into_inner();
     counts.occluded += occluded;
     counts.samples += samples.sample_count() as u64;
+    counts.unseen += (0..samples.point_count())
+        .filter(|&p| samples.point_samples(p).0.is_empty())
+        .count() as u64;
     counts.heldout += heldout.directions.len() as u64;
     Ok(SimulationChunk {
         first,

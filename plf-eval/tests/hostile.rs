@@ -414,6 +414,16 @@ fn datasets_whose_cameras_see_nothing_or_disagree_with_their_images_are_errors()
         e.contains("warning") && e.contains("were seen by no camera"),
         "{e}"
     );
+    // The simulator warns by the same rule: a 1-degree field of view sees few points.
+    small_scene(dir, "narrow.toml", 300, |t| {
+        t.replace("fov_deg = 30.0", "fov_deg = 1.0")
+    });
+    let o = ok(dir, &["simulate", "narrow.toml", "-q"]);
+    let e = stderr(&o);
+    assert!(
+        e.contains("warning") && e.contains("are seen by no camera"),
+        "{e}"
+    );
 }
 
 #[test]
