@@ -156,7 +156,38 @@ fn truth_colours(scene: &Scene, eye: Vec3) -> Vec<[f32; 3]> {
 }
 
 fn save_png(path: &Path, img: &RgbaImage) -> Result<(), String> {
-    img.save(path).map_err(|e| err(path, e))
+    save_image(path, img)
+}
+
+/// Write an RGBA image as PNG, atomically (an existing FIFO or device at `path` is refused).
+///
+/// # Errors
+/// A message naming the file.
+pub fn save_image(path: &Path, img: &RgbaImage) -> Result<(), String> {
+    use image::ImageEncoder;
+    plf_io::write_atomically(path, |w| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(
+                img.as_raw(),
+                img.width(),
+                img.height(),
+                image::ExtendedColorType::Rgba8,
+            )
+            .map_err(|e| plf_io::IoError::format(path, e.to_string()))
+    })
+    .map_err(|e| e.to_string())
+}
+
+/// Write text atomically (an existing FIFO or device at `path` is refused).
+///
+/// # Errors
+/// A message naming the file.
+pub fn save_text(path: &Path, text: &str) -> Result<(), String> {
+    plf_io::write_atomically(path, |w| {
+        w.write_all(text.as_bytes())
+            .map_err(|e| plf_io::IoError::io(path, e))
+    })
+    .map_err(|e| e.to_string())
 }
 
 fn comparison(
@@ -290,10 +321,7 @@ pub fn matrix(
         "seconds": t0.elapsed().as_secs_f64(),
         "rows": results,
     });
-    let write = |name: &str, text: &str| -> Result<(), String> {
-        let p = out.join(name);
-        std::fs::write(&p, text).map_err(|e| err(&p, e))
-    };
+    let write = |name: &str, text: &str| -> Result<(), String> { save_text(&out.join(name), text) };
     write("matrix.md", &md)?;
     write("matrix.csv", &to_csv(&results))?;
     write(

@@ -147,19 +147,27 @@ pub fn write_plots(dir: &Path, rows: &[RowResult]) -> Result<Vec<std::path::Path
             "What accuracy costs in bytes",
         ),
     ];
+    // Drawn in memory, then written atomically (never through a FIFO or a device at the path).
+    const SIZE: (u32, u32) = (1100, 720);
     for (name, cost, front, xl, title) in plots {
         let png = dir.join(format!("{name}.png"));
+        let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
         {
-            let area = BitMapBackend::new(&png, (1100, 720)).into_drawing_area();
+            let area = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
             draw(&area, rows, cost, front, xl, title)
                 .map_err(|e| format!("{}: {e}", png.display()))?;
         }
+        let img = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb)
+            .ok_or_else(|| format!("{}: plot buffer of the wrong size", png.display()))?;
+        crate::cli::save_image(&png, &image::DynamicImage::ImageRgb8(img).to_rgba8())?;
         let svg = dir.join(format!("{name}.svg"));
+        let mut text = String::new();
         {
-            let area = SVGBackend::new(&svg, (1100, 720)).into_drawing_area();
+            let area = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
             draw(&area, rows, cost, front, xl, title)
                 .map_err(|e| format!("{}: {e}", svg.display()))?;
         }
+        crate::cli::save_text(&svg, &text)?;
         written.push(png);
         written.push(svg);
     }
