@@ -164,18 +164,7 @@ fn save_png(path: &Path, img: &RgbaImage) -> Result<(), String> {
 /// # Errors
 /// A message naming the file.
 pub fn save_image(path: &Path, img: &RgbaImage) -> Result<(), String> {
-    use image::ImageEncoder;
-    plf_io::write_atomically(path, |w| {
-        image::codecs::png::PngEncoder::new(w)
-            .write_image(
-                img.as_raw(),
-                img.width(),
-                img.height(),
-                image::ExtendedColorType::Rgba8,
-            )
-            .map_err(|e| plf_io::IoError::format(path, e.to_string()))
-    })
-    .map_err(|e| e.to_string())
+    crate::dataset::write_png(path, img).map_err(|e| e.to_string())
 }
 
 /// Write text atomically (an existing FIFO or device at `path` is refused).

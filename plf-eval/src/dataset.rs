@@ -65,6 +65,23 @@ struct Transforms {
     frames: Vec<Frame>,
 }
 
+/// Write an RGBA image as PNG, atomically (an existing FIFO or device at `path` is refused).
+///
+/// # Errors
+/// [`IoError`] naming the file.
+pub fn write_png(path: &Path, img: &RgbaImage) -> Result<(), IoError> {
+    write_atomically(path, |w: &mut dyn Write| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(
+                img.as_raw(),
+                img.width(),
+                img.height(),
+                image::ExtendedColorType::Rgba8,
+            )
+            .map_err(|e| IoError::format(path, e.to_string()))
+    })
+}
+
 /// Write one split's images and transforms file into `dir`; returns the files written,
 /// relative to `dir`.
 fn write_split(
@@ -77,17 +94,7 @@ fn write_split(
     std::fs::create_dir_all(&sub).map_err(|e| IoError::io(&sub, e))?;
     cams.par_iter().enumerate().try_for_each(|(i, cam)| {
         let img = render_truth(scene, cam);
-        let path = sub.join(format!("r_{i:03}.png"));
-        write_atomically(&path, |w: &mut dyn Write| {
-            image::codecs::png::PngEncoder::new(w)
-                .write_image(
-                    img.as_raw(),
-                    img.width(),
-                    img.height(),
-                    image::ExtendedColorType::Rgba8,
-                )
-                .map_err(|e| IoError::format(&path, e.to_string()))
-        })
+        write_png(&sub.join(format!("r_{i:03}.png")), &img)
     })?;
     let t = Transforms {
         camera_angle_x: scene.file.cameras.fov_deg.to_radians(),
