@@ -540,21 +540,42 @@ mod tests {
         a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= tol)
     }
 
+    /// Per inner face of a triangulated interpolant: its longest edge, its area and the largest
+    /// range of a channel over its corners (nothing for other shapes).
+    fn face_measures(f: &TangentInterpolant) -> Vec<(f64, f64, f64)> {
+        let Inner::Delaunay { tri, .. } = &f.inner else {
+            return Vec::new();
+        };
+        tri.inner_faces()
+            .map(|face| {
+                let [a, b, c] = face.vertices().map(|v| *v.data());
+                let e = |p: Site, q: Site| (p.pos.x - q.pos.x).hypot(p.pos.y - q.pos.y);
+                let longest = e(a, b).max(e(b, c)).max(e(c, a));
+                let area = 0.5
+                    * ((b.pos.x - a.pos.x) * (c.pos.y - a.pos.y)
+                        - (c.pos.x - a.pos.x) * (b.pos.y - a.pos.y))
+                        .abs();
+                let range = (0..3)
+                    .map(|k| {
+                        let vs = [a.value[k], b.value[k], c.value[k]];
+                        vs.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v))
+                            - vs.iter().fold(f64::INFINITY, |m, v| m.min(*v))
+                    })
+                    .fold(0.0, f64::max);
+                (longest, area, range)
+            })
+            .collect()
+    }
+
     /// The worst conditioning of the triangulation's faces, (longest edge)^2 / (2 area): about
     /// 1.15 for an equilateral triangle, unbounded for a sliver. Barycentric coordinates, and so
     /// the interpolated value, carry a rounding error of about eps times this.
     fn worst_condition(f: &TangentInterpolant) -> f64 {
-        let Inner::Delaunay { tri, .. } = &f.inner else {
-            return 1.0;
-        };
-        tri.inner_faces()
-            .map(|face| {
-                let [a, b, c] = face.positions();
-                let e2 = |p: Point2<f64>, q: Point2<f64>| (p.x - q.x).powi(2) + (p.y - q.y).powi(2);
-                let longest = e2(a, b).max(e2(b, c)).max(e2(c, a));
-                let area2 = ((b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y)).abs();
-                if area2 > 0.0 {
-                    longest / area2
+        face_measures(f)
+            .into_iter()
+            .map(|(l, area, _)| {
+                if area > 0.0 {
+                    l * l / (2.0 * area)
                 } else {
                     f64::INFINITY
                 }
@@ -569,28 +590,11 @@ mod tests {
     /// faces. A sliver with different values at its corners is steep, and continuity tests
     /// must allow for it.
     fn slope_bound(f: &TangentInterpolant) -> f64 {
-        let Inner::Delaunay { tri, .. } = &f.inner else {
-            return 0.0;
-        };
-        tri.inner_faces()
-            .map(|face| {
-                let [a, b, c] = face.positions();
-                let e2 = |p: Point2<f64>, q: Point2<f64>| (p.x - q.x).powi(2) + (p.y - q.y).powi(2);
-                let longest = e2(a, b).max(e2(b, c)).max(e2(c, a)).sqrt();
-                let area = 0.5 * ((b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y)).abs();
-                let vals = face.vertices().map(|v| v.data().value);
-                let range = (0..3)
-                    .map(|k| {
-                        let (lo, hi) = vals
-                            .iter()
-                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                                (lo.min(v[k]), hi.max(v[k]))
-                            });
-                        hi - lo
-                    })
-                    .fold(0.0, f64::max);
+        face_measures(f)
+            .into_iter()
+            .map(|(l, area, range)| {
                 if area > 0.0 {
-                    1.5 * range * longest / area
+                    1.5 * range * l / area
                 } else {
                     f64::INFINITY
                 }

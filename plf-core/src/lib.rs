@@ -32,7 +32,7 @@ pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 pub use lanes::{LANES, ViewLanes, for_each_view_block};
 pub use points::PointCloud;
-pub use registry::{DeserializeFn, Registration, Registry, is_valid_kind};
+pub use registry::{DeserializeFn, Registration, Registry, deserialize_validated, is_valid_kind};
 pub use representation::{
     PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk, payload_bytes,
 };

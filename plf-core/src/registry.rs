@@ -8,6 +8,25 @@ pub type DeserializeFn = fn(
     &mut dyn erased_serde::Deserializer<'_>,
 ) -> std::result::Result<Box<dyn Representation>, erased_serde::Error>;
 
+/// A [`DeserializeFn`] for a backend whose stored form `D` is validated into its field `T`
+/// by `T::try_from(d)`: decode, then validate outside serde, so the validation's message (which
+/// point, which array) reaches the reader's error. Formats such as postcard keep no text for
+/// errors raised inside serde (a `#[serde(try_from)]` would lose it).
+///
+/// # Errors
+/// The deserializer's error, or the validation's [`Error`] as its message.
+pub fn deserialize_validated<D, T>(
+    de: &mut dyn erased_serde::Deserializer<'_>,
+) -> std::result::Result<Box<dyn Representation>, erased_serde::Error>
+where
+    D: serde::de::DeserializeOwned,
+    T: TryFrom<D, Error = Error> + Representation + 'static,
+{
+    let stored: D = erased_serde::deserialize(de)?;
+    let field = T::try_from(stored).map_err(<erased_serde::Error as serde::de::Error>::custom)?;
+    Ok(Box::new(field))
+}
+
 /// A backend's registration: each backend crate exports one as a `pub const`.
 ///
 /// ```

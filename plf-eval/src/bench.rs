@@ -339,17 +339,12 @@ mod tests {
 
     #[test]
     fn the_bandwidth_probe_follows_the_field_and_the_machine() {
-        let budget = plf_io::files::memory_budget() as f64;
-        let small = probe_bytes(100.0) as f64;
-        assert!(
-            small <= (256 << 20) as f64 && small <= budget / 4.0,
-            "{small}"
-        );
-        let big = probe_bytes(1e12) as f64;
-        assert!(
-            big <= (2048u64 << 20) as f64 && big <= budget / 4.0,
-            "{big}"
-        );
-        assert!(probe_bytes(300e6) >= probe_bytes(100.0));
+        let quarter = plf_io::files::memory_budget() as f64 / 4.0;
+        let cap = |b: f64| b.min(quarter) as usize;
+        // A tiny field still gets a probe larger than any cache; a huge one at most 2 GiB.
+        assert_eq!(probe_bytes(100.0), cap(256.0 * 1048576.0));
+        assert_eq!(probe_bytes(1e12), cap(2048.0 * 1048576.0));
+        // In between, four times the field.
+        assert_eq!(probe_bytes(100e6), cap(400e6));
     }
 }

@@ -258,8 +258,7 @@ pub fn matrix(
 ) -> Result<(), String> {
     let mut inputs = input.map(input_files).unwrap_or_default();
     inputs.extend(spec.map(Path::to_path_buf));
-    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    plf_io::files::check_output_dir(out, &refs).map_err(|e| e.to_string())?;
+    plf_io::files::check_output_dir(out, &inputs).map_err(|e| e.to_string())?;
     let rows: Vec<RowSpec> = match spec {
         Some(p) => {
             let text = plf_io::files::read_regular_text(p, plf_io::files::MAX_TEXT_BYTES)
@@ -351,7 +350,9 @@ pub fn render(field: &Path, cameras: &Path, size: &str, out: &Path) -> Result<()
     let f = plf_io::read_field(field, &registry()).map_err(|e| e.to_string())?;
     // The same validation as capture: frames, intrinsics, finite non-degenerate poses.
     let t = plf_io::capture::Transforms::read(cameras).map_err(|e| e.to_string())?;
-    let fov = t.fov_x(t.w.unwrap_or(w));
+    let fov = t
+        .fov_x(t.w.unwrap_or(w))
+        .ok_or_else(|| err(cameras, "neither fl_x nor camera_angle_x"))?;
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let params = SplatParams::for_cloud(&f.points);
     let mut colours = vec![[0.0f32; 3]; f.points.len()];

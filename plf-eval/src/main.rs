@@ -284,10 +284,6 @@ fn encode_input(
         if let Some(e) = failed {
             return Err(e.to_string());
         }
-        // The item after the last chunk says whether the capture kept any sample at all.
-        if let Some(Err(e)) = chunks.next() {
-            return Err(e.to_string());
-        }
         let r = chunks.report();
         for w in r.warnings() {
             eprintln!("warning: {}: {w}", input.display());
@@ -476,9 +472,7 @@ fn run(cli: Cli) -> Result<(), String> {
             quiet,
         } => {
             if let Some(dir) = &output {
-                let inputs = input_files(&scene);
-                let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-                check_output_dir(dir, &refs).map_err(|e| e.to_string())?;
+                check_output_dir(dir, &input_files(&scene)).map_err(|e| e.to_string())?;
             }
             // The whole scene is simulated at once here: its memory is checked for that.
             let s = load_scene(&scene, usize::MAX)?;
@@ -513,9 +507,7 @@ fn run(cli: Cli) -> Result<(), String> {
             output,
             dataset_args,
         } => {
-            let inputs = dataset_files(&dataset);
-            let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-            check_output_file(&output, &refs).map_err(|e| e.to_string())?;
+            check_output_file(&output, &dataset_files(&dataset)).map_err(|e| e.to_string())?;
             let d = Dataset::load_with(&dataset, &split, &dataset_args.options())
                 .map_err(|e| e.to_string())?;
             let (set, _, r) = d.capture().map_err(|e| e.to_string())?;
@@ -547,9 +539,7 @@ fn run(cli: Cli) -> Result<(), String> {
             quiet,
             dataset_args,
         } => {
-            let inputs = input_files(&input);
-            let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-            check_output_file(&output, &refs).map_err(|e| e.to_string())?;
+            check_output_file(&output, &input_files(&input)).map_err(|e| e.to_string())?;
             let space = match color {
                 ColorArg::Rgb => ColorSpace::Rgb,
                 ColorArg::Yiq => ColorSpace::Yiq,

@@ -568,23 +568,8 @@ fn absurd_sizes_are_refused_with_the_estimate_promptly_and_in_little_memory() {
 /// payload.
 fn fix_crc(bytes: &mut [u8]) {
     let end = bytes.len() - 4;
-    let crc = crc32(&bytes[..end]);
+    let crc = crc32fast::hash(&bytes[..end]);
     bytes[end..].copy_from_slice(&crc.to_le_bytes());
-}
-
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = 0xffff_ffffu32;
-    for &b in bytes {
-        c ^= u32::from(b);
-        for _ in 0..8 {
-            c = if c & 1 == 1 {
-                (c >> 1) ^ 0xedb8_8320
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
 }
 
 /// Offset of the payload and its length in a `.plf` (docs/FORMAT.md).

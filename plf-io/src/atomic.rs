@@ -90,7 +90,7 @@ pub fn write_atomically(
     write: impl FnOnce(&mut dyn Write) -> Result<()>,
 ) -> Result<()> {
     check_parent(path)?;
-    crate::files::check_output_file(path, &[])?;
+    crate::files::check_output_file(path, &[] as &[&Path])?;
     let dir = parent_dir(path);
     remove_stale_temporaries(dir);
     let tmp = tempfile::Builder::new()

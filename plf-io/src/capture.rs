@@ -141,13 +141,13 @@ impl Transforms {
         Ok(())
     }
 
-    /// Horizontal field of view in radians for images `width` pixels wide: `camera_angle_x`, or
-    /// from `fl_x`.
-    pub fn fov_x(&self, width: u32) -> f32 {
+    /// Horizontal field of view in radians for images `width` pixels wide: from `fl_x`, else
+    /// `camera_angle_x`; `None` when the file gives neither ([`Transforms::read`] refuses such a
+    /// file).
+    pub fn fov_x(&self, width: u32) -> Option<f32> {
         match (self.fl_x, self.camera_angle_x) {
-            (Some(f), _) => 2.0 * (0.5 * width as f32 / f).atan(),
-            (None, Some(a)) => a,
-            (None, None) => std::f32::consts::FRAC_PI_2,
+            (Some(f), _) => Some(2.0 * (0.5 * width as f32 / f).atan()),
+            (None, a) => a,
         }
     }
 }
@@ -365,29 +365,6 @@ impl Default for CaptureOptions {
 /// Share of points without any sample above which capture warns.
 pub const UNSEEN_WARNING_SHARE: f64 = 0.2;
 
-/// Whether a `file_path` stays inside the dataset folder: relative, with no `..`.
-fn stays_inside(file_path: &str) -> bool {
-    Path::new(file_path).components().all(|c| {
-        matches!(
-            c,
-            std::path::Component::Normal(_) | std::path::Component::CurDir
-        )
-    })
-}
-
-/// `path` relative to `dir`, `/`-separated, when it lies inside it.
-fn relative_to(path: &Path, dir: &Path) -> Option<String> {
-    path.strip_prefix(dir).ok().map(|r| {
-        r.components()
-            .filter_map(|c| match c {
-                std::path::Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
-                _ => None,
-            })
-            .collect::<Vec<_>>()
-            .join("/")
-    })
-}
-
 fn positive_finite(v: Option<f32>) -> bool {
     v.is_none_or(|x| x.is_finite() && x > 0.0)
 }
@@ -428,7 +405,7 @@ impl Dataset {
         let t = Transforms::read(&tpath)?;
         let mut images = Vec::with_capacity(t.frames.len().min(1 << 16));
         for (i, f) in t.frames.iter().enumerate() {
-            if !options.allow_outside && !stays_inside(&f.file_path) {
+            if !options.allow_outside && !crate::manifest::stays_inside(Path::new(&f.file_path)) {
                 return Err(IoError::format(
                     &tpath,
                     format!(
@@ -447,7 +424,11 @@ impl Dataset {
             if has_mesh {
                 used.push("mesh.ply".into());
             }
-            used.extend(images.iter().filter_map(|p| relative_to(p, dir)));
+            used.extend(
+                images
+                    .iter()
+                    .filter_map(|p| p.strip_prefix(dir).ok().map(crate::manifest::normalise)),
+            );
             crate::manifest::verify_manifest(dir, &used)?;
         }
         let pts = read_ply(&points_path)?;

@@ -42,7 +42,7 @@ fn same_file(a: &Metadata, b: &Metadata) -> bool {
 ///
 /// # Errors
 /// [`IoError::Output`] naming the output and, for an alias, the input.
-pub fn check_output_file(output: &Path, inputs: &[&Path]) -> Result<()> {
+pub fn check_output_file(output: &Path, inputs: &[impl AsRef<Path>]) -> Result<()> {
     let refuse = |reason: String| IoError::Output {
         path: output.to_path_buf(),
         reason,
@@ -60,8 +60,12 @@ pub fn check_output_file(output: &Path, inputs: &[&Path]) -> Result<()> {
             file_kind(m)
         )));
     }
+    if inputs.is_empty() {
+        return Ok(());
+    }
     let out_canon = canonical_target(output);
     for input in inputs {
+        let input = input.as_ref();
         let alias = match (&out_meta, std::fs::metadata(input)) {
             (Some(o), Ok(i)) => same_file(o, &i),
             _ => false,
@@ -81,7 +85,7 @@ pub fn check_output_file(output: &Path, inputs: &[&Path]) -> Result<()> {
 ///
 /// # Errors
 /// [`IoError::Output`] naming the folder and the input.
-pub fn check_output_dir(output: &Path, inputs: &[&Path]) -> Result<()> {
+pub fn check_output_dir(output: &Path, inputs: &[impl AsRef<Path>]) -> Result<()> {
     let refuse = |reason: String| IoError::Output {
         path: output.to_path_buf(),
         reason,
@@ -101,6 +105,7 @@ pub fn check_output_dir(output: &Path, inputs: &[&Path]) -> Result<()> {
         return Ok(());
     };
     for input in inputs {
+        let input = input.as_ref();
         if let Some(i) = canonical_target(input)
             && (i == out || i.starts_with(&out))
         {
@@ -223,19 +228,28 @@ pub fn max_binary_bytes() -> u64 {
 /// [`IoError::Limit`] naming `what` (for example "`cameras.count` = 1000000000") and giving
 /// the estimate beside the budget. `path` names the file or flag the size comes from.
 pub fn check_memory(path: &Path, what: &str, estimate: f64) -> Result<()> {
+    match memory_refusal(what, estimate) {
+        None => Ok(()),
+        Some(reason) => Err(IoError::Limit {
+            path: path.to_path_buf(),
+            reason,
+        }),
+    }
+}
+
+/// The reason an estimated allocation is refused (`None` when it fits the [`memory_budget`]):
+/// `what` and the estimate beside the budget, for callers with their own error type.
+pub fn memory_refusal(what: &str, estimate: f64) -> Option<String> {
     let budget = memory_budget();
     if estimate.is_finite() && estimate <= budget as f64 {
-        return Ok(());
+        return None;
     }
-    Err(IoError::Limit {
-        path: path.to_path_buf(),
-        reason: format!(
-            "{what} would need about {} of memory; this program allows {} (half of this machine's {})",
-            human_bytes_f(estimate),
-            human_bytes(budget),
-            human_bytes(machine_memory())
-        ),
-    })
+    Some(format!(
+        "{what} would need about {} of memory; this program allows {} (half of this machine's {})",
+        human_bytes_f(estimate),
+        human_bytes(budget),
+        human_bytes(machine_memory())
+    ))
 }
 
 /// Bytes in words: `39.2 GB`, `512.0 MiB`-style decimal units (kB, MB, GB, TB, PB).

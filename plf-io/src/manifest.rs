@@ -4,7 +4,7 @@
 //!
 //! ```json
 //! { "format": "plf-dataset-manifest", "version": 1,
-//!   "files": [ { "path": "points.ply", "bytes": 117672, "crc32": "0f3a9c21" }, ... ] }
+//!   "files": [ { "path": "points.ply", "bytes": 117820, "crc32": "b27497aa" }, ... ] }
 //! ```
 //!
 //! Paths are relative to the dataset folder, with `/` separators. A hand-made dataset (real
@@ -58,9 +58,13 @@ fn crc_of(path: &Path) -> Result<(u64, String)> {
 /// A relative path inside the dataset, checked: no absolute path, no `..`.
 fn relative(rel: &str) -> Option<&Path> {
     let p = Path::new(rel);
+    stays_inside(p).then_some(p)
+}
+
+/// Whether a path, taken relative to a folder, stays inside it: relative, with no `..`.
+pub(crate) fn stays_inside(p: &Path) -> bool {
     p.components()
         .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
-        .then_some(p)
 }
 
 /// Write the manifest of `files` (relative paths inside `dir`), atomically. Call it last, once
@@ -241,7 +245,7 @@ pub fn write_folder_as_unit(
 }
 
 /// A relative path without `.` components, `/`-separated, for comparison.
-fn normalise(p: &Path) -> String {
+pub(crate) fn normalise(p: &Path) -> String {
     p.components()
         .filter_map(|c| match c {
             Component::Normal(s) => Some(s.to_string_lossy().into_owned()),

@@ -54,7 +54,7 @@ pub struct ShField {
 }
 
 #[derive(Serialize, Deserialize)]
-struct ShFieldData {
+pub(crate) struct ShFieldData {
     plan: ChannelPlan,
     fit: ShFit,
     window: BandWindow,
@@ -73,18 +73,6 @@ impl From<ShField> for ShFieldData {
             level: f.level,
             coeffs: f.coefficients(),
         }
-    }
-}
-
-impl ShField {
-    /// Read the stored form and validate it, keeping the validation's message in the error
-    /// (a serde `try_from` would lose it in formats such as postcard, whose custom errors carry
-    /// no text).
-    pub(crate) fn deserialize_stored(
-        de: &mut dyn erased_serde::Deserializer<'_>,
-    ) -> std::result::Result<Self, erased_serde::Error> {
-        let d: ShFieldData = erased_serde::deserialize(de)?;
-        Self::try_from(d).map_err(<erased_serde::Error as serde::de::Error>::custom)
     }
 }
 

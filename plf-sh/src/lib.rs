@@ -27,18 +27,11 @@ pub use params::{BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShFit, ShParams,
 pub use rotate::{ShRotation, gauss_legendre};
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
 
-use plf_core::{Registration, Representation};
-
-fn deserialize(
-    de: &mut dyn erased_serde::Deserializer<'_>,
-) -> Result<Box<dyn Representation>, erased_serde::Error> {
-    let field = ShField::deserialize_stored(de)?;
-    Ok(Box::new(field))
-}
+use plf_core::Registration;
 
 /// The registration of this backend, kind `"sh"`.
 pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "real spherical harmonics of any order (paper section 3.2)",
-    deserialize,
+    deserialize: plf_core::deserialize_validated::<field::ShFieldData, ShField>,
 };

@@ -46,7 +46,7 @@ pub struct SvdField {
 
 /// The serialised form of [`SvdField`]: what is stored, without derived data.
 #[derive(Serialize, Deserialize)]
-struct SvdFieldData {
+pub(crate) struct SvdFieldData {
     rows: u32,
     cols: u32,
     truncation: Truncation,
@@ -75,18 +75,6 @@ impl From<SvdField> for SvdFieldData {
                 d
             },
         }
-    }
-}
-
-impl SvdField {
-    /// Read the stored form and validate it, keeping the validation's message in the error
-    /// (a serde `try_from` would lose it in formats such as postcard, whose custom errors carry
-    /// no text).
-    pub(crate) fn deserialize_stored(
-        de: &mut dyn erased_serde::Deserializer<'_>,
-    ) -> std::result::Result<Self, erased_serde::Error> {
-        let d: SvdFieldData = erased_serde::deserialize(de)?;
-        Self::try_from(d).map_err(<erased_serde::Error as serde::de::Error>::custom)
     }
 }
 

@@ -22,18 +22,11 @@ pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, neares
 pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};
 pub use truncated::{SvdWorkspace, TruncatedSvd, keep_count};
 
-use plf_core::{Registration, Representation};
-
-fn deserialize(
-    de: &mut dyn erased_serde::Deserializer<'_>,
-) -> Result<Box<dyn Representation>, erased_serde::Error> {
-    let field = SvdField::deserialize_stored(de)?;
-    Ok(Box::new(field))
-}
+use plf_core::Registration;
 
 /// The registration of this backend, kind `"svd"`.
 pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "truncated SVD of a tangent-plane grid (paper section 3.1)",
-    deserialize,
+    deserialize: plf_core::deserialize_validated::<field::SvdFieldData, SvdField>,
 };

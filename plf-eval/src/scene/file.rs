@@ -421,30 +421,14 @@ impl SceneFile {
             path: path.into(),
             message: e.to_string().trim_end().to_owned(),
         })?;
-        let with_line = |e: SceneError| match e {
-            SceneError::Invalid {
-                path,
-                field,
-                line: None,
-                reason,
-            } => SceneError::Invalid {
-                line: locate_field(text, &field),
-                path,
-                field,
-                reason,
-            },
-            SceneError::TooLarge {
-                path,
-                field,
-                line: None,
-                reason,
-            } => SceneError::TooLarge {
-                line: locate_field(text, &field),
-                path,
-                field,
-                reason,
-            },
-            e => e,
+        let with_line = |mut e: SceneError| {
+            if let SceneError::Invalid { field, line, .. }
+            | SceneError::TooLarge { field, line, .. } = &mut e
+                && line.is_none()
+            {
+                *line = locate_field(text, field);
+            }
+            e
         };
         f.validate(path).map_err(with_line)?;
         f.check_memory(path, DEFAULT_CHUNK_POINTS)
@@ -503,8 +487,7 @@ impl SceneFile {
     /// [`SceneError::TooLarge`] with the estimate.
     pub fn check_memory(&self, path: &Path, chunk_points: usize) -> Result<(), SceneError> {
         let estimate = self.memory_estimate(chunk_points);
-        let budget = plf_io::files::memory_budget() as f64;
-        if estimate <= budget {
+        if estimate <= plf_io::files::memory_budget() as f64 {
             return Ok(());
         }
         let points = self.point_count();
@@ -525,24 +508,15 @@ impl SceneFile {
         ];
         counts.sort_by_key(|c| std::cmp::Reverse(c.2));
         let (field, label, value) = counts[0];
-        let reason = plf_io::files::check_memory(
-            path,
-            &format!(
-                "{value} {label} with {points} points (simulated {} points at a time)",
-                points.min(chunk_points.max(1))
-            ),
-            estimate,
-        )
-        .err()
-        .map_or_else(String::new, |e| match e {
-            plf_io::IoError::Limit { reason, .. } => reason,
-            e => e.to_string(),
-        });
+        let what = format!(
+            "{value} {label} with {points} points (simulated {} points at a time)",
+            points.min(chunk_points.max(1))
+        );
         Err(SceneError::TooLarge {
             path: path.into(),
             field: field.into(),
             line: None,
-            reason,
+            reason: plf_io::files::memory_refusal(&what, estimate).unwrap_or_default(),
         })
     }
 
