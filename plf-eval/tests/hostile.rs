@@ -71,6 +71,13 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `plf-eval encode INPUT --backend BACKEND -o OUT -q` and any `extra` flags.
+fn encode<'a>(input: &'a str, backend: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["encode", input, "--backend", backend, "-o", out, "-q"];
+    args.extend_from_slice(extra);
+    args
+}
+
 /// The command fails promptly with a message containing every one of `needles`, no panic.
 #[track_caller]
 fn refused(dir: &Path, args: &[&str], needles: &[&str]) -> String {
@@ -127,23 +134,12 @@ fn outputs_equal_to_an_input_are_refused_and_the_input_is_unchanged() {
     for out in ["s.toml", "./s.toml", "link.toml", "hard.toml"] {
         refused(
             dir,
-            &["encode", "s.toml", "--backend", "sh:2:320", "-o", out, "-q"],
+            &encode("s.toml", "sh:2:320", out, &[]),
             &["refused as an output", "destroy the input"],
         );
     }
     assert_eq!(std::fs::read(&scene).unwrap(), before);
-    ok(
-        dir,
-        &[
-            "encode",
-            "s.toml",
-            "--backend",
-            "sh:2:320",
-            "-o",
-            "f.plf",
-            "-q",
-        ],
-    );
+    ok(dir, &encode("s.toml", "sh:2:320", "f.plf", &[]));
     let field = std::fs::read(dir.join("f.plf")).unwrap();
     std::os::unix::fs::symlink("f.plf", dir.join("f_link.plf")).unwrap();
     for out in ["f.plf", "f_link.plf"] {
@@ -158,15 +154,7 @@ fn outputs_equal_to_an_input_are_refused_and_the_input_is_unchanged() {
     let ds = dataset(dir);
     refused(
         dir,
-        &[
-            "encode",
-            "ds",
-            "--backend",
-            "sh:2:320",
-            "-o",
-            "ds/points.ply",
-            "-q",
-        ],
+        &encode("ds", "sh:2:320", "ds/points.ply", &[]),
         &["destroy the input"],
     );
     refused(
@@ -210,15 +198,7 @@ fn special_files_as_outputs_are_refused_and_stay_what_they_were() {
     for out in &outs {
         refused(
             dir,
-            &[
-                "encode",
-                "s.toml",
-                "--backend",
-                "sh:2:320",
-                "-o",
-                out.to_str().unwrap(),
-                "-q",
-            ],
+            &encode("s.toml", "sh:2:320", out.to_str().unwrap(), &[]),
             &["refused as an output", "only a regular file is replaced"],
         );
         let t = std::fs::metadata(out).unwrap().file_type();
@@ -233,14 +213,7 @@ fn special_files_as_outputs_are_refused_and_stay_what_they_were() {
     refused(dir, &["inspect", "/dev/zero"], &["character device"]);
     refused(
         dir,
-        &[
-            "encode",
-            "/dev/zero",
-            "--backend",
-            "sh:2:320",
-            "-o",
-            "x.plf",
-        ],
+        &encode("/dev/zero", "sh:2:320", "x.plf", &[]),
         &["character device"],
     );
     let mesh = small_scene(dir, "mesh.toml", 200, |_| {
@@ -316,7 +289,7 @@ fn a_killed_simulate_leaves_no_dataset_that_capture_accepts() {
     std::fs::copy(dir.join("other/points.ply"), ds.join("points.ply")).unwrap();
     refused(
         dir,
-        &["encode", "ds", "--backend", "sh:2:320", "-o", "x.plf"],
+        &encode("ds", "sh:2:320", "x.plf", &[]),
         &["points.ply", "manifest"],
     );
     // No manifest at all: refused unless the dataset is declared hand-made.
@@ -372,16 +345,7 @@ fn datasets_whose_cameras_see_nothing_or_disagree_with_their_images_are_errors()
         edit_transforms(&ds, edit);
         refused(
             dir,
-            &[
-                "encode",
-                "ds",
-                "--backend",
-                "sh:2:320",
-                "-o",
-                "x.plf",
-                "-q",
-                "--no-manifest",
-            ],
+            &encode("ds", "sh:2:320", "x.plf", &["--no-manifest"]),
             &[needle],
         );
         assert!(!dir.join("x.plf").exists());
@@ -472,19 +436,7 @@ fn scene_numbers_are_checked_for_finiteness_and_range_with_field_and_line() {
     for (text, needles) in cases {
         std::fs::write(dir.join("bad.toml"), text).unwrap();
         refused(dir, &["simulate", "bad.toml", "-q"], needles);
-        refused(
-            dir,
-            &[
-                "encode",
-                "bad.toml",
-                "--backend",
-                "sh:2:320",
-                "-o",
-                "x.plf",
-                "-q",
-            ],
-            needles,
-        );
+        refused(dir, &encode("bad.toml", "sh:2:320", "x.plf", &[]), needles);
     }
 }
 
@@ -517,15 +469,7 @@ fn absurd_sizes_are_refused_with_the_estimate_promptly_and_in_little_memory() {
         );
         refused(
             dir,
-            &[
-                "encode",
-                "huge.toml",
-                "--backend",
-                "sh:2:320",
-                "-o",
-                "x.plf",
-                "-q",
-            ],
+            &encode("huge.toml", "sh:2:320", "x.plf", &[]),
             &[field, "would need about"],
         );
     }
@@ -586,18 +530,7 @@ fn errors_name_what_is_wrong_and_where_in_the_users_terms() {
     let d = tempfile::tempdir().unwrap();
     let dir = d.path();
     small_scene(dir, "s.toml", 200, |t| t);
-    ok(
-        dir,
-        &[
-            "encode",
-            "s.toml",
-            "--backend",
-            "svd:8x8:20%",
-            "-o",
-            "f.plf",
-            "-q",
-        ],
-    );
+    ok(dir, &encode("s.toml", "svd:8x8:20%", "f.plf", &[]));
     let good = std::fs::read(dir.join("f.plf")).unwrap();
     // A payload that does not decode: the message gives the byte offset, not a bare
     // "Serde Deserialization Error".
@@ -635,34 +568,19 @@ fn errors_name_what_is_wrong_and_where_in_the_users_terms() {
     // A least-squares damping that overflows names the damping, not a sentinel point.
     let e = refused(
         dir,
-        &[
-            "encode",
+        &encode(
             "s.toml",
-            "--backend",
             "sh:2:320",
-            "--fit",
-            "least-squares",
-            "--damping",
-            "1e308",
-            "-o",
             "x.plf",
-            "-q",
-        ],
+            &["--fit", "least-squares", "--damping", "1e308"],
+        ),
         &["damping", "too large"],
     );
     assert!(!e.contains("18446744073709551615"), "{e}");
     // A missing output folder names the user's path, not the temporary file.
     let e = refused(
         dir,
-        &[
-            "encode",
-            "s.toml",
-            "--backend",
-            "sh:2:320",
-            "-o",
-            "no/such/x.plf",
-            "-q",
-        ],
+        &encode("s.toml", "sh:2:320", "no/such/x.plf", &[]),
         &["no/such/x.plf"],
     );
     assert!(!e.contains(".plf-tmp-"), "{e}");
@@ -675,19 +593,12 @@ fn readers_refuse_non_finite_stored_parameters_and_commands_validate_their_input
     small_scene(dir, "s.toml", 200, |t| t);
     ok(
         dir,
-        &[
-            "encode",
+        &encode(
             "s.toml",
-            "--backend",
             "sh:2:320",
-            "--fit",
-            "least-squares",
-            "--damping",
-            "0.125",
-            "-o",
             "ls.plf",
-            "-q",
-        ],
+            &["--fit", "least-squares", "--damping", "0.125"],
+        ),
     );
     // The stored damping (0.125 as f64) replaced by NaN, the checksum made right.
     let mut b = std::fs::read(dir.join("ls.plf")).unwrap();
@@ -746,18 +657,7 @@ fn untrusted_text_is_shown_escaped() {
     small_scene(dir, "s.toml", 200, |t| {
         t.replace("name = \"sphere\"", "name = \"evil\\u001b[2J\\u009b31m\"")
     });
-    ok(
-        dir,
-        &[
-            "encode",
-            "s.toml",
-            "--backend",
-            "sh:2:320",
-            "-o",
-            "f.plf",
-            "-q",
-        ],
-    );
+    ok(dir, &encode("s.toml", "sh:2:320", "f.plf", &[]));
     for args in [vec!["inspect", "f.plf"], vec!["inspect", "f.plf", "--json"]] {
         let o = ok(dir, &args);
         let text = String::from_utf8(o.stdout).unwrap();
@@ -771,8 +671,9 @@ fn untrusted_text_is_shown_escaped() {
     small_scene(dir, "e.toml", 200, |t| {
         t.replace("kind = \"spot\"", "kind = \"sp\\u001b[2Jot\"")
     });
-    let (o, _) = run_in(dir, &["simulate", "e.toml", "-q"]);
-    assert!(!stderr(&o).contains('\u{1b}'), "{}", stderr(&o));
+    // The parser quotes the bad kind; it reaches the terminal escaped.
+    let e = refused(dir, &["simulate", "e.toml", "-q"], &["sp\\u{1b}[2Jot"]);
+    assert!(!e.contains('\u{1b}'), "{e}");
 }
 
 #[test]
@@ -795,15 +696,7 @@ fn written_files_take_the_umask_and_stale_temporaries_are_removed() {
         let out = format!("u{umask}.plf");
         let (o, _) = run_limited(
             dir,
-            &[
-                "encode",
-                "s.toml",
-                "--backend",
-                "sh:2:320",
-                "-o",
-                &out,
-                "-q",
-            ],
+            &encode("s.toml", "sh:2:320", &out, &[]),
             &format!("umask {umask}; "),
         );
         assert!(o.status.success(), "{}", stderr(&o));
