@@ -12,6 +12,10 @@
 //! ```
 #![warn(missing_docs)]
 
+mod encoding;
+
+pub use encoding::{ColorEncoding, display_from_u8, display_to_u8, linear_to_srgb, srgb_to_linear};
+
 use std::fmt;
 use std::str::FromStr;
 
@@ -218,6 +222,76 @@ impl fmt::Display for ChannelPlan {
     }
 }
 
+/// A plan as users write it: one `CHANNEL:BUDGET` per channel, comma-separated, every channel
+/// of one colour space named once in any order: `Y:4,I:1,Q:1` or `R:3,G:3,B:3` (case-insensitive).
+///
+/// ```
+/// use plf_color::{ChannelPlan, ColorSpace};
+/// let p: ChannelPlan = "Y:4,I:1,Q:1".parse().unwrap();
+/// assert_eq!((p.space(), p.budgets()), (ColorSpace::Yiq, [4, 1, 1]));
+/// assert!("Y:4,G:1,Q:1".parse::<ChannelPlan>().is_err());
+/// ```
+impl FromStr for ChannelPlan {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = |why: String| Error::InvalidParameter {
+            name: "plan",
+            reason: format!("`{s}`: {why} (forms: Y:4,I:1,Q:1 or R:3,G:3,B:3)"),
+        };
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        if parts.len() != 3 {
+            return Err(bad(format!("{} channels given, 3 needed", parts.len())));
+        }
+        let mut space = None;
+        let mut budgets = [None; 3];
+        for part in parts {
+            let (name, budget) = part
+                .split_once(':')
+                .ok_or_else(|| bad(format!("`{part}` is not CHANNEL:BUDGET")))?;
+            let name = name.trim().to_ascii_uppercase();
+            let (this, index) = [ColorSpace::Rgb, ColorSpace::Yiq]
+                .iter()
+                .find_map(|&sp| {
+                    sp.channel_names()
+                        .iter()
+                        .position(|n| *n == name)
+                        .map(|i| (sp, i))
+                })
+                .ok_or_else(|| bad(format!("`{name}` is not a channel of rgb or yiq")))?;
+            if space.is_some_and(|sp| sp != this) {
+                return Err(bad("channels of rgb and yiq are mixed".into()));
+            }
+            space = Some(this);
+            let b: u32 = budget
+                .trim()
+                .parse()
+                .map_err(|_| bad(format!("budget `{budget}` of {name} is not a whole number")))?;
+            if budgets[index].replace(b).is_some() {
+                return Err(bad(format!("{name} is given twice")));
+            }
+        }
+        let space = space.ok_or_else(|| bad("no channel".into()))?;
+        let mut out = [0; 3];
+        for (o, b) in out.iter_mut().zip(budgets) {
+            *o = b.ok_or_else(|| bad("a channel is missing".into()))?;
+        }
+        Ok(Self::new(space, out))
+    }
+}
+
+impl ChannelPlan {
+    /// The plan in the form [`ChannelPlan::from_str`] reads (`Y:4,I:1,Q:1`).
+    pub fn to_plan_string(&self) -> String {
+        let names = self.space.channel_names();
+        names
+            .iter()
+            .zip(self.budgets)
+            .map(|(n, b)| format!("{n}:{b}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -278,5 +352,34 @@ mod tests {
         assert_eq!("YIQ".parse::<ColorSpace>().unwrap(), ColorSpace::Yiq);
         let err = "hsv".parse::<ColorSpace>().unwrap_err();
         assert!(err.to_string().contains("color"));
+    }
+
+    #[test]
+    fn plans_parse_in_any_order_and_refuse_what_is_not_a_plan() {
+        let p: ChannelPlan = "q:1, y:4, i:2".parse().unwrap();
+        assert_eq!((p.space(), p.budgets()), (ColorSpace::Yiq, [4, 2, 1]));
+        assert_eq!(p.to_plan_string(), "Y:4,I:2,Q:1");
+        let p: ChannelPlan = "R:3,G:3,B:3".parse().unwrap();
+        assert_eq!(p, ChannelPlan::rgb(3));
+        for bad in [
+            "Y:4,I:1",
+            "Y:4,I:1,I:1",
+            "Y:4,G:1,B:1",
+            "Y:x,I:1,Q:1",
+            "Y4,I:1,Q:1",
+            "",
+        ] {
+            let e = bad.parse::<ChannelPlan>().unwrap_err().to_string();
+            assert!(e.contains("plan") && e.contains(bad), "{bad}: {e}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn a_plan_string_reads_back_as_the_plan(yiq in any::<bool>(), a in 0u32..300, b in 0u32..300, c in 0u32..300) {
+            let space = if yiq { ColorSpace::Yiq } else { ColorSpace::Rgb };
+            let p = ChannelPlan::new(space, [a, b, c]);
+            prop_assert_eq!(p.to_plan_string().parse::<ChannelPlan>().unwrap(), p);
+        }
     }
 }

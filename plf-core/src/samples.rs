@@ -88,21 +88,7 @@ impl SampleSet {
                     direction: d.to_array(),
                 })?;
                 let v = values[idx];
-                if v.iter().any(|c| !c.is_finite()) {
-                    return Err(Error::NonFiniteValue {
-                        point,
-                        sample,
-                        value: v,
-                    });
-                }
-                let magnitude = v.iter().fold(0.0f64, |m, c| m.max(f64::from(c.abs())));
-                if magnitude > MAX_VALUE_MAGNITUDE {
-                    return Err(Error::ValueOutOfRange {
-                        point,
-                        magnitude,
-                        limit: MAX_VALUE_MAGNITUDE,
-                    });
-                }
+                check_value(v, point, sample)?;
                 if d.dot(n) <= 0.0 {
                     dropped[point] += 1;
                     continue;
@@ -159,6 +145,43 @@ impl SampleSet {
     pub fn offsets(&self) -> &[usize] {
         &self.offsets
     }
+
+    /// The same samples with every colour passed through `f` (for example a change of colour
+    /// encoding); points, directions and dropped counts are kept.
+    ///
+    /// # Errors
+    /// [`Error::NonFiniteValue`] or [`Error::ValueOutOfRange`] naming the point and sample when
+    /// `f` returns a colour that [`SampleSet::new`] would refuse.
+    pub fn map_values(mut self, f: impl Fn([f32; 3]) -> [f32; 3]) -> Result<Self> {
+        for p in 0..self.points.len() {
+            for s in self.offsets[p]..self.offsets[p + 1] {
+                let v = f(self.values[s]);
+                check_value(v, p, s - self.offsets[p])?;
+                self.values[s] = v;
+            }
+        }
+        Ok(self)
+    }
+}
+
+/// A colour [`SampleSet::new`] accepts: finite, magnitude at most [`MAX_VALUE_MAGNITUDE`].
+fn check_value(v: [f32; 3], point: usize, sample: usize) -> Result<()> {
+    if v.iter().any(|c| !c.is_finite()) {
+        return Err(Error::NonFiniteValue {
+            point,
+            sample,
+            value: v,
+        });
+    }
+    let magnitude = v.iter().fold(0.0f64, |m, c| m.max(f64::from(c.abs())));
+    if magnitude > MAX_VALUE_MAGNITUDE {
+        return Err(Error::ValueOutOfRange {
+            point,
+            magnitude,
+            limit: MAX_VALUE_MAGNITUDE,
+        });
+    }
+    Ok(())
 }
 
 /// Builds a [`SampleSet`] one point at a time.

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
 use indicatif::{ProgressBar, ProgressStyle};
+use plf_color::ColorEncoding;
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
 
@@ -13,7 +14,7 @@ use crate::matrix::{
 };
 use crate::render::{SplatParams, error_image, render_points};
 use crate::scene::{Camera, DEFAULT_SCENE, Scene, SceneFile};
-use crate::simulate::{HeldOut, simulate};
+use crate::simulate::{HeldOut, SIMULATION_ENCODING, simulate};
 use crate::spec::registry;
 
 fn err(path: &Path, e: impl std::fmt::Display) -> String {
@@ -31,6 +32,28 @@ pub struct DatasetArgs {
     /// through `..`).
     #[arg(long)]
     pub allow_outside: bool,
+}
+
+/// `--color-space`: which values a field is fitted, stored and scored in (DESIGN 3).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum EncodingArg {
+    /// The source's display values (8-bit sRGB mapped to [0, 1], no linearisation), as
+    /// photographs store them and as image-based methods fit them (the default; a simulated
+    /// scene is sRGB-encoded where its images would be written).
+    #[default]
+    Display,
+    /// Linear light: photographs are linearised through the sRGB decoding, a simulated scene
+    /// keeps its radiance. For HDR sources.
+    Linear,
+}
+
+impl From<EncodingArg> for ColorEncoding {
+    fn from(a: EncodingArg) -> Self {
+        match a {
+            EncodingArg::Display => Self::Display,
+            EncodingArg::Linear => Self::Linear,
+        }
+    }
 }
 
 impl DatasetArgs {
@@ -72,12 +95,14 @@ pub fn load_scene(path: &Path, chunk: usize) -> Result<Scene, String> {
 }
 
 /// Load what a matrix or score runs on: a scene (simulated: training samples and held-out
-/// ground truth) or a dataset folder (train split captured; `split` captured as ground truth).
+/// ground truth) or a dataset folder (train split captured; `split` captured as ground truth),
+/// with every colour in `encoding`.
 fn load_input(
     input: Option<&Path>,
     split: &str,
     quiet: bool,
     dataset_args: &DatasetArgs,
+    encoding: ColorEncoding,
 ) -> Result<(Evaluation, Option<Scene>), String> {
     match input {
         None => {
@@ -89,13 +114,17 @@ fn load_input(
                 Path::new("scenes/sphere.toml (embedded)"),
             )
             .map_err(|e| e.to_string())?;
-            from_scene(s, quiet)
+            from_scene(s, quiet, encoding)
         }
         Some(p) if p.is_dir() => {
             let opts = dataset_args.options();
             let train = plf_io::capture::Dataset::load_with(p, "train", &opts)
                 .map_err(|e| e.to_string())?;
+            let from = plf_io::capture::CAPTURE_ENCODING;
             let (samples, _, r) = train.capture().map_err(|e| e.to_string())?;
+            let samples = samples
+                .map_values(|v| from.convert(encoding, v))
+                .map_err(|e| err(p, e))?;
             for w in r.warnings() {
                 eprintln!("warning: {} (train): {w}", p.display());
             }
@@ -116,17 +145,24 @@ fn load_input(
                 Evaluation {
                     name: p.display().to_string(),
                     samples,
-                    heldout,
+                    heldout: heldout.into_encoding(from, encoding),
+                    encoding,
                 },
                 None,
             ))
         }
-        Some(p) => from_scene(load_scene(p, usize::MAX)?, quiet),
+        Some(p) => from_scene(load_scene(p, usize::MAX)?, quiet, encoding),
     }
 }
 
-fn from_scene(s: Scene, quiet: bool) -> Result<(Evaluation, Option<Scene>), String> {
-    let sim = simulate(&s, quiet).map_err(|e| format!("scene `{}`: {e}", s.file.name))?;
+fn from_scene(
+    s: Scene,
+    quiet: bool,
+    encoding: ColorEncoding,
+) -> Result<(Evaluation, Option<Scene>), String> {
+    let sim = simulate(&s, quiet)
+        .and_then(|sim| sim.into_encoding(encoding))
+        .map_err(|e| format!("scene `{}`: {e}", s.file.name))?;
     for w in &sim.report.warnings {
         eprintln!("warning: {w}");
     }
@@ -135,22 +171,24 @@ fn from_scene(s: Scene, quiet: bool) -> Result<(Evaluation, Option<Scene>), Stri
             name: s.file.name.clone(),
             samples: sim.samples,
             heldout: sim.heldout,
+            encoding,
         },
         Some(s),
     ))
 }
 
-/// Exact colours of every point toward an eye, from the scene's radiance function.
+/// Exact colours of every point toward an eye, from the scene's radiance function, as display
+/// values (for images).
 fn truth_colours(scene: &Scene, eye: Vec3) -> Vec<[f32; 3]> {
     (0..scene.len())
         .map(|p| {
             let v = (eye - scene.positions[p]).normalize_or_zero();
-            scene.radiance(
+            SIMULATION_ENCODING.to_display(scene.radiance(
                 scene.positions[p],
                 scene.normals[p],
                 scene.offset_normals[p],
                 v,
-            )
+            ))
         })
         .collect()
 }
@@ -179,11 +217,21 @@ pub fn save_text(path: &Path, text: &str) -> Result<(), String> {
     .map_err(|e| e.to_string())
 }
 
+/// Reconstructed colours in `encoding` as display values, in place (for images).
+pub fn into_display(encoding: ColorEncoding, colours: &mut [[f32; 3]]) {
+    if encoding != ColorEncoding::Display {
+        for c in colours {
+            *c = encoding.to_display(*c);
+        }
+    }
+}
+
 fn comparison(
     dir: &Path,
     scene: &Scene,
     cloud: &PointCloud,
     fitted: &[FittedRow],
+    encoding: ColorEncoding,
 ) -> Result<Vec<PathBuf>, String> {
     let Some(cam) = scene.test_cameras.first().map(|c| Camera {
         width: 320,
@@ -217,6 +265,7 @@ fn comparison(
         row.representation
             .reconstruct_all(cloud, cam.position, &mut colours)
             .map_err(|e| e.to_string())?;
+        into_display(encoding, &mut colours);
         let img = render_points(cloud, &colours, &cam, params);
         let (e, psnr) = error_image(&img, &truth, 4.0);
         eprintln!("comparison {label}: image PSNR {psnr:.2} dB against the exact colours");
@@ -255,6 +304,7 @@ pub fn matrix(
     out: &Path,
     quiet: bool,
     dataset_args: &DatasetArgs,
+    encoding: ColorEncoding,
 ) -> Result<(), String> {
     let mut inputs = input.map(input_files).unwrap_or_default();
     inputs.extend(spec.map(Path::to_path_buf));
@@ -274,7 +324,7 @@ pub fn matrix(
     }
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let t0 = std::time::Instant::now();
-    let (eval, scene) = load_input(input, "test", quiet, dataset_args)?;
+    let (eval, scene) = load_input(input, "test", quiet, dataset_args, encoding)?;
     let cloud = eval.samples.points().clone();
     let eyes: Vec<Vec3> = match &scene {
         Some(s) => s.test_cameras.iter().take(4).map(|c| c.position).collect(),
@@ -302,6 +352,7 @@ pub fn matrix(
     let md = to_markdown(&results);
     let json = serde_json::json!({
         "input": eval.name,
+        "color_space": eval.encoding.name(),
         "points": cloud.len(),
         "samples": eval.samples.sample_count(),
         "heldout_directions": eval.heldout.directions.len(),
@@ -318,7 +369,7 @@ pub fn matrix(
     )?;
     let mut files = crate::plots::write_plots(out, &results)?;
     if let Some(s) = &scene {
-        files.extend(comparison(out, s, &cloud, &fitted)?);
+        files.extend(comparison(out, s, &cloud, &fitted, eval.encoding)?);
     }
     println!("{md}");
     eprintln!(
@@ -336,7 +387,57 @@ pub fn matrix(
     Ok(())
 }
 
-/// `plf-eval render`.
+/// One rendered view scored against its photograph: PSNR of display values within the
+/// foreground both cover, and SSIM over the whole image (both composited over black).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImageScore {
+    /// The photograph (or, for a scene, the camera index).
+    pub image: String,
+    /// PSNR, display values, peak 1, dB (`None` when no pixel is covered by both).
+    pub psnr_db: Option<f64>,
+    /// SSIM (`None` when the image is smaller than the 11 x 11 window).
+    pub ssim: Option<f64>,
+}
+
+impl ImageScore {
+    /// Score `render` against `truth` (same size).
+    pub fn new(image: String, render: &RgbaImage, truth: &RgbaImage) -> Self {
+        let (_, psnr) = error_image(render, truth, 1.0);
+        Self {
+            image,
+            psnr_db: psnr.is_finite().then_some(psnr),
+            ssim: crate::metrics::ssim(render, truth),
+        }
+    }
+}
+
+/// A Markdown table of image scores with their means.
+pub fn image_table(scores: &[ImageScore]) -> String {
+    let mut t = String::from("| image | PSNR dB (display) | SSIM |\n|---|---:|---:|\n");
+    let f = |v: Option<f64>, d: usize| v.map_or_else(|| "-".into(), |v| format!("{v:.d$}"));
+    for s in scores {
+        t.push_str(&format!(
+            "| {} | {} | {} |\n",
+            s.image,
+            f(s.psnr_db, 2),
+            f(s.ssim, 4)
+        ));
+    }
+    let mean = |g: &dyn Fn(&ImageScore) -> Option<f64>| {
+        let v: Vec<f64> = scores.iter().filter_map(g).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    t.push_str(&format!(
+        "| mean | {} | {} |\n",
+        f(mean(&|s| s.psnr_db), 2),
+        f(mean(&|s| s.ssim), 4)
+    ));
+    t
+}
+
+/// `plf-eval render`: one PNG per frame; when a frame's photograph is beside the transforms
+/// file (a dataset's split) and has the rendered size, the render is scored against it and a
+/// table of PSNR and SSIM is printed.
 ///
 /// # Errors
 /// A message naming the field, the transforms file, the size or the output that failed.
@@ -346,21 +447,35 @@ pub fn render(field: &Path, cameras: &Path, size: &str, out: &Path) -> Result<()
         .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
         .filter(|&(w, h)| w > 0 && h > 0 && w <= 8192 && h <= 8192)
         .ok_or_else(|| format!("--size `{size}`: expected WxH, each 1..=8192"))?;
-    plf_io::files::check_output_dir(out, &[field, cameras]).map_err(|e| e.to_string())?;
-    let f = plf_io::read_field(field, &registry()).map_err(|e| e.to_string())?;
     // The same validation as capture: frames, intrinsics, finite non-degenerate poses.
     let t = plf_io::capture::Transforms::read(cameras).map_err(|e| e.to_string())?;
+    let dir = cameras.parent().unwrap_or(Path::new("."));
+    // The photographs a render is scored against are inputs too: never overwritten.
+    let photos: Vec<Option<PathBuf>> = t
+        .frames
+        .iter()
+        .map(|fr| {
+            plf_io::manifest::stays_inside(Path::new(&fr.file_path))
+                .then(|| plf_io::capture::find_image(dir, &fr.file_path))
+        })
+        .collect();
+    let mut inputs = vec![field.to_path_buf(), cameras.to_path_buf()];
+    inputs.extend(photos.iter().flatten().cloned());
+    plf_io::files::check_output_dir(out, &inputs).map_err(|e| e.to_string())?;
+    let f = plf_io::read_field(field, &registry()).map_err(|e| e.to_string())?;
     let fov = t
         .fov_x(t.w.unwrap_or(w))
         .ok_or_else(|| err(cameras, "neither fl_x nor camera_angle_x"))?;
     std::fs::create_dir_all(out).map_err(|e| err(out, e))?;
     let params = SplatParams::for_cloud(&f.points);
     let mut colours = vec![[0.0f32; 3]; f.points.len()];
-    for fr in &t.frames {
+    let mut scores = Vec::new();
+    for (fr, photo) in t.frames.iter().zip(&photos) {
         let cam = Camera::from_transform(fr.transform_matrix, fov, w, h);
         f.representation
             .par_reconstruct_all(&f.points, cam.position, &mut colours)
             .map_err(|e| e.to_string())?;
+        into_display(f.encoding, &mut colours);
         let img = render_points(&f.points, &colours, &cam, params);
         let name = Path::new(&fr.file_path)
             .file_name()
@@ -370,9 +485,21 @@ pub fn render(field: &Path, cameras: &Path, size: &str, out: &Path) -> Result<()
         } else {
             format!("{name}.png")
         };
-        save_png(&out.join(name), &img)?;
+        let out_path = out.join(&name);
+        save_png(&out_path, &img)?;
+        // A photograph inside the dataset folder, of the rendered size, is scored.
+        if let Some(photo) = photo
+            && photo.is_file()
+            && let Ok(truth) = plf_io::capture::open_image(photo)
+            && truth.dimensions() == img.dimensions()
+        {
+            scores.push(ImageScore::new(fr.file_path.clone(), &img, &truth));
+        }
     }
     eprintln!("rendered {} frames into {}", t.frames.len(), out.display());
+    if !scores.is_empty() {
+        println!("{}", image_table(&scores));
+    }
     Ok(())
 }
 
@@ -393,7 +520,9 @@ pub fn score(
             field.display()
         ));
     }
-    let (eval, scene) = load_input(Some(input), split, true, dataset_args)?;
+    // The ground truth in the field's encoding: pairs compare like with like, and the
+    // headline is taken on display values whatever the field holds.
+    let (eval, scene) = load_input(Some(input), split, true, dataset_args, f.encoding)?;
     if eval.samples.point_count() != f.points.len() {
         return Err(format!(
             "{}: {} points, but {} has {}",
@@ -405,14 +534,14 @@ pub fn score(
     }
     let use_train = split == "train";
     let mut per_point = Vec::with_capacity(f.points.len());
-    let mut total = crate::metrics::ErrorSums::default();
+    let mut total = crate::metrics::ErrorSums::new(f.encoding);
     for p in 0..f.points.len() {
         let (d, v) = if use_train {
             eval.samples.point_samples(p)
         } else {
             eval.heldout.point(p)
         };
-        let mut s = crate::metrics::ErrorSums::default();
+        let mut s = crate::metrics::ErrorSums::new(f.encoding);
         for (d, v) in d.iter().zip(v) {
             let c = f
                 .representation
@@ -421,10 +550,10 @@ pub fn score(
             s.add(c, *v);
         }
         total.merge(&s);
-        per_point.push(serde_json::json!({"point": p, "pairs": s.n / 3, "psnr_db": finite_or_null(s.psnr_db()), "rmse": finite_or_null(s.rmse())}));
+        per_point.push(serde_json::json!({"point": p, "pairs": s.n / 3, "psnr_db": finite_or_null(s.psnr_db()), "psnr_linear_db": finite_or_null(s.psnr_linear_db()), "rmse": finite_or_null(s.rmse())}));
     }
-    // Image PSNR of rendered views against the photographs (dataset) or the exact colours
-    // (scene), within the foreground.
+    // Image PSNR (display values, within the foreground) and SSIM of rendered views against
+    // the photographs (dataset) or the exact colours rendered alike (scene).
     let mut images = Vec::new();
     let params = SplatParams::for_cloud(&f.points);
     if input.is_dir() {
@@ -444,9 +573,13 @@ pub fn score(
             f.representation
                 .par_reconstruct_all(&f.points, cam.position, &mut colours)
                 .map_err(|e| e.to_string())?;
+            into_display(f.encoding, &mut colours);
             let img = render_points(&f.points, &colours, &cam, params);
-            let (_, psnr) = error_image(&img, &v.image, 1.0);
-            images.push(serde_json::json!({"image": v.path.display().to_string(), "psnr_db": finite_or_null(psnr)}));
+            images.push(ImageScore::new(
+                v.path.display().to_string(),
+                &img,
+                &v.image,
+            ));
         }
     } else if let Some(s) = &scene {
         let cams = if split == "train" {
@@ -459,19 +592,23 @@ pub fn score(
             f.representation
                 .par_reconstruct_all(&f.points, c.position, &mut colours)
                 .map_err(|e| e.to_string())?;
+            into_display(f.encoding, &mut colours);
             let img = render_points(&f.points, &colours, c, params);
             let truth = render_points(&f.points, &truth_colours(s, c.position), c, params);
-            let (_, psnr) = error_image(&img, &truth, 1.0);
-            images.push(serde_json::json!({"camera": i, "psnr_db": finite_or_null(psnr)}));
+            images.push(ImageScore::new(format!("camera {i}"), &img, &truth));
         }
     }
     let v = serde_json::json!({
         "field": field.display().to_string(),
         "input": input.display().to_string(),
         "split": split,
+        "color_space": f.encoding.name(),
         "pairs": total.n / 3,
         "psnr_db": finite_or_null(total.psnr_db()),
+        "psnr_linear_db": finite_or_null(total.psnr_linear_db()),
         "rmse": finite_or_null(total.rmse()),
+        "image_psnr_db_mean": mean_of(&images, |s| s.psnr_db),
+        "image_ssim_mean": mean_of(&images, |s| s.ssim),
         "images": images,
         "points": per_point,
     });
@@ -480,6 +617,11 @@ pub fn score(
         serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
     );
     Ok(())
+}
+
+fn mean_of(scores: &[ImageScore], f: impl Fn(&ImageScore) -> Option<f64>) -> Option<f64> {
+    let v: Vec<f64> = scores.iter().filter_map(f).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 fn finite_or_null(x: f64) -> serde_json::Value {

@@ -6,7 +6,6 @@ use std::io::Write;
 use std::path::Path;
 
 use image::{ImageEncoder, RgbaImage};
-use plf_core::glam::Vec3;
 use plf_io::ply::{PlyData, PlyEncoding, write_ply};
 use plf_io::{IoError, write_atomically};
 use rayon::prelude::*;
@@ -14,7 +13,12 @@ use serde::Serialize;
 
 use crate::scene::{Camera, Occluder, Scene};
 
-pub use plf_io::capture::{linear_to_srgb8, srgb8_to_linear};
+/// Where a simulated colour becomes an image value: the sRGB encoding of the linear radiance
+/// (clamped to [0, 1]), rounded to 8 bits. [`crate::simulate`] applies the same encoding,
+/// without the rounding, when a scene is encoded directly in display values.
+pub fn radiance_to_u8(c: f32) -> u8 {
+    plf_color::display_to_u8(plf_color::linear_to_srgb(c))
+}
 
 /// Render one camera's image: per pixel, the first hit of the ray through its centre, shaded by
 /// [`Scene::radiance`]; background pixels have alpha 0.
@@ -43,9 +47,9 @@ pub fn render_truth(scene: &Scene, cam: &Camera) -> RgbaImage {
             };
             let c = scene.radiance(p, n, geo, -dir);
             px.0 = [
-                linear_to_srgb8(c[0]),
-                linear_to_srgb8(c[1]),
-                linear_to_srgb8(c[2]),
+                radiance_to_u8(c[0]),
+                radiance_to_u8(c[1]),
+                radiance_to_u8(c[2]),
                 255,
             ];
         }
@@ -155,20 +159,4 @@ pub fn write_dataset(scene: &Scene, dir: &Path) -> Result<(), IoError> {
         files.extend(write_split(scene, tmp, "test", &scene.test_cameras)?);
         Ok(files)
     })
-}
-
-/// Mean colour over an image's foreground, for quick checks and reports.
-pub fn foreground_mean(img: &RgbaImage) -> Option<Vec3> {
-    let (mut s, mut n) = (Vec3::ZERO, 0u32);
-    for p in img.pixels() {
-        if p.0[3] >= 128 {
-            s += Vec3::new(
-                srgb8_to_linear(p.0[0]),
-                srgb8_to_linear(p.0[1]),
-                srgb8_to_linear(p.0[2]),
-            );
-            n += 1;
-        }
-    }
-    (n > 0).then(|| s / n as f32)
 }

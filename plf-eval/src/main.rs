@@ -6,14 +6,15 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use plf_color::ColorEncoding;
 use plf_color::ColorSpace;
 use plf_core::SampleSet;
-use plf_eval::cli::{DatasetArgs, input_files, load_scene};
+use plf_eval::cli::{DatasetArgs, EncodingArg, input_files, load_scene};
 use plf_eval::dataset::write_dataset;
 use plf_eval::export::{to_splats, write_splats};
-use plf_eval::simulate::{simulate, simulate_chunks};
+use plf_eval::simulate::{SIMULATION_ENCODING, simulate, simulate_chunks};
 use plf_eval::spec::{BackendSpec, SpecOptions, registry};
-use plf_io::capture::{Dataset, dataset_files};
+use plf_io::capture::{CAPTURE_ENCODING, Dataset, dataset_files};
 use plf_io::files::{check_output_dir, check_output_file, escape_control};
 use plf_io::plf::Field;
 use plf_io::samples::{read_samples, write_samples};
@@ -134,6 +135,9 @@ enum Command {
         /// SH band window.
         #[arg(long, value_enum, default_value = "none")]
         window: WindowArg,
+        /// Which values the field is fitted and stored in (recorded in the file).
+        #[arg(long = "color-space", value_enum, default_value = "display")]
+        color_space: EncodingArg,
         /// The .plf file to write.
         #[arg(short, long)]
         output: PathBuf,
@@ -173,6 +177,10 @@ enum Command {
         /// No progress bar.
         #[arg(short, long)]
         quiet: bool,
+        /// Which values every row is fitted and stored in (the headline PSNR is on display
+        /// values either way).
+        #[arg(long = "color-space", value_enum, default_value = "display")]
+        color_space: EncodingArg,
         #[command(flatten)]
         dataset_args: DatasetArgs,
     },
@@ -244,6 +252,8 @@ enum Command {
 
 /// Encode an input chunk by chunk: a dataset's train split captured, or a scene simulated,
 /// `chunk` points at a time (one chunk's samples in memory), or a samples file read whole.
+/// Every colour is converted from the source's encoding (a dataset's display values, a scene's
+/// linear radiance, a samples file's recorded encoding) to `encoding`, the field's.
 /// Returns the field, its cloud, the encode report and a description of the source.
 fn encode_input(
     input: &Path,
@@ -251,19 +261,24 @@ fn encode_input(
     chunk: usize,
     quiet: bool,
     dataset_args: &DatasetArgs,
+    encoding: ColorEncoding,
 ) -> Result<(Field, plf_core::EncodeReport), String> {
     let encode = |chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
                   points: usize,
-                  source: String| {
+                  source: String,
+                  from: ColorEncoding| {
         let b = bar(points, quiet);
+        let mut converted =
+            chunks.map(|c| c.and_then(|s| s.map_values(|v| from.convert(encoding, v))));
         let (repr, cloud, report) = spec
-            .encode_chunks(chunks, &|k| b.inc(k as u64))
+            .encode_chunks(&mut converted, &|k| b.inc(k as u64))
             .map_err(|e| format!("{}: {e}", input.display()))?;
         b.finish_and_clear();
         let field = Field {
             points: cloud,
             representation: repr,
             source,
+            encoding,
         };
         Ok::<_, String>((field, report))
     };
@@ -280,7 +295,7 @@ fn encode_input(
             }
         });
         let source = format!("dataset {} (train)", input.display());
-        let out = encode(&mut samples, d.positions.len(), source)?;
+        let out = encode(&mut samples, d.positions.len(), source, CAPTURE_ENCODING)?;
         if let Some(e) = failed {
             return Err(e.to_string());
         }
@@ -300,15 +315,20 @@ fn encode_input(
         let mut chunks = simulate_chunks(&s, chunk, true);
         let source = format!("scene {} ({})", s.file.name, input.display());
         let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
-        let out = encode(&mut samples, s.len(), source)?;
+        let out = encode(&mut samples, s.len(), source, SIMULATION_ENCODING)?;
         for w in &chunks.report().warnings {
             eprintln!("warning: {w}");
         }
         Ok(out)
     } else {
-        let (set, source) = read_samples(input).map_err(|e| e.to_string())?;
-        let n = set.point_count();
-        encode(&mut std::iter::once(Ok(set)), n, source)
+        let file = read_samples(input).map_err(|e| e.to_string())?;
+        let n = file.set.point_count();
+        encode(
+            &mut std::iter::once(Ok(file.set)),
+            n,
+            file.source,
+            file.encoding,
+        )
     }
 }
 
@@ -351,6 +371,7 @@ fn inspect(path: &Path, json: bool) -> Result<(), String> {
         "kind": head.kind,
         "parameters": head.parameters,
         "source": head.source,
+        "color_space": head.encoding.name(),
         "points": head.points,
         "file_bytes": head.file_bytes,
         "file_kib": head.file_bytes as f64 / 1024.0,
@@ -371,6 +392,14 @@ fn inspect(path: &Path, json: bool) -> Result<(), String> {
         );
         println!("  parameters: {}", escape_control(&head.parameters, false));
         println!("  source:     {}", escape_control(&head.source, false));
+        println!(
+            "  values:     {} ({})",
+            head.encoding,
+            match head.encoding {
+                ColorEncoding::Display => "sRGB-encoded display values, shown as they are",
+                ColorEncoding::Linear => "linear light, sRGB-encoded for display",
+            }
+        );
         println!("  points:     {}", head.points);
         println!(
             "  size:       {} bytes = {:.1} KiB, {:.1} bytes per point (payload {} bytes)",
@@ -522,6 +551,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 &output,
                 &set,
                 &format!("dataset {} ({split})", dataset.display()),
+                CAPTURE_ENCODING,
             )
             .map_err(|e| e.to_string())
         }
@@ -534,6 +564,7 @@ fn run(cli: Cli) -> Result<(), String> {
             fit,
             damping,
             window,
+            color_space,
             output,
             chunk_points,
             quiet,
@@ -569,16 +600,18 @@ fn run(cli: Cli) -> Result<(), String> {
                 usize::try_from(chunk_points).unwrap_or(usize::MAX),
                 quiet,
                 &dataset_args,
+                color_space.into(),
             )?;
             let secs = t.elapsed().as_secs_f64();
             plf_io::write_field(&output, &field).map_err(|e| e.to_string())?;
             let bytes = std::fs::metadata(&output).map_err(|e| e.to_string())?.len();
             eprintln!(
-                "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s, read and fitted in chunks of {chunk_points} points: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
+                "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s, read and fitted in chunks of {chunk_points} points, in {} values: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
                 report.points,
                 report.samples,
                 report.dropped_below_horizon,
                 report.points_without_samples,
+                field.encoding,
                 field.representation.describe(),
                 bytes as f64 / 1024.0,
                 bytes as f64 / report.points.max(1) as f64
@@ -598,6 +631,7 @@ fn run(cli: Cli) -> Result<(), String> {
             spec,
             output,
             quiet,
+            color_space,
             dataset_args,
         } => plf_eval::cli::matrix(
             input.as_deref(),
@@ -605,6 +639,7 @@ fn run(cli: Cli) -> Result<(), String> {
             &output,
             quiet,
             &dataset_args,
+            color_space.into(),
         ),
         Command::Render {
             field,

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use plf_color::ColorSpace;
+use plf_color::{ColorEncoding, ColorSpace};
 use plf_core::glam::Vec3;
 use plf_core::{EncodeReport, Representation};
 use plf_io::plf::{Field, to_bytes};
@@ -45,15 +45,22 @@ pub struct MatrixFile {
     pub rows: Vec<RowSpec>,
 }
 
-fn row(backend: &str, color: ColorSpace) -> RowSpec {
-    RowSpec {
-        backend: backend.into(),
-        color,
-        lookup: None,
-        fit: None,
-        damping: None,
-        window: None,
+impl RowSpec {
+    /// A row of `backend` in `color` with every option at its default.
+    pub fn new(backend: &str, color: ColorSpace) -> Self {
+        Self {
+            backend: backend.into(),
+            color,
+            lookup: None,
+            fit: None,
+            damping: None,
+            window: None,
+        }
     }
+}
+
+fn row(backend: &str, color: ColorSpace) -> RowSpec {
+    RowSpec::new(backend, color)
 }
 
 /// The paper's Figure 3 sizes in KB for the sphere (4,902 points, 144 viewpoints), by row.
@@ -248,11 +255,13 @@ pub struct RowResult {
     pub reconstruct_ns_per_point: f64,
     /// The same on every thread of the pool.
     pub reconstruct_ns_per_point_all_threads: f64,
-    /// PSNR at held-out directions (peak 1, clamped), dB.
+    /// The headline: PSNR at held-out directions on display values (peak 1, clamped), dB.
     pub psnr_heldout_db: f64,
-    /// RMSE at held-out directions (unclamped).
+    /// PSNR at held-out directions on linear values (peak 1, clamped), dB.
+    pub psnr_heldout_linear_db: f64,
+    /// RMSE at held-out directions of the field's values (unclamped).
     pub rmse_heldout: f64,
-    /// PSNR at the training directions, dB.
+    /// PSNR at the training directions on display values, dB.
     pub psnr_train_db: f64,
     /// RMSE at the training directions.
     pub rmse_train: f64,
@@ -309,6 +318,8 @@ pub struct Evaluation {
     pub samples: plf_core::SampleSet,
     /// Held-out ground truth, per point.
     pub heldout: HeldOut,
+    /// The encoding of the samples and the ground truth, and so of every field fitted.
+    pub encoding: ColorEncoding,
 }
 
 /// Accuracy of a representation at held-out and training directions.
@@ -317,7 +328,7 @@ fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> (ErrorSums, ErrorSum
     let per_point: Vec<(ErrorSums, ErrorSums)> = (0..cloud.len())
         .into_par_iter()
         .map(|p| {
-            let (mut h, mut t) = (ErrorSums::default(), ErrorSums::default());
+            let (mut h, mut t) = (ErrorSums::new(sim.encoding), ErrorSums::new(sim.encoding));
             let (hd, hv) = sim.heldout.point(p);
             for (d, v) in hd.iter().zip(hv) {
                 if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
@@ -333,7 +344,7 @@ fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> (ErrorSums, ErrorSum
             (h, t)
         })
         .collect();
-    let (mut h, mut t) = (ErrorSums::default(), ErrorSums::default());
+    let (mut h, mut t) = (ErrorSums::new(sim.encoding), ErrorSums::new(sim.encoding));
     let (mut worst, mut worst_p) = (0.0f64, 0usize);
     for (p, (ph, pt)) in per_point.iter().enumerate() {
         h.merge(ph);
@@ -374,6 +385,7 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
         points: cloud.clone(),
         representation: repr,
         source: format!("scene {scene_name}"),
+        encoding: sim.encoding,
     };
     let file_bytes = to_bytes(&field, "matrix.plf".as_ref())
         .map_err(|e| e.to_string())?
@@ -424,6 +436,7 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
             reconstruct_ns_per_point: one * 1e9 / n as f64,
             reconstruct_ns_per_point_all_threads: all * 1e9 / n as f64,
             psnr_heldout_db: h.psnr_db(),
+            psnr_heldout_linear_db: h.psnr_linear_db(),
             rmse_heldout: h.rmse(),
             psnr_train_db: tr.psnr_db(),
             rmse_train: tr.rmse(),
@@ -464,10 +477,11 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or(String::new(), |x| format!("{x:.digits$}"))
 }
 
-/// The Markdown table.
+/// The Markdown table: the headline (PSNR at held-out directions on display values) and the
+/// size first, then the other accuracy figures, then time.
 pub fn to_markdown(rows: &[RowResult]) -> String {
     let mut s = String::from(
-        "| row | resampled | file KiB | B/point | mean rank | max rank | encode s | recon ns/pt (1 thread) | recon ns/pt (all) | PSNR held-out dB | PSNR train dB | RMSE held-out | worst point RMSE | paper KB | ours/paper | Pareto (time, size) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
+        "| row | PSNR held-out dB (display) | B/point | file KiB | PSNR held-out dB (linear) | RMSE held-out | PSNR train dB | worst point RMSE | resampled | mean rank | max rank | encode s | recon ns/pt (1 thread) | recon ns/pt (all) | paper KB | ours/paper | Pareto (time, size) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
     );
     for r in rows {
         let pareto = match (r.pareto_time, r.pareto_size) {
@@ -477,20 +491,21 @@ pub fn to_markdown(rows: &[RowResult]) -> String {
             (false, false) => "",
         };
         s.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {:.2} | {:.2} | {:.4} | {:.4} | {} | {} | {} |\n",
+            "| {} | {:.2} | {:.1} | {:.1} | {:.2} | {:.4} | {:.2} | {:.4} | {} | {} | {} | {:.2} | {:.1} | {:.1} | {} | {} | {} |\n",
             r.label,
-            r.resampling_count,
-            r.file_kib,
+            r.psnr_heldout_db,
             r.bytes_per_point,
+            r.file_kib,
+            r.psnr_heldout_linear_db,
+            r.rmse_heldout,
+            r.psnr_train_db,
+            r.worst_point_rmse_heldout,
+            r.resampling_count,
             opt(r.mean_rank, 2),
             r.max_rank.map_or(String::new(), |k| k.to_string()),
             r.encode_s,
             r.reconstruct_ns_per_point,
             r.reconstruct_ns_per_point_all_threads,
-            r.psnr_heldout_db,
-            r.psnr_train_db,
-            r.rmse_heldout,
-            r.worst_point_rmse_heldout,
             opt(r.paper_kb, 0),
             opt(r.ratio_to_paper, 2),
             pareto
@@ -502,12 +517,12 @@ pub fn to_markdown(rows: &[RowResult]) -> String {
 /// The CSV table (one row per line, the JSON field names as header).
 pub fn to_csv(rows: &[RowResult]) -> String {
     let mut s = String::from(
-        "label,backend,spec,parameters,color,resampling_count,file_bytes,file_kib,bytes_per_point,mean_rank,max_rank,encode_s,reconstruct_ns_per_point,reconstruct_ns_per_point_all_threads,psnr_heldout_db,rmse_heldout,psnr_train_db,rmse_train,worst_point_rmse_heldout,worst_point,paper_kb,ratio_to_paper,pareto_time,pareto_size\n",
+        "label,backend,spec,parameters,color,resampling_count,file_bytes,file_kib,bytes_per_point,mean_rank,max_rank,encode_s,reconstruct_ns_per_point,reconstruct_ns_per_point_all_threads,psnr_heldout_db,psnr_heldout_linear_db,rmse_heldout,psnr_train_db,rmse_train,worst_point_rmse_heldout,worst_point,paper_kb,ratio_to_paper,pareto_time,pareto_size\n",
     );
     let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.4},{:.3},{:.3},{:.4},{:.6},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.4},{:.3},{:.3},{:.4},{:.4},{:.6},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
             q(&r.label),
             r.backend,
             q(&r.spec),
@@ -523,6 +538,7 @@ pub fn to_csv(rows: &[RowResult]) -> String {
             r.reconstruct_ns_per_point,
             r.reconstruct_ns_per_point_all_threads,
             r.psnr_heldout_db,
+            r.psnr_heldout_linear_db,
             r.rmse_heldout,
             r.psnr_train_db,
             r.rmse_train,

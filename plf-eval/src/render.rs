@@ -33,7 +33,8 @@ impl SplatParams {
     }
 }
 
-/// Render `colours` (linear RGB, one per point) of a point cloud from a camera. Background
+/// Render `colours` (display values, one per point; blended in display values, as splatting
+/// renderers blend) of a point cloud from a camera. Background
 /// pixels have alpha 0. Only points facing the camera are drawn.
 pub fn render_points(
     cloud: &PointCloud,
@@ -95,17 +96,18 @@ pub fn render_points(
     let mut img = RgbaImage::new(cam.width, cam.height);
     for (px, a) in img.pixels_mut().zip(&acc) {
         if a[3] > 0.0 {
-            let s = |v: f32| plf_io::capture::linear_to_srgb8(v / a[3]);
+            let s = |v: f32| plf_color::display_to_u8(v / a[3]);
             px.0 = [s(a[0]), s(a[1]), s(a[2]), 255];
         }
     }
     img
 }
 
-/// Per-pixel error image: |a - b| over the union of foregrounds, amplified by `gain`, as grey;
-/// returns it with the PSNR (peak 1, linear) over the pixels both cover.
+/// Per-pixel error image: |a - b| of display values over the union of foregrounds, amplified by
+/// `gain`, as grey; returns it with the PSNR (display values, peak 1) over the pixels both
+/// cover.
 pub fn error_image(a: &RgbaImage, b: &RgbaImage, gain: f32) -> (RgbaImage, f64) {
-    let lin = plf_io::capture::srgb8_to_linear;
+    let disp = plf_color::display_from_u8;
     let mut out = RgbaImage::new(a.width(), a.height());
     let (mut se, mut n) = (0.0f64, 0u64);
     for ((pa, pb), po) in a.pixels().zip(b.pixels()).zip(out.pixels_mut()) {
@@ -113,11 +115,11 @@ pub fn error_image(a: &RgbaImage, b: &RgbaImage, gain: f32) -> (RgbaImage, f64) 
             continue;
         }
         let e = (0..3)
-            .map(|k| (lin(pa.0[k]) - lin(pb.0[k])).abs())
+            .map(|k| (disp(pa.0[k]) - disp(pb.0[k])).abs())
             .fold(0.0f32, f32::max);
         if pa.0[3] >= 128 && pb.0[3] >= 128 {
             for k in 0..3 {
-                let d = f64::from(lin(pa.0[k]) - lin(pb.0[k]));
+                let d = f64::from(disp(pa.0[k]) - disp(pb.0[k]));
                 se += d * d;
             }
             n += 3;

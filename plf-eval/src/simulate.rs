@@ -5,10 +5,12 @@
 //! its own; a stage whose effect is not listed does not run, so it makes zero evaluations. The
 //! light terms that do not depend on the view (cone, falloff, shadows, ambient, diffuse) are
 //! computed once per point and light; only visibility, occlusion and specular are per sample.
+//! Colours are linear radiance ([`SIMULATION_ENCODING`]).
 
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use plf_color::ColorEncoding;
 use plf_core::glam::{Quat, Vec3};
 use plf_core::{SampleSet, SampleSetBuilder};
 use rayon::prelude::*;
@@ -107,7 +109,22 @@ pub struct HeldOut {
     pub values: Vec<[f32; 3]>,
 }
 
+/// The encoding of every colour the simulator computes: linear radiance. A scene becomes
+/// display values through the sRGB encoding exactly where its images would be written
+/// ([`crate::dataset::radiance_to_u8`]); [`Simulation::into_encoding`] applies the same
+/// encoding (without the 8-bit rounding), so that a scene encoded directly and its written
+/// dataset agree.
+pub const SIMULATION_ENCODING: ColorEncoding = ColorEncoding::Linear;
+
 impl HeldOut {
+    /// The same ground truth with every colour converted from `from` to `to`.
+    pub fn into_encoding(mut self, from: ColorEncoding, to: ColorEncoding) -> Self {
+        for v in &mut self.values {
+            *v = from.convert(to, *v);
+        }
+        self
+    }
+
     /// The held-out directions and colours of point `p`.
     pub fn point(&self, p: usize) -> (&[Vec3], &[[f32; 3]]) {
         let r = self.offsets[p]..self.offsets[p + 1];
@@ -126,6 +143,38 @@ pub struct Simulation {
     pub heldout: HeldOut,
     /// What was done.
     pub report: SimulationReport,
+}
+
+impl Simulation {
+    /// The samples and ground truth in `encoding` (they are computed in
+    /// [`SIMULATION_ENCODING`]).
+    ///
+    /// # Errors
+    /// Cannot fail for the encodings of this crate (the conversion keeps values finite and in
+    /// range); the error of [`SampleSet::map_values`] is passed on.
+    pub fn into_encoding(self, encoding: ColorEncoding) -> plf_core::Result<Self> {
+        let from = SIMULATION_ENCODING;
+        Ok(Self {
+            samples: self.samples.map_values(|v| from.convert(encoding, v))?,
+            heldout: self.heldout.into_encoding(from, encoding),
+            ..self
+        })
+    }
+}
+
+impl SimulationChunk {
+    /// The chunk's samples and ground truth in `encoding`, as [`Simulation::into_encoding`].
+    ///
+    /// # Errors
+    /// As [`Simulation::into_encoding`].
+    pub fn into_encoding(self, encoding: ColorEncoding) -> plf_core::Result<Self> {
+        let from = SIMULATION_ENCODING;
+        Ok(Self {
+            samples: self.samples.map_values(|v| from.convert(encoding, v))?,
+            heldout: self.heldout.into_encoding(from, encoding),
+            ..self
+        })
+    }
 }
 
 #[derive(Clone, Copy)]

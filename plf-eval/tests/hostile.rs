@@ -645,6 +645,7 @@ fn readers_refuse_non_finite_stored_parameters_and_commands_validate_their_input
             .unwrap(),
         ),
         source: "empty".into(),
+        encoding: plf_color::ColorEncoding::Display,
     };
     plf_io::write_field(&dir.join("empty.plf"), &empty).unwrap();
     refused(dir, &["score", "empty.plf", "s.toml"], &["no points"]);

@@ -35,7 +35,11 @@ const HAND_MADE: plf_io::capture::CaptureOptions = plf_io::capture::CaptureOptio
 /// Compare a capture with the simulation: the fraction of simulated samples the capture kept,
 /// and the mean and 95th-percentile colour difference over the pairs both have.
 fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::CaptureReport) {
-    let sim = simulate(scene, true).unwrap();
+    // Both in display values: the simulator's radiance sRGB-encoded as the images were.
+    let sim = simulate(scene, true)
+        .unwrap()
+        .into_encoding(plf_color::ColorEncoding::Display)
+        .unwrap();
     // The dataset is edited by hand below (its mesh removed), so it is read as hand-made.
     let d = Dataset::load_with(dir, "train", &HAND_MADE).unwrap();
     let (cap, cap_views, report) = d.capture().unwrap();
@@ -51,7 +55,7 @@ fn compare(scene: &Scene, dir: &Path) -> (f64, f32, f32, plf_io::capture::Captur
         for (i, c) in scam.iter().enumerate() {
             if let Some(j) = ccam.iter().position(|x| x == c) {
                 both += 1;
-                let a = sv[i].map(|x| x.clamp(0.0, 1.0));
+                let a = sv[i];
                 diffs.push(
                     (0..3)
                         .map(|k| (a[k] - cv[j][k]).abs())
@@ -123,7 +127,7 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
     );
     assert!(r.mesh_depth && r.depth > 0 && r.alpha > 0 && r.facing > 0);
     assert!(kept > 0.9, "kept {kept}");
-    assert!(mean < 0.02 && p95 < 0.08, "mean {mean}, p95 {p95}");
+    assert!(mean < 0.02 && p95 < 0.1, "mean {mean}, p95 {p95}");
     assert_chunks_equal_the_whole(dir.path());
     // Without the mesh, the depth test uses a depth map splatted from the points.
     std::fs::remove_file(dir.path().join("mesh.ply")).unwrap();
@@ -131,8 +135,66 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
     println!("splatted depth: kept {kept:.3}, mean diff {mean:.4}, p95 {p95:.4}; {r:?}");
     assert!(!r.mesh_depth);
     assert!(kept > 0.8, "kept {kept}");
-    assert!(mean < 0.03 && p95 < 0.1, "mean {mean}, p95 {p95}");
+    assert!(mean < 0.02 && p95 < 0.1, "mean {mean}, p95 {p95}");
     assert_chunks_equal_the_whole(dir.path());
+}
+
+#[test]
+fn a_scene_encoded_directly_and_its_written_dataset_agree_in_display_values() {
+    // DESIGN 3: a simulated scene becomes display values through the sRGB encoding exactly
+    // where its images are written, so the two paths fit the same values up to 8-bit rounding
+    // and the pixel footprint of the capture's bilinear sample.
+    use plf_color::ColorEncoding;
+    let s = small("sphere", 600, 48, 128);
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(&s, dir.path()).unwrap();
+    let direct = simulate(&s, true)
+        .unwrap()
+        .into_encoding(ColorEncoding::Display)
+        .unwrap();
+    let d = Dataset::load(dir.path(), "train").unwrap();
+    let (captured, _, _) = d.capture().unwrap();
+    let f = ShFitter::new(ShParams::paper(2, 642, ColorSpace::Rgb).check().unwrap()).unwrap();
+    let (a, _) = encode(&direct.samples, &f, &|_| {}).unwrap();
+    let (b, _) = encode(&captured, &f, &|_| {}).unwrap();
+    let cloud = direct.samples.points();
+    let mut sums = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
+    for cam in &s.test_cameras {
+        let (mut ca, mut cb) = (
+            vec![[0.0f32; 3]; cloud.len()],
+            vec![[0.0f32; 3]; cloud.len()],
+        );
+        a.reconstruct_all(cloud, cam.position, &mut ca).unwrap();
+        b.reconstruct_all(cloud, cam.position, &mut cb).unwrap();
+        for (x, y) in ca.iter().zip(&cb) {
+            sums.add(*x, *y);
+        }
+    }
+    // Linear samples fitted directly disagree with the display-valued capture by far more:
+    // the check can tell the two encodings apart.
+    let (lin, _) = encode(&simulate(&s, true).unwrap().samples, &f, &|_| {}).unwrap();
+    let mut wrong = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
+    let cam = &s.test_cameras[0];
+    let (mut ca, mut cb) = (
+        vec![[0.0f32; 3]; cloud.len()],
+        vec![[0.0f32; 3]; cloud.len()],
+    );
+    lin.reconstruct_all(cloud, cam.position, &mut ca).unwrap();
+    b.reconstruct_all(cloud, cam.position, &mut cb).unwrap();
+    for (x, y) in ca.iter().zip(&cb) {
+        wrong.add(*x, *y);
+    }
+    println!(
+        "direct vs dataset: {:.2} dB; linear direct vs dataset: {:.2} dB",
+        sums.psnr_db(),
+        wrong.psnr_db()
+    );
+    assert!(sums.psnr_db() > 38.0, "{}", sums.psnr_db());
+    assert!(
+        wrong.psnr_db() < sums.psnr_db() - 10.0,
+        "{}",
+        wrong.psnr_db()
+    );
 }
 
 #[test]

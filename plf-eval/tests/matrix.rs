@@ -125,29 +125,17 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         name: "sphere".into(),
         samples: sim.samples,
         heldout: sim.heldout,
+        encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
     let eyes = [s.test_cameras[0].position];
-    let row = |b: &str, c| {
-        run_row(
-            &RowSpec {
-                backend: b.into(),
-                color: c,
-                lookup: None,
-                fit: None,
-                damping: None,
-                window: None,
-            },
-            &eval,
-            &eyes,
-        )
-        .unwrap()
-    };
+    let row = |b: &str, c| run_row(&RowSpec::new(b, c), &eval, &eyes).unwrap();
     let a = row("svd:20x20:10%", ColorSpace::Rgb);
     let file = plf_io::plf::to_bytes(
         &plf_io::plf::Field {
             points: eval.samples.points().clone(),
             representation: a.representation,
             source: "scene sphere".into(),
+            encoding: eval.encoding,
         },
         "x.plf".as_ref(),
     )
@@ -165,20 +153,9 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         name: "flat".into(),
         samples: sim2.samples,
         heldout: sim2.heldout,
+        encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
-    let r = run_row(
-        &RowSpec {
-            backend: "sh:2:320".into(),
-            color: ColorSpace::Rgb,
-            lookup: None,
-            fit: None,
-            damping: None,
-            window: None,
-        },
-        &e2,
-        &eyes,
-    )
-    .unwrap();
+    let r = run_row(&RowSpec::new("sh:2:320", ColorSpace::Rgb), &e2, &eyes).unwrap();
     assert!(
         r.result.psnr_heldout_db > 120.0,
         "{}",

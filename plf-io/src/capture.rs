@@ -4,13 +4,16 @@
 //! visibility), and `transforms_{train,val,test}.json`. Per point and camera: projection into
 //! the image, a facing test, an alpha test (alpha < 0.5 is background), a depth test (a ray
 //! against the mesh when there is one, else a depth map splatted from the points), and a
-//! bilinear sample of the sRGB image, converted to linear [0, 1].
+//! bilinear sample of the image. Colours are the image's display values (8-bit sRGB mapped to
+//! [0, 1] with no linearisation, [`CAPTURE_ENCODING`]; DESIGN 3): a caller that wants linear
+//! light converts them with [`plf_color::ColorEncoding::convert`].
 
 use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::TriMesh;
+use plf_color::display_from_u8;
 use plf_core::glam::Vec3;
 use plf_core::{SampleSet, SampleSetBuilder};
 use rayon::prelude::*;
@@ -22,26 +25,8 @@ use crate::ply::read_ply;
 /// Depth tolerance of the splatted depth test, in point spacings.
 pub const SPLAT_DEPTH_TOLERANCE: f32 = 3.0;
 
-/// 8-bit sRGB to linear [0, 1].
-pub fn srgb8_to_linear(v: u8) -> f32 {
-    let s = f32::from(v) / 255.0;
-    if s <= 0.040_45 {
-        s / 12.92
-    } else {
-        ((s + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// Linear [0, 1] (clamped) to 8-bit sRGB.
-pub fn linear_to_srgb8(c: f32) -> u8 {
-    let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.003_130_8 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0 + 0.5) as u8
-}
+/// The encoding of every colour a capture yields: the display values of its images.
+pub const CAPTURE_ENCODING: plf_color::ColorEncoding = plf_color::ColorEncoding::Display;
 
 /// One frame of a transforms file.
 #[derive(Debug, Clone, Deserialize)]
@@ -208,34 +193,38 @@ impl View {
         Some((x, y, depth))
     }
 
-    /// Bilinear RGBA (linear RGB, alpha in [0, 1]) at continuous pixel coordinates.
+    /// Bilinear RGBA (display values and alpha, each in [0, 1]) at continuous pixel coordinates.
+    /// Colour is interpolated weighted by alpha (straight alpha, as PNG stores it), so that
+    /// transparent background pixels, whose colour means nothing, never bleed into the edge of
+    /// the object; alpha itself is interpolated plainly.
     pub fn sample(&self, x: f32, y: f32) -> [f32; 4] {
         let (w, h) = (self.image.width() as i64, self.image.height() as i64);
         let (fx, fy) = (x - 0.5, y - 0.5);
         let (x0, y0) = (fx.floor(), fy.floor());
         let (tx, ty) = (fx - x0, fy - y0);
-        let px = |i: i64, j: i64| {
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let mut acc = [0.0f32; 4];
+        for (i, j, wgt) in [
+            (x0, y0, (1.0 - tx) * (1.0 - ty)),
+            (x0 + 1, y0, tx * (1.0 - ty)),
+            (x0, y0 + 1, (1.0 - tx) * ty),
+            (x0 + 1, y0 + 1, tx * ty),
+        ] {
             let p = self
                 .image
                 .get_pixel(i.clamp(0, w - 1) as u32, j.clamp(0, h - 1) as u32)
                 .0;
-            [
-                srgb8_to_linear(p[0]),
-                srgb8_to_linear(p[1]),
-                srgb8_to_linear(p[2]),
-                f32::from(p[3]) / 255.0,
-            ]
-        };
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let (a, b, c, d) = (
-            px(x0, y0),
-            px(x0 + 1, y0),
-            px(x0, y0 + 1),
-            px(x0 + 1, y0 + 1),
-        );
-        [0, 1, 2, 3].map(|k| {
-            (a[k] * (1.0 - tx) + b[k] * tx) * (1.0 - ty) + (c[k] * (1.0 - tx) + d[k] * tx) * ty
-        })
+            let a = display_from_u8(p[3]);
+            for k in 0..3 {
+                acc[k] += wgt * a * display_from_u8(p[k]);
+            }
+            acc[3] += wgt * a;
+        }
+        if acc[3] > 0.0 {
+            [acc[0] / acc[3], acc[1] / acc[3], acc[2] / acc[3], acc[3]]
+        } else {
+            [0.0; 4]
+        }
     }
 }
 
@@ -312,7 +301,9 @@ pub struct Dataset {
     pub transforms: PathBuf,
 }
 
-fn find_image(dir: &Path, file_path: &str) -> PathBuf {
+/// The image a frame's `file_path` names in dataset folder `dir`: the path as given when it has
+/// an extension and exists, else with `.png` added when that exists, else the path as given.
+pub fn find_image(dir: &Path, file_path: &str) -> PathBuf {
     let p = dir.join(file_path);
     if p.extension().is_some() && p.exists() {
         return p;
@@ -370,8 +361,11 @@ fn positive_finite(v: Option<f32>) -> bool {
 }
 
 /// Decode an image that is a regular file (never a FIFO or a device), under the image crate's
-/// default memory limits.
-fn open_image(path: &Path) -> Result<RgbaImage> {
+/// default memory limits, as 8-bit RGBA.
+///
+/// # Errors
+/// [`IoError`] naming the file when it is not a regular file or does not decode.
+pub fn open_image(path: &Path) -> Result<RgbaImage> {
     let (file, _) = crate::files::open_regular(path)?;
     image::ImageReader::new(std::io::BufReader::new(file))
         .with_guessed_format()

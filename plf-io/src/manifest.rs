@@ -62,7 +62,7 @@ fn relative(rel: &str) -> Option<&Path> {
 }
 
 /// Whether a path, taken relative to a folder, stays inside it: relative, with no `..`.
-pub(crate) fn stays_inside(p: &Path) -> bool {
+pub fn stays_inside(p: &Path) -> bool {
     p.components()
         .all(|c| matches!(c, Component::Normal(_) | Component::CurDir))
 }

@@ -3,6 +3,7 @@
 use std::io::Write;
 use std::path::Path;
 
+use plf_color::ColorEncoding;
 use plf_core::glam::Vec3;
 use plf_core::{PointCloud, Registry, Representation};
 
@@ -11,8 +12,10 @@ use crate::error::{IoError, Result};
 
 /// The first 8 bytes of every `.plf` file.
 pub const MAGIC: [u8; 8] = *b"PLFIELD\x1a";
-/// The format version this build writes and the newest it reads.
-pub const VERSION: u32 = 1;
+/// The format version this build writes and the newest it reads. Version 2 added the colour
+/// encoding to the header; version 1 files (which have none) read as linear light, the only
+/// encoding version 1 ever wrote.
+pub const VERSION: u32 = 2;
 /// Bytes of the fixed part before the header: magic, version, header length.
 pub const PREAMBLE_BYTES: usize = 8 + 4 + 4;
 /// Bytes per point: position and normal, 6 x f32.
@@ -29,6 +32,9 @@ pub struct Field {
     pub representation: Box<dyn Representation>,
     /// Where the field came from (scene or dataset), for `inspect`.
     pub source: String,
+    /// What the colour values mean: display values (the default) or linear light. A renderer
+    /// shows display values as they are and passes linear ones through the sRGB encoding.
+    pub encoding: ColorEncoding,
 }
 
 /// Why a `.plf` file was refused. Each has its own variant so a caller can act on it.
@@ -105,6 +111,7 @@ pub fn to_bytes(field: &Field, path: &Path) -> Result<Vec<u8>> {
     header.extend_from_slice(kind.as_bytes());
     put_str(&mut header, &field.representation.describe());
     put_str(&mut header, &field.source);
+    put_str(&mut header, field.encoding.name());
     let mut out = Vec::with_capacity(
         PREAMBLE_BYTES + header.len() + POINT_BYTES * n as usize + payload.len() + 12,
     );
@@ -194,6 +201,8 @@ pub struct PlfHeader {
     pub parameters: String,
     /// The source description.
     pub source: String,
+    /// The colour encoding of the values (version 1: linear).
+    pub encoding: ColorEncoding,
     /// Bytes of the payload.
     pub payload_bytes: u64,
     /// Bytes of the whole file.
@@ -239,6 +248,22 @@ fn check(
     }
     let parameters = h.string("parameters")?;
     let source = h.string("source")?;
+    let encoding = if version >= 2 {
+        let e = h.string("colour encoding")?;
+        e.parse::<ColorEncoding>().map_err(|_| {
+            PlfError::Header(format!(
+                "colour encoding {e:?} is not `display` or `linear`"
+            ))
+        })?
+    } else {
+        ColorEncoding::Linear
+    };
+    if h.at != header.len() {
+        return Err(PlfError::Header(format!(
+            "{} unexpected bytes after the header's fields",
+            header.len() - h.at
+        )));
+    }
     let points_at = c.at;
     let need = points
         .checked_mul(POINT_BYTES as u64)
@@ -262,6 +287,7 @@ fn check(
         kind,
         parameters,
         source,
+        encoding,
         payload_bytes: plen,
         file_bytes: bytes.len() as u64,
     };
@@ -355,6 +381,7 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
         points,
         representation,
         source: head.source,
+        encoding: head.encoding,
     })
 }
 

@@ -2,12 +2,14 @@
 //! and encode can run as separate steps.
 //!
 //! Layout: magic `PLFSAMP\x1a`, u32 version, u64 payload length, the payload (postcard encoding
-//! of positions, normals, offsets, directions, colours and a source string), CRC-32 of all that
-//! precedes it.
+//! of positions, normals, offsets, directions, colours, a source string and, from version 2, the
+//! colour encoding of the values), CRC-32 of all that precedes it. Version 1 files read as linear
+//! light, the only encoding version 1 wrote.
 
 use std::io::Write;
 use std::path::Path;
 
+use plf_color::ColorEncoding;
 use plf_core::glam::Vec3;
 use plf_core::{PointCloud, SampleSet};
 use serde::{Deserialize, Serialize};
@@ -17,7 +19,7 @@ use crate::error::{IoError, Result};
 
 /// Magic of a samples file.
 pub const SAMPLES_MAGIC: [u8; 8] = *b"PLFSAMP\x1a";
-const SAMPLES_VERSION: u32 = 1;
+const SAMPLES_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct SamplesData {
@@ -27,15 +29,45 @@ struct SamplesData {
     offsets: Vec<u64>,
     directions: Vec<[f32; 3]>,
     values: Vec<[f32; 3]>,
+    /// Absent in version 1 (linear).
+    encoding: ColorEncoding,
 }
 
-/// Write a sample set (atomically).
+/// Version 1: the same without the encoding.
+#[derive(Deserialize)]
+struct SamplesDataV1 {
+    source: String,
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    offsets: Vec<u64>,
+    directions: Vec<[f32; 3]>,
+    values: Vec<[f32; 3]>,
+}
+
+/// A samples file as read: the sample set, where it came from, and what its values mean.
+#[derive(Debug, Clone)]
+pub struct SamplesFile {
+    /// The samples.
+    pub set: SampleSet,
+    /// The source description (scene or dataset).
+    pub source: String,
+    /// The colour encoding of the sample values.
+    pub encoding: ColorEncoding,
+}
+
+/// Write a sample set whose values are in `encoding` (atomically).
 ///
 /// # Errors
 /// [`IoError`] naming the file.
-pub fn write_samples(path: &Path, set: &SampleSet, source: &str) -> Result<()> {
+pub fn write_samples(
+    path: &Path,
+    set: &SampleSet,
+    source: &str,
+    encoding: ColorEncoding,
+) -> Result<()> {
     let pts = set.points();
     let data = SamplesData {
+        encoding,
         source: source.to_owned(),
         positions: pts.positions().iter().map(|v| v.to_array()).collect(),
         normals: pts.normals().iter().map(|v| v.to_array()).collect(),
@@ -60,23 +92,23 @@ pub fn write_samples(path: &Path, set: &SampleSet, source: &str) -> Result<()> {
     })
 }
 
-/// Read a sample set and its source description.
+/// Read a sample set, its source description and its colour encoding.
 ///
 /// # Errors
 /// [`IoError::Format`] naming the file for a wrong magic, a newer version, a truncated or
 /// damaged file, trailing bytes inside the payload, or a path that is not a regular file;
 /// [`IoError::Limit`] for a file larger than [`crate::files::max_binary_bytes`];
 /// [`IoError::Data`] for invalid samples (naming the point and sample).
-pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
+pub fn read_samples(path: &Path) -> Result<SamplesFile> {
     let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
     let bad = |m: &str| IoError::format(path, m.to_owned());
     if bytes.len() < 24 || bytes[..8] != SAMPLES_MAGIC {
         return Err(bad("not a samples file (wrong magic or too short)"));
     }
     let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if version != SAMPLES_VERSION {
+    if version == 0 || version > SAMPLES_VERSION {
         return Err(bad(&format!(
-            "samples format version {version} is not {SAMPLES_VERSION}"
+            "samples format version {version} is not one this reader reads (1 to {SAMPLES_VERSION})"
         )));
     }
     let mut l = [0u8; 8];
@@ -93,8 +125,24 @@ pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
     if stored != crc32fast::hash(&bytes[..end]) {
         return Err(bad("checksum mismatch: the file is damaged"));
     }
-    let (d, rest): (SamplesData, _) = postcard::take_from_bytes(&bytes[20..end])
-        .map_err(|e| bad(&format!("payload (file offset 20): {e}")))?;
+    let payload = &bytes[20..end];
+    let decoded = if version == 1 {
+        postcard::take_from_bytes::<SamplesDataV1>(payload).map(|(d, rest)| {
+            let d = SamplesData {
+                source: d.source,
+                positions: d.positions,
+                normals: d.normals,
+                offsets: d.offsets,
+                directions: d.directions,
+                values: d.values,
+                encoding: ColorEncoding::Linear,
+            };
+            (d, rest)
+        })
+    } else {
+        postcard::take_from_bytes::<SamplesData>(payload)
+    };
+    let (d, rest) = decoded.map_err(|e| bad(&format!("payload (file offset 20): {e}")))?;
     if !rest.is_empty() {
         return Err(bad(&format!(
             "{} unexpected bytes after the payload's data (file offset {})",
@@ -110,5 +158,9 @@ pub fn read_samples(path: &Path) -> Result<(SampleSet, String)> {
     let cloud = PointCloud::new(v(d.positions), v(d.normals)).map_err(data_err)?;
     let offsets = d.offsets.into_iter().map(|o| o as usize).collect();
     let set = SampleSet::new(cloud, offsets, v(d.directions), d.values).map_err(data_err)?;
-    Ok((set, d.source))
+    Ok(SamplesFile {
+        set,
+        source: d.source,
+        encoding: d.encoding,
+    })
 }

@@ -4,7 +4,7 @@
 
 use std::io::Write;
 
-use plf_color::ColorSpace;
+use plf_color::{ColorEncoding, ColorSpace};
 use plf_core::glam::Vec3;
 use plf_core::{Fitter, Registry, encode};
 use plf_io::plf::{Field, MAGIC, PlfError, from_bytes, header_from_bytes, to_bytes};
@@ -35,11 +35,22 @@ where
         points: set.points().clone(),
         representation: Box::new(repr),
         source: "test sphere".into(),
+        encoding: ColorEncoding::Display,
     }
 }
 
 fn fields() -> Vec<Field> {
     let mut out = Vec::new();
+    let mut linear = field_of(
+        &SvdFitter::new(
+            SvdParams::paper(8, 8, 10.0, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap(),
+    );
+    linear.encoding = ColorEncoding::Linear;
+    out.push(linear);
     for space in [ColorSpace::Rgb, ColorSpace::Yiq] {
         out.push(field_of(
             &SvdFitter::new(SvdParams::paper(20, 20, 10.0, space).check().unwrap()).unwrap(),
@@ -74,6 +85,7 @@ fn round_trip_is_bit_identical_for_every_backend_and_plan() {
         let back = read_field(&path, &registry()).unwrap();
         assert_eq!(back.representation.describe(), f.representation.describe());
         assert_eq!(back.points, f.points);
+        assert_eq!(back.encoding, f.encoding, "the colour encoding is kept");
         assert_eq!(
             colours(&back),
             colours(f),
@@ -257,4 +269,61 @@ fn a_failed_write_leaves_the_earlier_file_intact() {
             .kind(),
         "sh"
     );
+}
+
+/// The bytes of `f` as format version 1 wrote them: no colour encoding in the header.
+fn as_version_1(f: &Field) -> Vec<u8> {
+    let v2 = to_bytes(f, "x.plf".as_ref()).unwrap();
+    let hlen = u32::from_le_bytes(v2[12..16].try_into().unwrap()) as usize;
+    let enc = f.encoding.to_string();
+    // The encoding is the header's last field: a u32 length and its bytes.
+    let cut = 4 + enc.len();
+    let mut out = Vec::new();
+    out.extend_from_slice(&v2[..8]);
+    out.extend_from_slice(&1u32.to_le_bytes());
+    out.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
+    out.extend_from_slice(&v2[16..16 + hlen - cut]);
+    out.extend_from_slice(&v2[16 + hlen..v2.len() - 4]);
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    out
+}
+
+#[test]
+fn version_1_files_still_read_and_mean_linear_light() {
+    let f = field_of(
+        &ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap(),
+    );
+    let old = as_version_1(&f);
+    let head = header_from_bytes(&old).unwrap();
+    assert_eq!((head.version, head.encoding), (1, ColorEncoding::Linear));
+    let back = from_bytes(&old, &registry()).unwrap();
+    assert_eq!(back.encoding, ColorEncoding::Linear);
+    assert_eq!(
+        colours(&back),
+        colours(&f),
+        "the same field, only its encoding read as linear"
+    );
+    let now = header_from_bytes(&to_bytes(&f, "x.plf".as_ref()).unwrap()).unwrap();
+    assert_eq!(
+        (now.version, now.encoding),
+        (plf_io::plf::VERSION, ColorEncoding::Display)
+    );
+}
+
+#[test]
+fn an_unknown_colour_encoding_is_refused_by_name() {
+    let f = field_of(
+        &ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap(),
+    );
+    let mut b = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+    // "display" is the header's last 7 bytes: make it "dispxay".
+    b[16 + hlen - 3] = b'x';
+    let end = b.len() - 4;
+    let crc = crc32fast::hash(&b[..end]);
+    b[end..].copy_from_slice(&crc.to_le_bytes());
+    let e = from_bytes(&b, &registry()).unwrap_err();
+    assert!(matches!(e, PlfError::Header(_)), "{e}");
+    assert!(e.to_string().contains("dispxay"), "{e}");
 }
