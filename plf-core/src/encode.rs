@@ -1,5 +1,6 @@
 //! The per-point encode pipeline shared by every backend.
 
+use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
@@ -8,14 +9,29 @@ use crate::representation::{Representation, Resampler};
 use crate::samples::SampleSet;
 use crate::{Error, Result};
 
-/// The fitting half of a backend: turns each point's resampled values into its coefficients, and
-/// the per-point results into a [`Representation`].
+/// What a fitter sees of one point: the paper's resampled values and the samples themselves.
+#[derive(Debug, Clone, Copy)]
+pub struct PointInput<'a> {
+    /// Interpolated RGB values at the resampler's targets, in target order (the paper's
+    /// pipeline: Delaunay interpolation on the tangent plane, DESIGN 3).
+    pub resampled: &'a [Value3],
+    /// The point's samples as unit directions in its local frame (x = d.t, y = d.b, z = d.n > 0;
+    /// samples below the horizon were dropped when the sample set was built).
+    pub local: &'a [Vec3],
+    /// The samples' RGB values, parallel to `local`.
+    pub values: &'a [Value3],
+}
+
+/// The fitting half of a backend: turns each point's samples (resampled, or as they are) into
+/// its coefficients, and the per-point results into a [`Representation`].
 ///
 /// # Note to implementors
 /// [`encode`] calls, in order: [`Fitter::resampler`] once; then, in parallel over points,
 /// [`Fitter::new_scratch`] once per worker and [`Fitter::fit_point`] once per point with the
-/// interpolated RGB values at the resampler's targets (in target order); finally
-/// [`Fitter::assemble`] once with every point's fit in point order.
+/// interpolated RGB values at the resampler's targets (in target order) and the raw samples in
+/// the local frame ([`PointInput`]); finally [`Fitter::assemble`] once with every point's fit in
+/// point order. A fit to the paper's resampling reads `resampled`; a sample-faithful fit reads
+/// `local` and `values` (and may use `resampled` as a prior where samples are sparse).
 pub trait Fitter: Sync {
     /// The representation this fitter produces.
     type Output: Representation;
@@ -30,14 +46,14 @@ pub trait Fitter: Sync {
     /// Fresh scratch space for one worker.
     fn new_scratch(&self) -> Self::Scratch;
 
-    /// Fit one point from its resampled RGB values (one per target).
+    /// Fit one point from its samples ([`PointInput`]).
     ///
     /// # Errors
     /// A backend error naming `point` (for example [`Error::Numerical`]).
     fn fit_point(
         &self,
         point: usize,
-        resampled: &[Value3],
+        input: &PointInput<'_>,
         scratch: &mut Self::Scratch,
     ) -> Result<Self::PointFit>;
 
@@ -155,7 +171,12 @@ impl<P: Send> ChunkState<P> {
                 || (fitter.new_scratch(), PointBuffers::default()),
                 |(scratch, bufs), point| {
                     let stats = resample_point(samples, point, first + point, index, bufs)?;
-                    let fit = fitter.fit_point(first + point, &bufs.resampled, scratch)?;
+                    let input = PointInput {
+                        resampled: &bufs.resampled,
+                        local: &bufs.local,
+                        values: &bufs.values,
+                    };
+                    let fit = fitter.fit_point(first + point, &input, scratch)?;
                     progress(1);
                     Ok((fit, stats))
                 },
@@ -187,6 +208,7 @@ impl<P: Send> ChunkState<P> {
 #[derive(Default)]
 struct PointBuffers {
     uv: Vec<[f64; 2]>,
+    local: Vec<Vec3>,
     values: Vec<Value3>,
     resampled: Vec<Value3>,
 }
@@ -207,10 +229,12 @@ fn resample_point(
     let frame = samples.points().frame(point);
     let (dirs, vals) = samples.point_samples(point);
     bufs.uv.clear();
+    bufs.local.clear();
     bufs.values.clear();
     for (d, v) in dirs.iter().zip(vals) {
         let l = frame.to_local(*d);
         bufs.uv.push([f64::from(l.x), f64::from(l.y)]);
+        bufs.local.push(l);
         bufs.values.push(v.map(f64::from));
     }
     let interp = TangentInterpolant::new(&bufs.uv, &bufs.values).map_err(|e| Error::Numerical {

@@ -26,7 +26,7 @@ mod registry;
 mod representation;
 mod samples;
 
-pub use encode::{EncodeReport, Fitter, encode, encode_chunks};
+pub use encode::{EncodeReport, Fitter, PointInput, encode, encode_chunks};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};

@@ -128,11 +128,13 @@ fn load_input(
             for w in r.warnings() {
                 eprintln!("warning: {} (train): {w}", p.display());
             }
-            let test =
+            let mut test =
                 plf_io::capture::Dataset::load_with(p, split, &opts).map_err(|e| e.to_string())?;
-            let (truth, _, _) = test.capture().map_err(|e| e.to_string())?;
+            test.sampling = plf_io::capture::Sampling::GroundTruth;
+            let (truth, views, _) = test.capture().map_err(|e| e.to_string())?;
             let mut heldout = HeldOut {
                 offsets: vec![0],
+                views,
                 ..HeldOut::default()
             };
             for pt in 0..truth.point_count() {
@@ -140,6 +142,11 @@ fn load_input(
                 heldout.directions.extend_from_slice(d);
                 heldout.values.extend_from_slice(v);
                 heldout.offsets.push(heldout.directions.len());
+            }
+            if heldout.views.len() != heldout.directions.len() {
+                // A sample dropped at the horizon after capture: views no longer line up, so
+                // the held-out PSNR is pooled over directions instead of averaged over views.
+                heldout.views.clear();
             }
             Ok((
                 Evaluation {

@@ -50,7 +50,19 @@ enum FitArg {
     Projection,
     /// Projection with each direction's cell area as its weight.
     Quadrature,
-    /// Damped least squares (see --damping).
+    /// Damped least squares of the resampled sphere (see --damping).
+    LeastSquares,
+    /// Regularised least squares of the samples themselves, with a weak pull toward the
+    /// resampled sphere where samples are sparse or absent (see --damping, --prior).
+    Samples,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FillArg {
+    /// The paper: the Delaunay interpolant at each cell centre.
+    Delaunay,
+    /// The grid fitted to the samples by least squares with a membrane penalty (see
+    /// --smoothing): noise and hull extrapolation do not turn into rank.
     LeastSquares,
 }
 
@@ -126,12 +138,26 @@ enum Command {
         /// SVD: cap the rank of every channel.
         #[arg(long)]
         k_max: Option<u32>,
+        /// SVD grid fill.
+        #[arg(long, value_enum, default_value = "delaunay")]
+        fill: FillArg,
+        /// SVD least-squares fill: the membrane weight (about the integral of |grad g|^2).
+        #[arg(long, default_value_t = plf_svd::GridFill::DEFAULT_SMOOTHING)]
+        smoothing: f64,
         /// SH fit.
         #[arg(long, value_enum, default_value = "projection")]
         fit: FitArg,
-        /// SH least-squares Laplacian damping.
-        #[arg(long, default_value_t = ShFit::DEFAULT_DAMPING)]
-        damping: f64,
+        /// SH Laplacian damping (default 1e-4 for least-squares, 1e-4 for samples).
+        #[arg(long)]
+        damping: Option<f64>,
+        /// SH samples fit: weight of the resampled sphere, in samples' worth (0 is ridge least
+        /// squares on the samples alone).
+        #[arg(long, default_value_t = ShFit::DEFAULT_PRIOR)]
+        prior: f64,
+        /// A budget per channel instead of --color's plan: `Y:4,I:1,Q:1` or `R:3,G:3,B:3` (SVD
+        /// rank caps under the threshold; SH orders, the largest being the backend's L).
+        #[arg(long)]
+        plan: Option<String>,
         /// SH band window.
         #[arg(long, value_enum, default_value = "none")]
         window: WindowArg,
@@ -561,8 +587,12 @@ fn run(cli: Cli) -> Result<(), String> {
             color,
             lookup,
             k_max,
+            fill,
+            smoothing,
             fit,
             damping,
+            prior,
+            plan,
             window,
             color_space,
             output,
@@ -584,8 +614,23 @@ fn run(cli: Cli) -> Result<(), String> {
                 fit: match fit {
                     FitArg::Projection => ShFit::Projection,
                     FitArg::Quadrature => ShFit::Quadrature,
-                    FitArg::LeastSquares => ShFit::LeastSquares { damping },
+                    FitArg::LeastSquares => ShFit::LeastSquares {
+                        damping: damping.unwrap_or(ShFit::DEFAULT_DAMPING),
+                    },
+                    FitArg::Samples => ShFit::Samples {
+                        damping: damping.unwrap_or(ShFit::DEFAULT_SAMPLE_DAMPING),
+                        prior,
+                    },
                 },
+                fill: match fill {
+                    FillArg::Delaunay => plf_svd::GridFill::Delaunay,
+                    FillArg::LeastSquares => plf_svd::GridFill::LeastSquares { smoothing },
+                },
+                plan: plan
+                    .as_deref()
+                    .map(str::parse::<plf_color::ChannelPlan>)
+                    .transpose()
+                    .map_err(|e| e.to_string())?,
                 window: match window {
                     WindowArg::None => BandWindow::None,
                     WindowArg::Hann => BandWindow::Hann,

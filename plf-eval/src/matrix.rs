@@ -7,7 +7,7 @@ use plf_core::glam::Vec3;
 use plf_core::{EncodeReport, Representation};
 use plf_io::plf::{Field, to_bytes};
 use plf_sh::{BandWindow, ShField, ShFit};
-use plf_svd::{Lookup, SvdField};
+use plf_svd::{GridFill, Lookup, SvdField};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -29,12 +29,32 @@ pub struct RowSpec {
     /// SH fit: `projection` (default), `quadrature` or `least-squares`.
     #[serde(default)]
     pub fit: Option<String>,
-    /// SH least-squares damping (default 1e-4).
+    /// SH damping of `least-squares` or `samples` (default 1e-4 for both).
     #[serde(default)]
     pub damping: Option<f64>,
+    /// SH `samples` fit: weight of the resampled sphere in samples' worth (default 4; 0 is ridge least
+    /// squares on the samples).
+    #[serde(default)]
+    pub prior: Option<f64>,
     /// SH band window: `none` (default), `hann`, `lanczos`.
     #[serde(default)]
     pub window: Option<BandWindow>,
+    /// A budget per channel, `Y:4,I:1,Q:1` or `R:3,G:3,B:3` (replaces `color`'s paper plan):
+    /// SVD rank caps, or SH orders whose largest is the backend's L.
+    #[serde(default)]
+    pub plan: Option<String>,
+    /// SVD grid fill: `delaunay` (the paper) or `least-squares`.
+    #[serde(default)]
+    pub fill: Option<String>,
+    /// SVD least-squares fill: the membrane weight (default 3e-4).
+    #[serde(default)]
+    pub smoothing: Option<f64>,
+    /// A label for the table instead of the generated one.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Whether the row is a baseline (drawn as the baseline line on the plots).
+    #[serde(default)]
+    pub baseline: bool,
 }
 
 /// A matrix file: the rows to run.
@@ -54,7 +74,13 @@ impl RowSpec {
             lookup: None,
             fit: None,
             damping: None,
+            prior: None,
             window: None,
+            plan: None,
+            fill: None,
+            smoothing: None,
+            name: None,
+            baseline: false,
         }
     }
 }
@@ -191,9 +217,32 @@ impl RowSpec {
             Some("least-squares") => ShFit::LeastSquares {
                 damping: self.damping.unwrap_or(ShFit::DEFAULT_DAMPING),
             },
+            Some("samples") => ShFit::Samples {
+                damping: self.damping.unwrap_or(ShFit::DEFAULT_SAMPLE_DAMPING),
+                prior: self.prior.unwrap_or(ShFit::DEFAULT_PRIOR),
+            },
             Some(other) => {
                 return Err(format!(
-                    "row `{}`: fit `{other}` is not projection, quadrature or least-squares",
+                    "row `{}`: fit `{other}` is not projection, quadrature, least-squares or samples",
+                    self.backend
+                ));
+            }
+        };
+        let plan = match &self.plan {
+            Some(p) => Some(
+                p.parse::<plf_color::ChannelPlan>()
+                    .map_err(|e| format!("row `{}`: {e}", self.backend))?,
+            ),
+            None => None,
+        };
+        let fill = match self.fill.as_deref() {
+            None | Some("delaunay") => GridFill::Delaunay,
+            Some("least-squares") => GridFill::LeastSquares {
+                smoothing: self.smoothing.unwrap_or(GridFill::DEFAULT_SMOOTHING),
+            },
+            Some(other) => {
+                return Err(format!(
+                    "row `{}`: fill `{other}` is not delaunay or least-squares",
                     self.backend
                 ));
             }
@@ -203,19 +252,39 @@ impl RowSpec {
             k_max: None,
             fit,
             window: self.window.unwrap_or(BandWindow::None),
+            plan,
+            fill,
         };
         BackendSpec::parse(&self.backend, self.color, opts)
     }
 
-    /// A short label: backend, colour and any non-default option.
+    /// A short label: the row's name, or backend, colour (or plan) and any non-default option.
     pub fn label(&self) -> String {
-        let mut s = format!("{} {}", self.backend, self.color);
+        if let Some(n) = &self.name {
+            return n.clone();
+        }
+        let mut s = match &self.plan {
+            Some(p) => format!("{} {p}", self.backend),
+            None => format!("{} {}", self.backend, self.color),
+        };
         if let Some(Lookup::Bilinear) = self.lookup {
             s.push_str(" bilinear");
         }
         if let Some(f) = &self.fit {
             s.push(' ');
             s.push_str(f);
+        }
+        if let Some(d) = self.damping {
+            s.push_str(&format!(" damping={d}"));
+        }
+        if let Some(p) = self.prior {
+            s.push_str(&format!(" prior={p}"));
+        }
+        if let Some(f) = &self.fill {
+            s.push_str(&format!(" fill={f}"));
+        }
+        if let Some(x) = self.smoothing {
+            s.push_str(&format!(" smoothing={x}"));
         }
         if let Some(w) = self.window.filter(|w| *w != BandWindow::None) {
             s.push_str(&format!(" {w:?}").to_lowercase());
@@ -255,8 +324,14 @@ pub struct RowResult {
     pub reconstruct_ns_per_point: f64,
     /// The same on every thread of the pool.
     pub reconstruct_ns_per_point_all_threads: f64,
-    /// The headline: PSNR at held-out directions on display values (peak 1, clamped), dB.
+    /// The headline: PSNR at held-out directions on display values (peak 1, clamped), dB: the
+    /// mean over held-out views of each view's PSNR when the ground truth comes in views (a
+    /// dataset's test split, as image-based papers average over test images), else pooled.
     pub psnr_heldout_db: f64,
+    /// PSNR on display values pooled over every held-out direction, dB.
+    pub psnr_heldout_pooled_db: f64,
+    /// Held-out views averaged in the headline (0: pooled over directions).
+    pub heldout_views: usize,
     /// PSNR at held-out directions on linear values (peak 1, clamped), dB.
     pub psnr_heldout_linear_db: f64,
     /// RMSE at held-out directions of the field's values (unclamped).
@@ -322,17 +397,56 @@ pub struct Evaluation {
     pub encoding: ColorEncoding,
 }
 
-/// Accuracy of a representation at held-out and training directions.
-fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> (ErrorSums, ErrorSums, f64, usize) {
+/// Accuracy of a representation: at held-out directions (pooled, and per held-out view when
+/// the ground truth comes in views), at the training directions, and the worst point.
+struct Accuracy {
+    heldout: ErrorSums,
+    per_view: Vec<ErrorSums>,
+    train: ErrorSums,
+    worst_rmse: f64,
+    worst_point: usize,
+}
+
+impl Accuracy {
+    /// The headline held-out PSNR (display values): the mean over held-out views of each
+    /// view's PSNR over the points it sees, as image-based papers average over test images;
+    /// pooled over every held-out direction when the truth is not in views (a scene).
+    fn headline(&self) -> f64 {
+        let views: Vec<f64> = self
+            .per_view
+            .iter()
+            .filter(|s| s.n > 0)
+            .map(ErrorSums::psnr_db)
+            .collect();
+        if views.is_empty() {
+            self.heldout.psnr_db()
+        } else {
+            views.iter().sum::<f64>() / views.len() as f64
+        }
+    }
+}
+
+fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> Accuracy {
     let cloud = sim.samples.points();
-    let per_point: Vec<(ErrorSums, ErrorSums)> = (0..cloud.len())
+    let nv = sim.heldout.view_count();
+    let e = sim.encoding;
+    /// One point's held-out and training sums, and its held-out pairs by view.
+    type PointSums = (ErrorSums, ErrorSums, Vec<(u32, ErrorSums)>);
+    let per_point: Vec<PointSums> = (0..cloud.len())
         .into_par_iter()
         .map(|p| {
-            let (mut h, mut t) = (ErrorSums::new(sim.encoding), ErrorSums::new(sim.encoding));
+            let (mut h, mut t) = (ErrorSums::new(e), ErrorSums::new(e));
+            let mut views: Vec<(u32, ErrorSums)> = Vec::new();
             let (hd, hv) = sim.heldout.point(p);
-            for (d, v) in hd.iter().zip(hv) {
+            let hviews = sim.heldout.point_views(p);
+            for (k, (d, v)) in hd.iter().zip(hv).enumerate() {
                 if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
                     h.add(c, *v);
+                    if let Some(&view) = hviews.get(k) {
+                        let mut one = ErrorSums::new(e);
+                        one.add(c, *v);
+                        views.push((view, one));
+                    }
                 }
             }
             let (td, tv) = sim.samples.point_samples(p);
@@ -341,21 +455,29 @@ fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> (ErrorSums, ErrorSum
                     t.add(c, *v);
                 }
             }
-            (h, t)
+            (h, t, views)
         })
         .collect();
-    let (mut h, mut t) = (ErrorSums::new(sim.encoding), ErrorSums::new(sim.encoding));
-    let (mut worst, mut worst_p) = (0.0f64, 0usize);
-    for (p, (ph, pt)) in per_point.iter().enumerate() {
-        h.merge(ph);
-        t.merge(pt);
+    let mut acc = Accuracy {
+        heldout: ErrorSums::new(e),
+        per_view: vec![ErrorSums::new(e); nv],
+        train: ErrorSums::new(e),
+        worst_rmse: 0.0,
+        worst_point: 0,
+    };
+    for (p, (ph, pt, views)) in per_point.iter().enumerate() {
+        acc.heldout.merge(ph);
+        acc.train.merge(pt);
+        for (v, s) in views {
+            acc.per_view[*v as usize].merge(s);
+        }
         let r = ph.rmse();
-        if r.is_finite() && r > worst {
-            worst = r;
-            worst_p = p;
+        if r.is_finite() && r > acc.worst_rmse {
+            acc.worst_rmse = r;
+            acc.worst_point = p;
         }
     }
-    (h, t, worst, worst_p)
+    acc
 }
 
 /// A fitted row: its measurements and its field (kept for the comparison images).
@@ -412,7 +534,8 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
     };
     let one = time_batch(repr.as_ref(), cloud, eyes, false);
     let all = time_batch(repr.as_ref(), cloud, eyes, true);
-    let (h, tr, worst, worst_p) = accuracy(repr.as_ref(), sim);
+    let acc = accuracy(repr.as_ref(), sim);
+    let (h, tr) = (&acc.heldout, &acc.train);
     let paper = if scene_name == "sphere" {
         paper_kb(spec)
     } else {
@@ -435,13 +558,15 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
             encode_s,
             reconstruct_ns_per_point: one * 1e9 / n as f64,
             reconstruct_ns_per_point_all_threads: all * 1e9 / n as f64,
-            psnr_heldout_db: h.psnr_db(),
+            psnr_heldout_db: acc.headline(),
+            psnr_heldout_pooled_db: h.psnr_db(),
+            heldout_views: acc.per_view.iter().filter(|s| s.n > 0).count(),
             psnr_heldout_linear_db: h.psnr_linear_db(),
             rmse_heldout: h.rmse(),
             psnr_train_db: tr.psnr_db(),
             rmse_train: tr.rmse(),
-            worst_point_rmse_heldout: worst,
-            worst_point: worst_p,
+            worst_point_rmse_heldout: acc.worst_rmse,
+            worst_point: acc.worst_point,
             paper_kb: paper,
             ratio_to_paper: paper.map(|p| kib / p),
             pareto_time: false,
@@ -517,12 +642,12 @@ pub fn to_markdown(rows: &[RowResult]) -> String {
 /// The CSV table (one row per line, the JSON field names as header).
 pub fn to_csv(rows: &[RowResult]) -> String {
     let mut s = String::from(
-        "label,backend,spec,parameters,color,resampling_count,file_bytes,file_kib,bytes_per_point,mean_rank,max_rank,encode_s,reconstruct_ns_per_point,reconstruct_ns_per_point_all_threads,psnr_heldout_db,psnr_heldout_linear_db,rmse_heldout,psnr_train_db,rmse_train,worst_point_rmse_heldout,worst_point,paper_kb,ratio_to_paper,pareto_time,pareto_size\n",
+        "label,backend,spec,parameters,color,resampling_count,file_bytes,file_kib,bytes_per_point,mean_rank,max_rank,encode_s,reconstruct_ns_per_point,reconstruct_ns_per_point_all_threads,psnr_heldout_db,psnr_heldout_pooled_db,heldout_views,psnr_heldout_linear_db,rmse_heldout,psnr_train_db,rmse_train,worst_point_rmse_heldout,worst_point,paper_kb,ratio_to_paper,pareto_time,pareto_size\n",
     );
     let q = |t: &str| format!("\"{}\"", t.replace('"', "\"\""));
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.4},{:.3},{:.3},{:.4},{:.4},{:.6},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.4},{:.3},{:.3},{:.4},{:.4},{},{:.4},{:.6},{:.4},{:.6},{:.6},{},{},{},{},{}\n",
             q(&r.label),
             r.backend,
             q(&r.spec),
@@ -538,6 +663,8 @@ pub fn to_csv(rows: &[RowResult]) -> String {
             r.reconstruct_ns_per_point,
             r.reconstruct_ns_per_point_all_threads,
             r.psnr_heldout_db,
+            r.psnr_heldout_pooled_db,
+            r.heldout_views,
             r.psnr_heldout_linear_db,
             r.rmse_heldout,
             r.psnr_train_db,

@@ -107,6 +107,9 @@ pub struct HeldOut {
     pub directions: Vec<Vec3>,
     /// Exact colours.
     pub values: Vec<[f32; 3]>,
+    /// Per direction, the held-out view it was seen from, when the ground truth comes from
+    /// views (a dataset's test split); empty for the simulator's per-point directions.
+    pub views: Vec<u32>,
 }
 
 /// The encoding of every colour the simulator computes: linear radiance. A scene becomes
@@ -129,6 +132,20 @@ impl HeldOut {
     pub fn point(&self, p: usize) -> (&[Vec3], &[[f32; 3]]) {
         let r = self.offsets[p]..self.offsets[p + 1];
         (&self.directions[r.clone()], &self.values[r])
+    }
+
+    /// The held-out views of point `p`'s directions (empty when not grouped in views).
+    pub fn point_views(&self, p: usize) -> &[u32] {
+        if self.views.is_empty() {
+            &[]
+        } else {
+            &self.views[self.offsets[p]..self.offsets[p + 1]]
+        }
+    }
+
+    /// The number of held-out views (0 when not grouped in views).
+    pub fn view_count(&self) -> usize {
+        self.views.iter().max().map_or(0, |&v| v as usize + 1)
     }
 }
 

@@ -6,7 +6,7 @@ use plf_core::{
     EncodeReport, PointCloud, Registry, Representation, SampleSet, encode, encode_chunks,
 };
 use plf_sh::{BandWindow, ShFit, ShFitter, ShParams};
-use plf_svd::{Lookup, SvdFitter, SvdParams, Truncation};
+use plf_svd::{GridFill, Lookup, SvdFitter, SvdParams, Truncation};
 
 /// Every backend this program links, for reading files.
 pub fn registry() -> Registry {
@@ -25,6 +25,11 @@ pub struct SpecOptions {
     pub fit: ShFit,
     /// SH band window.
     pub window: BandWindow,
+    /// A budget per channel (`Y:4,I:1,Q:1`) instead of the colour space's paper plan: SVD rank
+    /// caps under the threshold, or SH orders (the largest must be the specification's L).
+    pub plan: Option<ChannelPlan>,
+    /// SVD grid fill.
+    pub fill: GridFill,
 }
 
 impl Default for SpecOptions {
@@ -34,6 +39,8 @@ impl Default for SpecOptions {
             k_max: None,
             fit: ShFit::Projection,
             window: BandWindow::None,
+            plan: None,
+            fill: GridFill::Delaunay,
         }
     }
 }
@@ -90,7 +97,10 @@ impl BackendSpec {
                     truncation,
                     k_max: opts.k_max,
                     lookup: opts.lookup,
-                    plan: ChannelPlan::paper(space, ChannelPlan::UNLIMITED),
+                    plan: opts
+                        .plan
+                        .unwrap_or(ChannelPlan::paper(space, ChannelPlan::UNLIMITED)),
+                    fill: opts.fill,
                 };
                 p.check().map_err(|e| err(spec, &e.to_string()))?;
                 Ok(Self::Svd(p))
@@ -106,6 +116,19 @@ impl BackendSpec {
                     None => 2562,
                 };
                 let mut p = ShParams::paper(l, n, space);
+                if let Some(plan) = opts.plan {
+                    let top = plan.budgets().into_iter().max().unwrap_or(0);
+                    if top != l {
+                        return Err(err(
+                            spec,
+                            &format!(
+                                "the plan {} has largest order {top}, not the specification's {l}",
+                                plan.to_plan_string()
+                            ),
+                        ));
+                    }
+                    p.plan = plan;
+                }
                 p.fit = opts.fit;
                 p.window = opts.window;
                 p.check().map_err(|e| err(spec, &e.to_string()))?;

@@ -193,6 +193,17 @@ impl View {
         Some((x, y, depth))
     }
 
+    /// RGBA (display values and alpha, each in [0, 1]) of the pixel that holds continuous pixel
+    /// coordinates (x, y) (clamped to the image).
+    pub fn pixel(&self, x: f32, y: f32) -> [f32; 4] {
+        let (w, h) = (self.image.width(), self.image.height());
+        let (i, j) = (x.floor().max(0.0) as u32, y.floor().max(0.0) as u32);
+        self.image
+            .get_pixel(i.min(w - 1), j.min(h - 1))
+            .0
+            .map(display_from_u8)
+    }
+
     /// Bilinear RGBA (display values and alpha, each in [0, 1]) at continuous pixel coordinates.
     /// Colour is interpolated weighted by alpha (straight alpha, as PNG stores it), so that
     /// transparent background pixels, whose colour means nothing, never bleed into the edge of
@@ -299,6 +310,22 @@ pub struct Dataset {
     pub views: Vec<View>,
     /// The transforms file the views came from (named in errors).
     pub transforms: PathBuf,
+    /// How each colour is read from the images (training samples by default).
+    pub sampling: Sampling,
+}
+
+/// How a capture reads a point's colour from an image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sampling {
+    /// Samples to fit: the alpha-weighted bilinear sample at the projection (it averages a
+    /// little of the pixels' noise), and with the alpha test (alpha < 0.5 is background).
+    #[default]
+    Training,
+    /// Ground truth to score against: the pixel the point projects into, as the photograph
+    /// has it (the convention of the reference figures: nearest pixel). With a mesh, the ray
+    /// test alone decides visibility, as image-based evaluations do, so the alpha test is
+    /// skipped; without one, the alpha test stays (the splatted depth map cannot tell an edge).
+    GroundTruth,
 }
 
 /// The image a frame's `file_path` names in dataset folder `dir`: the path as given when it has
@@ -489,6 +516,7 @@ impl Dataset {
             mesh,
             views,
             transforms: tpath,
+            sampling: Sampling::Training,
         })
     }
 
@@ -625,8 +653,12 @@ impl Dataset {
                         removed[1] += 1;
                         continue;
                     }
-                    let px = v.sample(x, y);
-                    if px[3] < 0.5 {
+                    let px = match self.sampling {
+                        Sampling::Training => v.sample(x, y),
+                        Sampling::GroundTruth => v.pixel(x, y),
+                    };
+                    let alpha_test = self.sampling == Sampling::Training || self.mesh.is_none();
+                    if alpha_test && px[3] < 0.5 {
                         removed[2] += 1;
                         continue;
                     }

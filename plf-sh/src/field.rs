@@ -99,11 +99,19 @@ impl ShField {
         coeffs: Vec<f32>,
     ) -> Result<Self> {
         let orders = plan.budgets();
-        if let ShFit::LeastSquares { damping } = fit
-            && !(damping.is_finite() && damping >= 0.0)
+        let weights = match fit {
+            ShFit::LeastSquares { damping } => vec![("least-squares damping", damping)],
+            ShFit::Samples { damping, prior } => {
+                vec![("sample-fit damping", damping), ("sample-fit prior", prior)]
+            }
+            ShFit::Projection | ShFit::Quadrature => vec![],
+        };
+        if let Some((what, w)) = weights
+            .into_iter()
+            .find(|(_, w)| !(w.is_finite() && *w >= 0.0))
         {
             return Err(Error::Layout(format!(
-                "sh: stored least-squares damping {damping} is not a finite value >= 0"
+                "sh: stored {what} {w} is not a finite value >= 0"
             )));
         }
         if let Some(&o) = orders.iter().find(|&&o| o > MAX_FIELD_ORDER) {
@@ -332,6 +340,9 @@ impl Representation for ShField {
     fn describe(&self) -> String {
         let fit = match self.fit {
             ShFit::LeastSquares { damping } => format!("least-squares damping={damping}"),
+            ShFit::Samples { damping, prior } => {
+                format!("samples damping={damping} prior={prior}")
+            }
             other => other.name().to_owned(),
         };
         let window = match self.window {

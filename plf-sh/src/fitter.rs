@@ -4,7 +4,7 @@ use std::collections::HashMap;
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
-use plf_core::{Error, Fitter, Resampler, Result, Value3};
+use plf_core::{Error, Fitter, PointInput, Resampler, Result};
 
 use crate::basis::{ShBasis, sh_count};
 use crate::field::ShField;
@@ -117,10 +117,82 @@ struct FitMatrix {
 pub struct ShFitter {
     params: ValidShParams,
     resampler: SphereResampler,
-    /// One matrix per distinct channel order.
+    /// One matrix per distinct channel order (fits of the resampled sphere).
     matrices: Vec<FitMatrix>,
     /// Index into `matrices` per channel.
     channel_matrix: [usize; 3],
+    /// The fixed part of [`ShFit::Samples`] (prior and damping), when that is the fit.
+    sample_fit: Option<SampleFit>,
+}
+
+/// The per-encode part of [`ShFit::Samples`] at the largest channel order M: the Gram matrix
+/// and projection of the sphere's upper hemisphere (for the prior) and the damping. Lower orders use the leading blocks
+/// (the basis of order L is the first (L + 1)^2 functions of order M, and neither the
+/// quadrature nor the damping depends on the order).
+#[derive(Debug, Clone)]
+struct SampleFit {
+    order: usize,
+    nc: usize,
+    /// (1/4pi) sum_t A_t Y(d_t) Y(d_t)^T, nc x nc row-major.
+    gram: Vec<f64>,
+    /// damping (l (l + 1))^2 per coefficient.
+    damp: Vec<f64>,
+    /// (1/4pi) sum_t A_t Y(d_t), folded onto the targets: nc x targets row-major.
+    proj: Vec<f64>,
+    targets: usize,
+    prior: f64,
+}
+
+impl SampleFit {
+    fn new(params: &ValidShParams, rs: &SphereResampler, damping: f64, prior: f64) -> Self {
+        let order = params.orders().into_iter().max().unwrap_or(0);
+        let nc = sh_count(order);
+        let dirs = rs.sampling().directions();
+        let areas = rs.sampling().areas();
+        let basis = ShBasis::<f64>::new(order);
+        let targets = rs.targets().len();
+        let mut gram = vec![0.0; nc * nc];
+        let mut proj = vec![0.0; nc * targets];
+        let mut y = vec![0.0; nc];
+        for (s, d) in dirs.iter().enumerate() {
+            // The prior covers what cameras can see: the upper hemisphere (and half of each
+            // direction on the horizon). Below it the mirror rule's values are not the field's,
+            // and pulling toward them would bias the fit above; the damping and the upper
+            // prior keep the lower hemisphere bounded (tested).
+            let side = if d[2] > 0.0 {
+                1.0
+            } else if d[2] == 0.0 {
+                0.5
+            } else {
+                continue;
+            };
+            basis.eval(*d, &mut y);
+            let w = side * areas[s] / (4.0 * std::f64::consts::PI);
+            let t = rs.target_of()[s] as usize;
+            for i in 0..nc {
+                proj[i * targets + t] += w * y[i];
+                for j in 0..nc {
+                    gram[i * nc + j] += w * y[i] * y[j];
+                }
+            }
+        }
+        let mut damp = vec![0.0; nc];
+        for l in 0..=order {
+            let lap = (l * (l + 1)) as f64;
+            for d in &mut damp[l * l..(l + 1) * (l + 1)] {
+                *d = damping * lap * lap;
+            }
+        }
+        Self {
+            order,
+            nc,
+            gram,
+            damp,
+            proj,
+            targets,
+            prior,
+        }
+    }
 }
 
 impl ShFitter {
@@ -132,6 +204,16 @@ impl ShFitter {
     pub fn new(params: ValidShParams) -> Result<Self> {
         let sampling = SphereSampling::new(params.layout(), params.level())?;
         let resampler = SphereResampler::new(sampling);
+        if let ShFit::Samples { damping, prior } = params.fit() {
+            let sample_fit = SampleFit::new(&params, &resampler, damping, prior);
+            return Ok(Self {
+                params,
+                resampler,
+                matrices: Vec::new(),
+                channel_matrix: [0; 3],
+                sample_fit: Some(sample_fit),
+            });
+        }
         let mut matrices: Vec<FitMatrix> = Vec::new();
         let mut channel_matrix = [0; 3];
         for (c, &order) in params.orders().iter().enumerate() {
@@ -148,6 +230,7 @@ impl ShFitter {
             resampler,
             matrices,
             channel_matrix,
+            sample_fit: None,
         })
     }
 
@@ -174,7 +257,9 @@ fn fit_matrix(params: &ValidShParams, rs: &SphereResampler, order: usize) -> Res
     }
     let weights: Vec<f64> = match params.fit() {
         ShFit::Projection => vec![4.0 * std::f64::consts::PI / n as f64; n],
-        ShFit::Quadrature | ShFit::LeastSquares { .. } => rs.sampling().areas().to_vec(),
+        ShFit::Quadrature | ShFit::LeastSquares { .. } | ShFit::Samples { .. } => {
+            rs.sampling().areas().to_vec()
+        }
     };
     // Direction-space map M (nc x n): projection M = Y^T W; least squares
     // M = (Y^T W Y + damping D^2)^-1 Y^T W.
@@ -226,12 +311,114 @@ fn fit_matrix(params: &ValidShParams, rs: &SphereResampler, order: usize) -> Res
 #[derive(Debug, Default)]
 pub struct ShScratch {
     channel: Vec<f64>,
+    /// Sample fit: the basis at every sample, n x nc row-major.
+    basis: Vec<f64>,
+    /// Sample fit: the channel values of every sample, n x 3.
+    values: Vec<[f64; 3]>,
 }
 
 /// One point's coefficients, channel after channel.
 #[derive(Debug)]
 pub struct PointSh {
     coeffs: Vec<f32>,
+}
+
+impl ShFitter {
+    /// [`ShFit::Samples`] for one point: per distinct channel order, the normal equations of
+    /// the samples plus the fixed prior and damping, solved by Cholesky.
+    fn fit_samples(
+        &self,
+        point: usize,
+        sf: &SampleFit,
+        input: &PointInput<'_>,
+        s: &mut ShScratch,
+    ) -> Result<PointSh> {
+        let space = self.params.plan().space();
+        let orders = self.params.orders();
+        let nc = sf.nc;
+        let n = input.local.len();
+        let basis = ShBasis::<f64>::new(sf.order);
+        s.basis.clear();
+        s.basis.resize(n * nc, 0.0);
+        for (k, d) in input.local.iter().enumerate() {
+            let d = [f64::from(d.x), f64::from(d.y), f64::from(d.z)];
+            basis.eval(d, &mut s.basis[k * nc..(k + 1) * nc]);
+        }
+        s.values.clear();
+        s.values
+            .extend(input.values.iter().map(|v| space.from_rgb(*v)));
+        // Resampled values in the fit's colour space, channel-major, for the prior.
+        s.channel.clear();
+        for c in 0..3 {
+            s.channel
+                .extend(input.resampled.iter().map(|v| space.from_rgb(*v)[c]));
+        }
+        let total: usize = orders.iter().map(|&o| sh_count(o)).sum();
+        let mut coeffs = vec![0.0f32; total];
+        let starts = [
+            0,
+            sh_count(orders[0]),
+            sh_count(orders[0]) + sh_count(orders[1]),
+        ];
+        if n == 0 && sf.prior == 0.0 {
+            // No sample and no prior: zero everywhere (as an empty interpolant).
+            return Ok(PointSh { coeffs });
+        }
+        // The samples and `prior` samples' worth of the resampled sphere, as one mean: the
+        // prior decides where samples are few and fades where they are many.
+        let inv = 1.0 / (n as f64 + sf.prior);
+        let wp = sf.prior * inv;
+        let mut done = [false; 3];
+        for c0 in 0..3 {
+            if done[c0] {
+                continue;
+            }
+            let order = orders[c0];
+            let m = sh_count(order);
+            let g = Mat::<f64>::from_fn(m, m, |i, j| {
+                let data: f64 = (0..n)
+                    .map(|k| s.basis[k * nc + i] * s.basis[k * nc + j])
+                    .sum();
+                let damp = if i == j { sf.damp[i] } else { 0.0 };
+                inv * data + wp * sf.gram[i * nc + j] + damp
+            });
+            let channels: Vec<usize> = (c0..3).filter(|&c| orders[c] == order).collect();
+            let rhs = Mat::<f64>::from_fn(m, channels.len(), |i, col| {
+                let c = channels[col];
+                let data: f64 = (0..n).map(|k| s.basis[k * nc + i] * s.values[k][c]).sum();
+                let g_c = &s.channel[c * sf.targets..(c + 1) * sf.targets];
+                let prior: f64 = sf.proj[i * sf.targets..(i + 1) * sf.targets]
+                    .iter()
+                    .zip(g_c)
+                    .map(|(a, b)| a * b)
+                    .sum();
+                inv * data + wp * prior
+            });
+            let llt = g.llt(Side::Lower).map_err(|e| Error::Numerical {
+                point,
+                reason: format!(
+                    "the sample fit's normal matrix of order {order} ({n} samples) is not positive definite ({e:?})"
+                ),
+            })?;
+            let sol = llt.solve(&rhs);
+            for (col, &c) in channels.iter().enumerate() {
+                for l in 0..=order {
+                    let w = self.params.window().factor(l, order);
+                    for i in l * l..(l + 1) * (l + 1) {
+                        coeffs[starts[c] + i] = (w * sol[(i, col)]) as f32;
+                    }
+                }
+                done[c] = true;
+            }
+        }
+        if let Some(i) = coeffs.iter().position(|c| !c.is_finite()) {
+            return Err(Error::Numerical {
+                point,
+                reason: format!("the sample fit gave a non-finite coefficient (index {i})"),
+            });
+        }
+        Ok(PointSh { coeffs })
+    }
 }
 
 impl Fitter for ShFitter {
@@ -247,7 +434,16 @@ impl Fitter for ShFitter {
         ShScratch::default()
     }
 
-    fn fit_point(&self, _point: usize, resampled: &[Value3], s: &mut ShScratch) -> Result<PointSh> {
+    fn fit_point(
+        &self,
+        point: usize,
+        input: &PointInput<'_>,
+        s: &mut ShScratch,
+    ) -> Result<PointSh> {
+        if let Some(sf) = &self.sample_fit {
+            return self.fit_samples(point, sf, input, s);
+        }
+        let resampled = input.resampled;
         let space = self.params.plan().space();
         let total: usize = self.params.orders().iter().map(|&o| sh_count(o)).sum();
         let mut coeffs = Vec::with_capacity(total);

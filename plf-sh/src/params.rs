@@ -31,11 +31,41 @@ pub enum ShFit {
         /// The Laplacian damping weight, >= 0.
         damping: f64,
     },
+    /// A fit to the samples themselves, not to their resampling: per point, minimise
+    /// [sum_s (f_s - C . Y(d_s))^2 + prior (1/4pi) sum_t A_t (g_t - C . Y(d_t))^2] / (n + prior),
+    /// plus damping sum_i (l_i (l_i + 1))^2 C_i^2, with d_s the n sample directions in the local
+    /// frame, and g_t the paper's resampled values at the sphere directions d_t of the upper
+    /// hemisphere (cell areas A_t, halved on the horizon). The data term follows what the
+    /// cameras saw, not the interpolant's facets. The prior counts as `prior` samples' worth of
+    /// the Delaunay interpolant: it decides what few samples leave open (between sparse samples,
+    /// toward the horizon) and fades where samples are many, so the fit cannot run off where
+    /// the cameras saw little; it leaves out the lower hemisphere, whose mirrored values would
+    /// bias the fit above, and there the damping and the upper prior keep the fit bounded
+    /// (tested); the damping smooths. `prior` 0 is ridge least squares on the samples
+    /// alone (the baseline of the matrix); a point without samples (and no prior) is zero.
+    Samples {
+        /// The Laplacian damping weight, >= 0.
+        damping: f64,
+        /// The weight of the resampled sphere, in samples' worth, >= 0 (not both 0).
+        prior: f64,
+    },
 }
 
 impl ShFit {
     /// The default damping of [`ShFit::LeastSquares`] when none is given.
     pub const DEFAULT_DAMPING: f64 = 1e-4;
+    /// The default damping of [`ShFit::Samples`].
+    pub const DEFAULT_SAMPLE_DAMPING: f64 = 1e-4;
+    /// The default prior weight of [`ShFit::Samples`].
+    pub const DEFAULT_PRIOR: f64 = 4.0;
+
+    /// The sample fit with its default damping and prior.
+    pub const fn samples() -> Self {
+        Self::Samples {
+            damping: Self::DEFAULT_SAMPLE_DAMPING,
+            prior: Self::DEFAULT_PRIOR,
+        }
+    }
 
     /// A short name for reports (`projection`, `quadrature`, `least-squares`).
     pub fn name(&self) -> &'static str {
@@ -43,6 +73,7 @@ impl ShFit {
             Self::Projection => "projection",
             Self::Quadrature => "quadrature",
             Self::LeastSquares { .. } => "least-squares",
+            Self::Samples { .. } => "samples",
         }
     }
 }
@@ -143,27 +174,32 @@ impl ShParams {
         let (layout, level) = SphereSampling::nearest(self.directions);
         let n = SphereSampling::count(layout, level);
         let max_order = self.plan.budgets().into_iter().max().unwrap_or(0) as usize;
-        if let ShFit::LeastSquares { damping } = self.fit {
-            if !(damping.is_finite() && damping >= 0.0) {
+        if let ShFit::Samples { damping, prior } = self.fit {
+            check_damping(damping, max_order)?;
+            if !(prior.is_finite() && prior >= 0.0) {
                 return Err(Error::InvalidParameter {
-                    name: "damping",
-                    reason: format!("{damping} is not a finite value >= 0"),
+                    name: "prior",
+                    reason: format!("{prior} is not a finite value >= 0"),
                 });
             }
-            // The damping enters the normal matrix as damping (l (l + 1))^2 beside entries of
-            // order 1; past 1e12 it already zeroes every band above 0, and near f64::MAX it
-            // overflows to infinity.
-            let lap = (max_order * (max_order + 1)) as f64;
-            if damping * lap * lap > MAX_DAMPING_TERM {
+            if damping == 0.0 && prior == 0.0 {
                 return Err(Error::InvalidParameter {
                     name: "damping",
+                    reason: "the sample fit needs damping > 0 or prior > 0: with neither, a point seen by fewer cameras than (L + 1)^2 has no unique fit".into(),
+                });
+            }
+            if damping == 0.0 && n < sh_count(max_order) {
+                return Err(Error::InvalidParameter {
+                    name: "directions",
                     reason: format!(
-                        "{damping} is too large: damping (L (L + 1))^2 = {:e} exceeds {MAX_DAMPING_TERM:e} at order {max_order}; the default is {}",
-                        damping * lap * lap,
-                        ShFit::DEFAULT_DAMPING
+                        "an undamped sample fit of order {max_order} leans on the prior, which needs at least {} directions, got {n}",
+                        sh_count(max_order)
                     ),
                 });
             }
+        }
+        if let ShFit::LeastSquares { damping } = self.fit {
+            check_damping(damping, max_order)?;
             if damping == 0.0 && n < sh_count(max_order) {
                 return Err(Error::InvalidParameter {
                     name: "directions",
@@ -180,6 +216,30 @@ impl ShParams {
             level,
         })
     }
+}
+
+/// A damping weight that is finite, >= 0 and small enough that damping (L (L + 1))^2 stays
+/// below [`MAX_DAMPING_TERM`] (past 1e12 it already zeroes every band above 0, and near
+/// f64::MAX it overflows to infinity).
+fn check_damping(damping: f64, max_order: usize) -> Result<()> {
+    if !(damping.is_finite() && damping >= 0.0) {
+        return Err(Error::InvalidParameter {
+            name: "damping",
+            reason: format!("{damping} is not a finite value >= 0"),
+        });
+    }
+    let lap = (max_order * (max_order + 1)) as f64;
+    if damping * lap * lap > MAX_DAMPING_TERM {
+        return Err(Error::InvalidParameter {
+            name: "damping",
+            reason: format!(
+                "{damping} is too large: damping (L (L + 1))^2 = {:e} exceeds {MAX_DAMPING_TERM:e} at order {max_order}; the default is {}",
+                damping * lap * lap,
+                ShFit::DEFAULT_DAMPING
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Parameters that passed [`ShParams::check`], with the sphere level resolved.

@@ -26,7 +26,12 @@ fn fit_function(f: &ShFitter, g: impl Fn([f64; 3]) -> f64) -> ShField {
         })
         .collect();
     let mut scratch = f.new_scratch();
-    let one = f.fit_point(0, &vals, &mut scratch).unwrap();
+    let input = plf_core::PointInput {
+        resampled: &vals,
+        local: &[],
+        values: &[],
+    };
+    let one = f.fit_point(0, &input, &mut scratch).unwrap();
     f.assemble(vec![one]).unwrap()
 }
 
@@ -288,4 +293,153 @@ fn rotation_to_another_frame_is_exact() {
         let b = eval_sum(order, &c, to_local(dd));
         assert!((a - b).abs() < 1e-6, "{a} vs {b}");
     }
+}
+
+/// One point at the origin with normal +z and the given (local direction, value) samples.
+fn one_point(samples: &[(Vec3, [f32; 3])]) -> plf_core::SampleSet {
+    let mut b = SampleSetBuilder::new();
+    b.push_point(Vec3::ZERO, Vec3::Z);
+    for (d, v) in samples {
+        b.push_sample(*d, *v);
+    }
+    b.build().unwrap()
+}
+
+/// The largest distance of any reconstruction over the upper hemisphere (down to the horizon)
+/// from the range of the sample values.
+fn overshoot(field: &ShField, set: &plf_core::SampleSet) -> f32 {
+    let (_, vals) = set.point_samples(0);
+    let lo = vals.iter().flatten().fold(f32::MAX, |a, &b| a.min(b));
+    let hi = vals.iter().flatten().fold(f32::MIN, |a, &b| a.max(b));
+    let mut worst = 0.0f32;
+    // The field's own sums below the horizon (a renderer uses the horizon value there, but an
+    // exported SH evaluates them as they are), then the reconstruction above it.
+    let order = field.max_order();
+    let mut y = vec![0.0f64; sh_count(order)];
+    for i in 1..=40 {
+        let z = -(i as f64) / 40.0;
+        for k in 0..48 {
+            let a = k as f64 * std::f64::consts::TAU / 48.0;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            ShBasis::<f64>::new(order).recurrence([r * a.cos(), r * a.sin(), z], &mut y);
+            for c in 0..3 {
+                let co = field.point_channel(0, c);
+                let x: f64 = co.iter().zip(&y).map(|(a, b)| f64::from(*a) * b).sum();
+                worst = worst.max(lo - x as f32).max(x as f32 - hi);
+            }
+        }
+    }
+    for i in 0..=40 {
+        let z = i as f32 / 40.0;
+        for k in 0..48 {
+            let a = k as f32 * std::f32::consts::TAU / 48.0;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let d = Vec3::new(r * a.cos(), r * a.sin(), z);
+            let c = field.reconstruct_direction(set.points(), 0, d).unwrap();
+            for x in c {
+                worst = worst.max(lo - x).max(x - hi);
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_sample_fit_stays_bounded_where_samples_are_sparse_and_at_the_horizon() {
+    // DESIGN 6, hard case: six noisy samples in a cap of 20 degrees around the normal, order 6.
+    // Least squares on the samples alone has 49 unknowns per channel and six equations: only
+    // the damping holds the rest of the sphere, and the fit runs far outside what the cameras
+    // saw. The sample fit's prior (the Delaunay interpolant over the upper hemisphere: the hull
+    // values carried outward) keeps every direction near the range of the samples, above the
+    // horizon and below it.
+    let mut samples = Vec::new();
+    for k in 0..6 {
+        let a = k as f32 * 1.1;
+        let t = 0.35 * ((k * 7 % 5) as f32 / 5.0);
+        let d = Vec3::new(t * a.cos(), t * a.sin(), 1.0).normalize();
+        let v = 0.3 + 0.4 * ((k * 3 % 6) as f32 / 5.0);
+        samples.push((d, [v, 1.0 - v, 0.5]));
+    }
+    let set = one_point(&samples);
+    let fit = |fit: ShFit| {
+        let f = fitter(6, 642, fit);
+        encode(&set, &f, &|_| {}).unwrap().0
+    };
+    let bounded = overshoot(&fit(ShFit::samples()), &set);
+    let ridge_only = overshoot(
+        &fit(ShFit::Samples {
+            damping: ShFit::DEFAULT_SAMPLE_DAMPING,
+            prior: 0.0,
+        }),
+        &set,
+    );
+    println!("overshoot: sample fit {bounded}, ridge least squares {ridge_only}");
+    // Measured: 0.080 with the default prior, 0.467 without it.
+    assert!(
+        bounded < 0.12,
+        "the sample fit leaves the samples' range by {bounded}"
+    );
+    assert!(
+        ridge_only > 2.0 * bounded,
+        "without the prior the fit should run off ({ridge_only} vs {bounded}): the check would not see a blow-up"
+    );
+}
+
+#[test]
+fn the_sample_fit_reproduces_a_band_limited_function_from_enough_samples() {
+    // A function of order 2 in the local frame, sampled at 200 upper-hemisphere directions:
+    // the data term pins it and one sample's worth of prior moves it by little. (The default
+    // damping, tuned on noisy photographs, shrinks band 2 by a few per cent on purpose; a
+    // small damping shows the fit itself.)
+    let c = [0.5f64, 0.1, 0.2, -0.1, 0.05, 0.0, 0.1, 0.0, -0.05];
+    let mut samples = Vec::new();
+    for k in 0..200 {
+        let z = 0.05 + 0.95 * ((k * 37 % 200) as f64 / 200.0);
+        let a = k as f64 * 2.399_963;
+        let r = (1.0 - z * z).sqrt();
+        let d = [r * a.cos(), r * a.sin(), z];
+        let v = eval_sum(2, &c, d) as f32;
+        samples.push((Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32), [v, v, v]));
+    }
+    let set = one_point(&samples);
+    let f = fitter(
+        2,
+        642,
+        ShFit::Samples {
+            damping: 1e-7,
+            prior: ShFit::DEFAULT_PRIOR,
+        },
+    );
+    let (field, _) = encode(&set, &f, &|_| {}).unwrap();
+    let mut worst = 0.0f32;
+    for (d, v) in &samples {
+        let got = field.reconstruct_direction(set.points(), 0, *d).unwrap();
+        worst = worst.max((got[0] - v[0]).abs());
+    }
+    println!("worst error {worst}");
+    assert!(worst < 2e-3, "{worst}");
+}
+
+#[test]
+fn sample_fit_parameters_are_checked_by_name() {
+    let check = |fit: ShFit| {
+        let mut p = ShParams::paper(3, 320, ColorSpace::Rgb);
+        p.fit = fit;
+        p.check().map(|_| ()).unwrap_err().to_string()
+    };
+    let e = check(ShFit::Samples {
+        damping: 0.0,
+        prior: 0.0,
+    });
+    assert!(e.contains("damping") && e.contains("prior"), "{e}");
+    let e = check(ShFit::Samples {
+        damping: 1e-4,
+        prior: f64::NAN,
+    });
+    assert!(e.contains("prior"), "{e}");
+    let e = check(ShFit::Samples {
+        damping: -1.0,
+        prior: 0.1,
+    });
+    assert!(e.contains("damping"), "{e}");
 }

@@ -1,8 +1,9 @@
 //! The SVD backend's [`Fitter`]: per point and channel, a [`TruncatedSvd`] of the grid.
 
-use plf_core::{Fitter, Resampler, Result, Value3};
+use plf_core::{Fitter, PointInput, Resampler, Result};
 
 use crate::field::SvdField;
+use crate::fill::{GridFill, LsqFill};
 use crate::grid::GridResampler;
 use crate::params::ValidSvdParams;
 use crate::truncated::{SvdWorkspace, TruncatedSvd};
@@ -29,16 +30,23 @@ use crate::truncated::{SvdWorkspace, TruncatedSvd};
 pub struct SvdFitter {
     params: ValidSvdParams,
     grid: GridResampler,
+    lsq: Option<LsqFill>,
 }
 
 impl SvdFitter {
     /// A fitter for checked parameters.
     ///
     /// # Errors
-    /// As [`GridResampler::new`] (cannot fail for checked parameters).
+    /// As [`GridResampler::new`] and [`LsqFill::new`] (cannot fail for checked parameters).
     pub fn new(params: ValidSvdParams) -> Result<Self> {
         let grid = GridResampler::new(params.rows(), params.cols())?;
-        Ok(Self { params, grid })
+        let lsq = match params.fill() {
+            GridFill::Delaunay => None,
+            GridFill::LeastSquares { smoothing } => {
+                Some(LsqFill::new(params.rows(), params.cols(), smoothing)?)
+            }
+        };
+        Ok(Self { params, grid, lsq })
     }
 
     /// The parameters.
@@ -52,6 +60,9 @@ impl SvdFitter {
 pub struct SvdScratch {
     ws: SvdWorkspace,
     channel: Vec<f64>,
+    /// Least-squares fill: the three channel grids, and the samples in the fit's space.
+    grids: [Vec<f64>; 3],
+    values: Vec<[f64; 3]>,
 }
 
 /// One point's fit.
@@ -76,15 +87,25 @@ impl Fitter for SvdFitter {
         SvdScratch {
             ws: SvdWorkspace::new(self.params.rows(), self.params.cols()),
             channel: Vec::with_capacity(self.params.rows() * self.params.cols()),
+            grids: Default::default(),
+            values: Vec::new(),
         }
     }
 
     fn fit_point(
         &self,
-        _point: usize,
-        resampled: &[Value3],
+        point: usize,
+        input: &PointInput<'_>,
         s: &mut SvdScratch,
     ) -> Result<PointSvd> {
+        let resampled = input.resampled;
+        if let Some(lsq) = &self.lsq {
+            let space = self.params.plan().space();
+            s.values.clear();
+            s.values
+                .extend(input.values.iter().map(|v| space.from_rgb(*v)));
+            lsq.fill(point, input.local, &s.values, &mut s.grids)?;
+        }
         let (m, n) = (self.params.rows(), self.params.cols());
         let space = self.params.plan().space();
         let caps = self.params.caps();
@@ -97,8 +118,12 @@ impl Fitter for SvdFitter {
         let mut fits = Vec::with_capacity(3);
         for (c, &cap) in caps.iter().enumerate() {
             s.channel.clear();
-            s.channel
-                .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            if self.lsq.is_some() {
+                s.channel.extend_from_slice(&s.grids[c]);
+            } else {
+                s.channel
+                    .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            }
             let fit = TruncatedSvd::fit(&s.channel, m, n, self.params.truncation(), cap, &mut s.ws);
             out.mean[c] = fit.mean as f32;
             // k <= min(m, n) <= 1024 fits u16.

@@ -4,19 +4,22 @@
 //! per colour channel the grid minus its mean is decomposed by a thin SVD (faer) and truncated
 //! at a threshold relative to sigma_1 ([`TruncatedSvd`]); the field stores mu, U_k and
 //! (Sigma V^T)_k in `f32`, struct of arrays ([`SvdField`]). Reconstruction snaps the view to the
-//! nearest cell (the paper) or interpolates bilinearly (an option).
+//! nearest cell (the paper) or interpolates bilinearly (an option). Besides the paper's Delaunay
+//! fill of the grid, [`GridFill::LeastSquares`] fits the grid to the samples themselves.
 //!
 //! A renderer links plf-core and this crate, registers [`REGISTRATION`], and calls the batch
 //! reconstruction of [`plf_core::Reconstructor`] each frame.
 #![warn(missing_docs)]
 
 mod field;
+mod fill;
 mod fitter;
 mod grid;
 mod params;
 mod truncated;
 
 pub use field::{KIND, SvdField};
+pub use fill::{GridFill, LsqFill};
 pub use fitter::{PointSvd, SvdFitter, SvdScratch};
 pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, nearest_cell};
 pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};

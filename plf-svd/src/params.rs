@@ -4,6 +4,7 @@ use plf_color::{ChannelPlan, ColorSpace};
 use plf_core::{Error, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::fill::GridFill;
 use crate::grid::MAX_GRID_SIDE;
 
 /// How many singular triplets each channel keeps.
@@ -65,6 +66,8 @@ pub struct SvdParams {
     pub lookup: Lookup,
     /// Colour space and per-channel rank caps ([`ChannelPlan::UNLIMITED`] for none).
     pub plan: ChannelPlan,
+    /// How the grid is filled from the samples (the paper: [`GridFill::Delaunay`]).
+    pub fill: GridFill,
 }
 
 impl SvdParams {
@@ -81,13 +84,15 @@ impl SvdParams {
             k_max: None,
             lookup: Lookup::Nearest,
             plan: ChannelPlan::paper(space, ChannelPlan::UNLIMITED),
+            fill: GridFill::Delaunay,
         }
     }
 
     /// Validate.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] naming `rows`, `cols` (1..=1024), `tau` (finite, in [0, 1]).
+    /// [`Error::InvalidParameter`] naming `rows`, `cols` (1..=1024), `tau` (finite, in [0, 1]),
+    /// `smoothing` (finite, > 0).
     pub fn check(self) -> Result<ValidSvdParams> {
         for (name, v) in [("rows", self.rows), ("cols", self.cols)] {
             if v == 0 || v > MAX_GRID_SIDE {
@@ -106,6 +111,14 @@ impl SvdParams {
                     "threshold {tau} ({}%) is outside [0, 1] (0 % to 100 %)",
                     tau * 100.0
                 ),
+            });
+        }
+        if let GridFill::LeastSquares { smoothing } = self.fill
+            && !(smoothing.is_finite() && smoothing > 0.0)
+        {
+            return Err(Error::InvalidParameter {
+                name: "smoothing",
+                reason: format!("{smoothing} is not a finite value > 0"),
             });
         }
         Ok(ValidSvdParams(self))
@@ -132,6 +145,10 @@ impl ValidSvdParams {
     /// Reconstruction lookup.
     pub fn lookup(&self) -> Lookup {
         self.0.lookup
+    }
+    /// The grid fill.
+    pub fn fill(&self) -> GridFill {
+        self.0.fill
     }
     /// The channel plan.
     pub fn plan(&self) -> ChannelPlan {

@@ -124,6 +124,10 @@ fn smooth_field_is_reconstructed_at_the_training_directions() {
                 worst = worst.max(err);
             }
         }
+        println!(
+            "{space}: worst error {worst} (tolerance {})",
+            backend::SMOOTH_TOLERANCE
+        );
         assert!(
             worst <= backend::SMOOTH_TOLERANCE,
             "{space}: worst error {worst}"

@@ -1,0 +1,216 @@
+//! The grid fills of the SVD backend: the paper's Delaunay fill, and a regularised
+//! least-squares fit of the grid to the samples (`DESIGN.md` section 3 keeps the first as the
+//! default of the paper rows).
+
+use faer::linalg::solvers::SolveCore;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, Mat, Side};
+use plf_core::glam::Vec3;
+use plf_core::{Error, Result, Value3};
+use serde::{Deserialize, Serialize};
+
+use crate::grid::bilinear_cells;
+
+/// How the tangent-plane grid of each point is filled before the SVD.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GridFill {
+    /// The paper: the Delaunay interpolant of the samples at each cell centre, the value at the
+    /// closest hull point outside the hull.
+    Delaunay,
+    /// The grid as the unknowns of a least-squares fit to the samples: minimise
+    /// (1/n) sum_s (f_s - g(u_s, v_s))^2 + smoothing * sum over neighbouring cells (G_a - G_b)^2,
+    /// with g the bilinear interpolation of the grid (cell centres) and the second term the
+    /// membrane energy, which approximates the integral of |grad g|^2 over [-1, 1]^2 at any grid
+    /// size. Noise is averaged instead of interpolated, and the grid outside the samples is the
+    /// smooth (harmonic) extension of what they show instead of the hull's stripes, so neither
+    /// turns into rank. A point without samples is zero, as with the Delaunay fill.
+    LeastSquares {
+        /// The membrane weight, > 0.
+        smoothing: f64,
+    },
+}
+
+impl GridFill {
+    /// The default smoothing of [`GridFill::LeastSquares`].
+    pub const DEFAULT_SMOOTHING: f64 = 3e-4;
+
+    /// A short name for reports (`delaunay`, `least-squares`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Delaunay => "delaunay",
+            Self::LeastSquares { .. } => "least-squares",
+        }
+    }
+}
+
+/// The fixed part of a least-squares fill for one grid size: the sparsity pattern of the normal
+/// matrix (the lower triangle of a 9-point stencil, which holds both the bilinear data term and
+/// the 5-point membrane), its symbolic Cholesky factorisation (shared by every point), and the
+/// membrane's values.
+#[derive(Debug, Clone)]
+pub struct LsqFill {
+    rows: usize,
+    cols: usize,
+    smoothing: f64,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    membrane: Vec<f64>,
+    symbolic: SymbolicLlt<usize>,
+}
+
+impl LsqFill {
+    /// The fill of an `rows` x `cols` grid.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `smoothing` when it is not finite and > 0; an error
+    /// of the symbolic factorisation (out of memory).
+    pub fn new(rows: usize, cols: usize, smoothing: f64) -> Result<Self> {
+        if !(smoothing.is_finite() && smoothing > 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "smoothing",
+                reason: format!("{smoothing} is not a finite value > 0"),
+            });
+        }
+        let n = rows * cols;
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::with_capacity(5 * n);
+        col_ptr.push(0);
+        for q in 0..n {
+            let (i, j) = (q / cols, q % cols);
+            // Rows r >= q of the 3 x 3 neighbourhood, ascending.
+            row_idx.push(q);
+            if j + 1 < cols {
+                row_idx.push(q + 1);
+            }
+            if i + 1 < rows {
+                if j > 0 {
+                    row_idx.push(q + cols - 1);
+                }
+                row_idx.push(q + cols);
+                if j + 1 < cols {
+                    row_idx.push(q + cols + 1);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let mut fill = Self {
+            rows,
+            cols,
+            smoothing,
+            membrane: vec![0.0; row_idx.len()],
+            symbolic: SymbolicLlt::try_new(
+                SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, row_idx.clone())
+                    .as_ref(),
+                Side::Lower,
+            )
+            .map_err(|e| Error::InvalidParameter {
+                name: "grid",
+                reason: format!("{rows} x {cols}: the least-squares fill cannot be set up ({e:?})"),
+            })?,
+            col_ptr,
+            row_idx,
+        };
+        for q in 0..n {
+            let (i, j) = (q / cols, q % cols);
+            for (ok, r) in [(j + 1 < cols, q + 1), (i + 1 < rows, q + cols)] {
+                if ok {
+                    let (qq, rq, rr) = (fill.at(q, q), fill.at(r, q), fill.at(r, r));
+                    fill.membrane[qq] += smoothing;
+                    fill.membrane[rr] += smoothing;
+                    fill.membrane[rq] -= smoothing;
+                }
+            }
+        }
+        Ok(fill)
+    }
+
+    /// Position of entry (r, q), r >= q, in the values array.
+    fn at(&self, r: usize, q: usize) -> usize {
+        let col = &self.row_idx[self.col_ptr[q]..self.col_ptr[q + 1]];
+        // The pattern holds every pair of cells a sample or an edge couples.
+        self.col_ptr[q] + col.iter().position(|&x| x == r).unwrap_or(0)
+    }
+
+    /// Fill the grid of one point from its samples (local directions and values, already in
+    /// the fit's colour space): `out[c]` receives channel c, row-major m x n.
+    ///
+    /// # Errors
+    /// [`Error::Numerical`] naming `point` when the factorisation fails.
+    pub fn fill(
+        &self,
+        point: usize,
+        local: &[Vec3],
+        values: &[Value3],
+        out: &mut [Vec<f64>; 3],
+    ) -> Result<()> {
+        let n = self.rows * self.cols;
+        for o in out.iter_mut() {
+            o.clear();
+            o.resize(n, 0.0);
+        }
+        if local.is_empty() {
+            return Ok(());
+        }
+        let mut vals = self.membrane.clone();
+        let mut rhs = Mat::<f64>::zeros(n, 3);
+        let w = 1.0 / local.len() as f64;
+        for (d, v) in local.iter().zip(values) {
+            let (j0, j1, tu) = bilinear_cells(d.x, self.cols);
+            let (i0, i1, tv) = bilinear_cells(d.y, self.rows);
+            let (tu, tv) = (f64::from(tu), f64::from(tv));
+            let cells = [
+                (i0 * self.cols + j0, (1.0 - tu) * (1.0 - tv)),
+                (i0 * self.cols + j1, tu * (1.0 - tv)),
+                (i1 * self.cols + j0, (1.0 - tu) * tv),
+                (i1 * self.cols + j1, tu * tv),
+            ];
+            for &(a, wa) in &cells {
+                if wa == 0.0 {
+                    continue;
+                }
+                for c in 0..3 {
+                    rhs[(a, c)] += w * wa * v[c];
+                }
+                for &(b, wb) in &cells {
+                    if b <= a && wb != 0.0 {
+                        let k = self.at(a, b);
+                        vals[k] += w * wa * wb;
+                    }
+                }
+            }
+        }
+        let symbolic = SymbolicSparseColMat::new_checked(
+            n,
+            n,
+            self.col_ptr.clone(),
+            None,
+            self.row_idx.clone(),
+        );
+        let mat = SparseColMatRef::new(symbolic.as_ref(), &vals);
+        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Lower).map_err(
+            |e| Error::Numerical {
+                point,
+                reason: format!(
+                    "the least-squares grid fill ({} x {}, {} samples) is not positive definite ({e:?})",
+                    self.rows,
+                    self.cols,
+                    local.len()
+                ),
+            },
+        )?;
+        llt.solve_in_place_with_conj(Conj::No, rhs.as_mut());
+        for (c, o) in out.iter_mut().enumerate() {
+            for (q, x) in o.iter_mut().enumerate() {
+                *x = rhs[(q, c)];
+            }
+        }
+        Ok(())
+    }
+
+    /// The membrane weight.
+    pub fn smoothing(&self) -> f64 {
+        self.smoothing
+    }
+}
