@@ -326,6 +326,15 @@ pub fn matrix(
         }
         None => default_rows(),
     };
+    // The baselines run in every matrix, first, so that a reader sees whether a row earns its
+    // bytes (a spec that lists one of them already keeps its own).
+    let mut rows = rows;
+    let labels: Vec<String> = rows.iter().map(RowSpec::label).collect();
+    let missing: Vec<RowSpec> = crate::matrix::baseline_rows()
+        .into_iter()
+        .filter(|b| !labels.contains(&b.label()))
+        .collect();
+    rows.splice(0..0, missing);
     for r in &rows {
         r.spec()?;
     }

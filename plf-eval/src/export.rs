@@ -1,5 +1,8 @@
-//! Export of an SH field as a Gaussian-splatting PLY (SH degree <= 3), so that 3DGS viewers show
-//! the view-dependent colour (DESIGN 3).
+//! Export of any field as a Gaussian-splatting PLY (SH degree <= 3, display values), so that
+//! 3DGS viewers show the view-dependent colour (DESIGN 3). Every Gaussian-splatting viewer
+//! treats SH colour as display values: an SH field of order <= 3 in display values converts
+//! exactly ([`to_splats`]); any other field (linear light, a higher order, SVD) is first
+//! refitted to degree-3 SH in display values from its own reconstruction ([`refit_display_sh3`]).
 //!
 //! Per point: the coefficients are converted to RGB, rotated from the local frame to world axes
 //! ([`plf_sh::ShRotation`], exact), then to the 3DGS convention: their real basis carries
@@ -10,10 +13,11 @@
 use std::io::Write;
 use std::path::Path;
 
+use plf_color::{ColorEncoding, ColorSpace};
 use plf_core::glam::{Quat, Vec3};
-use plf_core::{LocalFrame, PointCloud};
-use plf_io::{IoError, write_atomically};
-use plf_sh::{ShField, ShRotation, sh_count};
+use plf_core::{LocalFrame, PointCloud, Reconstructor, Representation, SampleSetBuilder};
+use plf_io::{Field, IoError, write_atomically};
+use plf_sh::{ShField, ShFit, ShFitter, ShParams, ShRotation, sh_count};
 
 /// The zeroth 3DGS SH constant, 1 / (2 sqrt(pi)).
 pub const C0: f64 = 0.282_094_791_773_878_14;
@@ -115,6 +119,121 @@ pub fn to_splats(field: &ShField, points: &PointCloud) -> Result<Vec<Splat>, Str
         });
     }
     Ok(out)
+}
+
+/// Local directions at which a field is read back for the refit: a Fibonacci set over the
+/// upper hemisphere (z from 1 down to about 0.004), the same for every point.
+pub const REFIT_DIRECTIONS: usize = 256;
+
+/// Points refitted at a time (memory holds one chunk's read-back samples).
+const REFIT_CHUNK: usize = 16_384;
+
+/// How [`export_3dgs`] produced its Gaussians.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExportMethod {
+    /// The field's own coefficients, converted exactly.
+    Exact,
+    /// Refitted to degree-3 SH in display values from the field's reconstruction.
+    Refitted {
+        /// Why the field could not convert exactly.
+        reason: String,
+        /// RMS difference (display values) between the refit and the field at the read-back
+        /// directions.
+        rms: f64,
+    },
+}
+
+/// The degree-3 SH field in display values that best fits `field`'s reconstruction, read back
+/// at [`REFIT_DIRECTIONS`] upper-hemisphere directions per point and converted to display
+/// values, fitted by the SH sample fit (its prior keeps the unseen lower hemisphere bounded).
+/// Returns the field and the RMS refit error in display values.
+///
+/// # Errors
+/// A message naming the point when a reconstruction or the fit fails.
+pub fn refit_display_sh3(field: &Field) -> Result<(ShField, f64), String> {
+    let dirs: Vec<Vec3> = (0..REFIT_DIRECTIONS)
+        .map(|i| {
+            let z = 1.0 - (i as f32 + 0.5) / REFIT_DIRECTIONS as f32;
+            let a = i as f32 * std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            Vec3::new(r * a.cos(), r * a.sin(), z)
+        })
+        .collect();
+    let cloud = &field.points;
+    let repr: &dyn Representation = field.representation.as_ref();
+    let read_back = |range: std::ops::Range<usize>| -> plf_core::Result<plf_core::SampleSet> {
+        let mut b = SampleSetBuilder::new();
+        for p in range {
+            let frame = cloud.frame(p);
+            b.push_point(cloud.positions()[p], cloud.normals()[p]);
+            for d in &dirs {
+                let w = frame.to_world(*d);
+                let c = repr.reconstruct_direction(cloud, p, w)?;
+                b.push_sample(w, field.encoding.to_display(c));
+            }
+        }
+        b.build()
+    };
+    let mut p = ShParams::paper(3, 642, ColorSpace::Rgb);
+    p.fit = ShFit::samples();
+    let fitter = ShFitter::new(p.check().map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    let n = cloud.len();
+    let chunks = (0..n.div_ceil(REFIT_CHUNK))
+        .map(|k| read_back(k * REFIT_CHUNK..((k + 1) * REFIT_CHUNK).min(n)));
+    let (sh, _, _) =
+        plf_core::encode_chunks(chunks, &fitter, &|_| {}).map_err(|e| e.to_string())?;
+    // The refit's error at the read-back directions, on a subset of points.
+    let mut sums = crate::metrics::ErrorSums::new(ColorEncoding::Display);
+    for p in (0..n).step_by((n / 2000).max(1)) {
+        let frame = cloud.frame(p);
+        for d in dirs.iter().step_by(4) {
+            let w = frame.to_world(*d);
+            let want = repr
+                .reconstruct_direction(cloud, p, w)
+                .map_err(|e| e.to_string())?;
+            let got = sh
+                .reconstruct_direction(cloud, p, w)
+                .map_err(|e| e.to_string())?;
+            sums.add(got, field.encoding.to_display(want));
+        }
+    }
+    Ok((sh, sums.rmse()))
+}
+
+/// Export any field as Gaussians in display values: exactly when it is an SH field of order
+/// <= 3 in display values, else through [`refit_display_sh3`]; says which.
+///
+/// # Errors
+/// A message when the conversion or the refit fails.
+pub fn export_3dgs(field: &Field) -> Result<(Vec<Splat>, ExportMethod), String> {
+    let exact = field
+        .representation
+        .as_any()
+        .downcast_ref::<ShField>()
+        .filter(|sh| sh.max_order() <= 3 && field.encoding == ColorEncoding::Display);
+    if let Some(sh) = exact {
+        return Ok((to_splats(sh, &field.points)?, ExportMethod::Exact));
+    }
+    let reason = match field.representation.as_any().downcast_ref::<ShField>() {
+        Some(sh) if sh.max_order() > 3 => format!(
+            "an SH field of order {} (3DGS stores degree <= 3)",
+            sh.max_order()
+        ),
+        Some(_) => format!(
+            "an SH field in {} values (3DGS colours are display values)",
+            field.encoding
+        ),
+        None => format!(
+            "a `{}` field in {} values",
+            field.representation.kind(),
+            field.encoding
+        ),
+    };
+    let (sh, rms) = refit_display_sh3(field)?;
+    Ok((
+        to_splats(&sh, &field.points)?,
+        ExportMethod::Refitted { reason, rms },
+    ))
 }
 
 /// The 3DGS colour of a splat toward a world view direction `dir` (camera to point), from the

@@ -11,7 +11,7 @@ use plf_color::ColorSpace;
 use plf_core::SampleSet;
 use plf_eval::cli::{DatasetArgs, EncodingArg, input_files, load_scene};
 use plf_eval::dataset::write_dataset;
-use plf_eval::export::{to_splats, write_splats};
+use plf_eval::export::write_splats;
 use plf_eval::simulate::{SIMULATION_ENCODING, simulate, simulate_chunks};
 use plf_eval::spec::{BackendSpec, SpecOptions, registry};
 use plf_io::capture::{CAPTURE_ENCODING, Dataset, dataset_files};
@@ -83,7 +83,8 @@ enum LookupArg {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum FormatArg {
-    /// Gaussian-splatting PLY (SH fields of order <= 3).
+    /// Gaussian-splatting PLY in display values: SH fields of order <= 3 in display values
+    /// exactly, any other field refitted to degree-3 SH from its reconstruction.
     #[value(name = "3dgs")]
     Gs,
 }
@@ -138,16 +139,18 @@ enum Command {
         /// SVD: cap the rank of every channel.
         #[arg(long)]
         k_max: Option<u32>,
-        /// SVD grid fill.
-        #[arg(long, value_enum, default_value = "delaunay")]
+        /// SVD grid fill (the paper's is delaunay; least-squares measured better on the
+        /// development capture, see BENCHMARKS.md).
+        #[arg(long, value_enum, default_value = "least-squares")]
         fill: FillArg,
         /// SVD least-squares fill: the membrane weight (about the integral of |grad g|^2).
         #[arg(long, default_value_t = plf_svd::GridFill::DEFAULT_SMOOTHING)]
         smoothing: f64,
-        /// SH fit.
-        #[arg(long, value_enum, default_value = "projection")]
+        /// SH fit (the paper's is projection; samples measured better on the development
+        /// capture, see BENCHMARKS.md).
+        #[arg(long, value_enum, default_value = "samples")]
         fit: FitArg,
-        /// SH Laplacian damping (default 1e-4 for least-squares, 1e-4 for samples).
+        /// SH Laplacian damping of least-squares and samples (default 1e-4).
         #[arg(long)]
         damping: Option<f64>,
         /// SH samples fit: weight of the resampled sphere, in samples' worth (0 is ridge least
@@ -707,21 +710,22 @@ fn run(cli: Cli) -> Result<(), String> {
             let f = plf_io::read_field(&field, &registry()).map_err(|e| e.to_string())?;
             match format {
                 FormatArg::Gs => {
-                    let sh = f
-                        .representation
-                        .as_any()
-                        .downcast_ref::<ShField>()
-                        .ok_or_else(|| {
-                            format!(
-                                "{}: 3DGS export needs an SH field, this one is `{}`",
-                                field.display(),
-                                f.representation.kind()
-                            )
-                        })?;
-                    let splats = to_splats(sh, &f.points)
+                    let (splats, method) = plf_eval::export::export_3dgs(&f)
                         .map_err(|e| format!("{}: {e}", field.display()))?;
                     write_splats(&output, &splats).map_err(|e| e.to_string())?;
-                    eprintln!("wrote {} Gaussians to {}", splats.len(), output.display());
+                    match method {
+                        plf_eval::export::ExportMethod::Exact => eprintln!(
+                            "wrote {} Gaussians to {}: the field's SH coefficients, converted exactly (display values)",
+                            splats.len(),
+                            output.display()
+                        ),
+                        plf_eval::export::ExportMethod::Refitted { reason, rms } => eprintln!(
+                            "wrote {} Gaussians to {}: {reason}, so refitted to degree-3 SH in display values from its reconstruction at {} directions per point (RMS refit error {rms:.4})",
+                            splats.len(),
+                            output.display(),
+                            plf_eval::export::REFIT_DIRECTIONS
+                        ),
+                    }
                 }
             }
             Ok(())

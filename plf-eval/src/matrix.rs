@@ -26,7 +26,8 @@ pub struct RowSpec {
     /// SVD lookup: `nearest` (default) or `bilinear`.
     #[serde(default)]
     pub lookup: Option<Lookup>,
-    /// SH fit: `projection` (default), `quadrature` or `least-squares`.
+    /// SH fit: `samples` (the default, as `encode`'s), `projection` (the paper), `quadrature`
+    /// or `least-squares`.
     #[serde(default)]
     pub fit: Option<String>,
     /// SH damping of `least-squares` or `samples` (default 1e-4 for both).
@@ -43,7 +44,7 @@ pub struct RowSpec {
     /// SVD rank caps, or SH orders whose largest is the backend's L.
     #[serde(default)]
     pub plan: Option<String>,
-    /// SVD grid fill: `delaunay` (the paper) or `least-squares`.
+    /// SVD grid fill: `least-squares` (the default, as `encode`'s) or `delaunay` (the paper).
     #[serde(default)]
     pub fill: Option<String>,
     /// SVD least-squares fill: the membrane weight (default 3e-4).
@@ -91,10 +92,7 @@ fn row(backend: &str, color: ColorSpace) -> RowSpec {
 
 /// The paper's Figure 3 sizes in KB for the sphere (4,902 points, 144 viewpoints), by row.
 pub fn paper_kb(spec: &RowSpec) -> Option<f64> {
-    let plain = spec.lookup.is_none_or(|l| l == Lookup::Nearest)
-        && spec.fit.as_deref().is_none_or(|f| f == "projection")
-        && spec.window.is_none_or(|w| w == BandWindow::None);
-    if !plain {
+    if !spec.is_paper() {
         return None;
     }
     let rgb = spec.color == ColorSpace::Rgb;
@@ -156,12 +154,57 @@ pub fn paper_kb(spec: &RowSpec) -> Option<f64> {
     Some(kb)
 }
 
-/// The default matrix: every row of the paper's Figure 3, then SVD 60x60 and 80x80 (the paper's
-/// bunny), bilinear SVD, SH orders 2 to 8 with each fit, and YIQ for both backends.
+/// The paper's row of a backend specification: the projection fit (SH) or the Delaunay fill
+/// (SVD), asked for by name.
+pub fn paper_row(backend: &str, color: ColorSpace) -> RowSpec {
+    let mut r = RowSpec::new(backend, color);
+    if backend.starts_with("sh") {
+        r.fit = Some("projection".into());
+    } else {
+        r.fill = Some("delaunay".into());
+    }
+    r
+}
+
+/// The baselines every matrix carries, so that a reader sees whether a row earns its bytes: the
+/// per-point mean colour (view-independent) and ridge least squares of SH orders 2, 3 and 4
+/// fitted to the samples themselves (the sample fit with no prior).
+pub fn baseline_rows() -> Vec<RowSpec> {
+    let mut rows = Vec::new();
+    for (l, name) in [
+        (0, "baseline: mean colour".to_owned()),
+        (
+            2,
+            "baseline: least-squares SH l=2 on the samples".to_owned(),
+        ),
+        (
+            3,
+            "baseline: least-squares SH l=3 on the samples".to_owned(),
+        ),
+        (
+            4,
+            "baseline: least-squares SH l=4 on the samples".to_owned(),
+        ),
+    ] {
+        let mut r = RowSpec::new(&format!("sh:{l}:2560"), ColorSpace::Rgb);
+        r.fit = Some("samples".into());
+        r.prior = Some(0.0);
+        r.name = Some(name);
+        r.baseline = true;
+        rows.push(r);
+    }
+    rows
+}
+
+/// The default matrix: the baselines; every row of the paper's Figure 3 as the paper computes
+/// it, then SVD 60x60 and 80x80 (the paper's bunny) and bilinear SVD; the same configurations
+/// with the sample-faithful fits (the defaults of `encode`: the SH sample fit, the SVD
+/// least-squares fill); SH orders 2 to 8 with each fit; and YIQ, with the paper's plan (chroma
+/// mean only) and with chroma budgets.
 pub fn default_rows() -> Vec<RowSpec> {
     use ColorSpace::{Rgb, Yiq};
-    let mut rows = Vec::new();
-    for (g, t) in [
+    let mut rows = baseline_rows();
+    let figure3 = [
         (20, 10),
         (20, 20),
         (20, 30),
@@ -169,17 +212,30 @@ pub fn default_rows() -> Vec<RowSpec> {
         (30, 20),
         (30, 30),
         (40, 20),
-    ] {
+    ];
+    for (g, t) in figure3 {
         for c in [Rgb, Yiq] {
-            rows.push(row(&format!("svd:{g}x{g}:{t}%"), c));
+            rows.push(paper_row(&format!("svd:{g}x{g}:{t}%"), c));
         }
     }
     for s in ["sh:2:320", "sh:2:2560", "sh:3:320", "sh:4:2560"] {
-        rows.push(row(s, Rgb));
+        rows.push(paper_row(s, Rgb));
     }
     for g in [60, 80] {
         for c in [Rgb, Yiq] {
-            rows.push(row(&format!("svd:{g}x{g}:10%"), c));
+            rows.push(paper_row(&format!("svd:{g}x{g}:10%"), c));
+        }
+    }
+    for c in [Rgb, Yiq] {
+        rows.push(RowSpec {
+            lookup: Some(Lookup::Bilinear),
+            ..paper_row("svd:40x40:20%", c)
+        });
+    }
+    // The sample-faithful fits of the same configurations.
+    for (g, t) in figure3 {
+        for c in [Rgb, Yiq] {
+            rows.push(row(&format!("svd:{g}x{g}:{t}%"), c));
         }
     }
     for c in [Rgb, Yiq] {
@@ -189,18 +245,34 @@ pub fn default_rows() -> Vec<RowSpec> {
         });
     }
     for l in 2..=8 {
-        for fit in ["projection", "quadrature", "least-squares"] {
+        for fit in ["samples", "projection", "quadrature", "least-squares"] {
             if fit == "projection" && (l == 2 || l == 4) {
                 continue; // already a paper row
             }
-            rows.push(RowSpec {
-                fit: Some(fit.into()),
-                ..row(&format!("sh:{l}:2560"), Rgb)
-            });
+            let mut r = row(&format!("sh:{l}:2560"), Rgb);
+            if fit != "samples" {
+                r.fit = Some(fit.into());
+            }
+            rows.push(r);
         }
     }
     for l in [2, 4, 8] {
-        rows.push(row(&format!("sh:{l}:2560"), Yiq));
+        rows.push(paper_row(&format!("sh:{l}:2560"), Yiq));
+    }
+    // YIQ with chroma budgets: the luminance order or rank where the view dependence is, a
+    // little for the chroma (the paper's mean-only chroma loses coloured highlights).
+    for plan in ["Y:4,I:2,Q:2", "Y:6,I:2,Q:2", "Y:8,I:2,Q:2"] {
+        let top = plan[2..3].to_owned();
+        rows.push(RowSpec {
+            plan: Some(plan.into()),
+            ..row(&format!("sh:{top}:2560"), Yiq)
+        });
+    }
+    for plan in ["Y:40,I:1,Q:1", "Y:40,I:2,Q:2"] {
+        rows.push(RowSpec {
+            plan: Some(plan.into()),
+            ..row("svd:40x40:20%", Yiq)
+        });
     }
     rows
 }
@@ -212,14 +284,14 @@ impl RowSpec {
     /// A message naming the row's backend and what is wrong.
     pub fn spec(&self) -> Result<BackendSpec, String> {
         let fit = match self.fit.as_deref() {
-            None | Some("projection") => ShFit::Projection,
+            None | Some("samples") => ShFit::Samples {
+                damping: self.damping.unwrap_or(ShFit::DEFAULT_SAMPLE_DAMPING),
+                prior: self.prior.unwrap_or(ShFit::DEFAULT_PRIOR),
+            },
+            Some("projection") => ShFit::Projection,
             Some("quadrature") => ShFit::Quadrature,
             Some("least-squares") => ShFit::LeastSquares {
                 damping: self.damping.unwrap_or(ShFit::DEFAULT_DAMPING),
-            },
-            Some("samples") => ShFit::Samples {
-                damping: self.damping.unwrap_or(ShFit::DEFAULT_SAMPLE_DAMPING),
-                prior: self.prior.unwrap_or(ShFit::DEFAULT_PRIOR),
             },
             Some(other) => {
                 return Err(format!(
@@ -236,8 +308,8 @@ impl RowSpec {
             None => None,
         };
         let fill = match self.fill.as_deref() {
-            None | Some("delaunay") => GridFill::Delaunay,
-            Some("least-squares") => GridFill::LeastSquares {
+            Some("delaunay") => GridFill::Delaunay,
+            None | Some("least-squares") => GridFill::LeastSquares {
                 smoothing: self.smoothing.unwrap_or(GridFill::DEFAULT_SMOOTHING),
             },
             Some(other) => {
@@ -258,6 +330,20 @@ impl RowSpec {
         BackendSpec::parse(&self.backend, self.color, opts)
     }
 
+    /// Whether the row is the paper's pipeline: nearest lookup, no window, the colour space's
+    /// paper plan, and the projection fit (SH) or the Delaunay fill (SVD), asked for by name.
+    pub fn is_paper(&self) -> bool {
+        let plain = self.lookup.is_none_or(|l| l == Lookup::Nearest)
+            && self.window.is_none_or(|w| w == BandWindow::None)
+            && self.plan.is_none();
+        let method = if self.backend.starts_with("sh") {
+            self.fit.as_deref() == Some("projection")
+        } else {
+            self.fill.as_deref() == Some("delaunay")
+        };
+        plain && method && !self.baseline
+    }
+
     /// A short label: the row's name, or backend, colour (or plan) and any non-default option.
     pub fn label(&self) -> String {
         if let Some(n) = &self.name {
@@ -269,6 +355,10 @@ impl RowSpec {
         };
         if let Some(Lookup::Bilinear) = self.lookup {
             s.push_str(" bilinear");
+        }
+        if self.is_paper() {
+            s.push_str(" paper");
+            return s;
         }
         if let Some(f) = &self.fit {
             s.push(' ');
@@ -306,6 +396,8 @@ pub struct RowResult {
     pub parameters: String,
     /// Colour model (`rgb`, `yiq`).
     pub color: String,
+    /// What the row is: `baseline`, `paper` (the paper's pipeline) or `option`.
+    pub role: String,
     /// Resampling targets actually used: grid cells (SVD) or sphere directions (SH).
     pub resampling_count: usize,
     /// Bytes of the `.plf` file.
@@ -549,6 +641,14 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
             spec: spec.backend.clone(),
             parameters: repr.describe(),
             color: spec.color.to_string(),
+            role: if spec.baseline {
+                "baseline"
+            } else if spec.is_paper() {
+                "paper"
+            } else {
+                "option"
+            }
+            .to_owned(),
             resampling_count,
             file_bytes,
             file_kib: kib,

@@ -1,6 +1,6 @@
 //! Plots of the matrix (plotters, PNG and SVG): held-out PSNR against reconstruction time ("what
-//! accuracy costs in time") and against bytes per point, Pareto fronts marked, paper rows
-//! labelled.
+//! accuracy costs in time") and against bytes per point, Pareto fronts marked, the baselines as
+//! a line, paper rows labelled.
 
 use std::path::Path;
 
@@ -68,7 +68,39 @@ where
         .map_err(e)?;
     let svd = RGBColor(31, 119, 180);
     let sh = RGBColor(214, 39, 40);
-    for r in &finite {
+    let grey = RGBColor(90, 90, 90);
+    // The baselines: one line through them, so a row above it earns its cost.
+    let mut base: Vec<&RowResult> = finite
+        .iter()
+        .copied()
+        .filter(|r| r.role == "baseline")
+        .collect();
+    base.sort_by(|a, b| cost(a).total_cmp(&cost(b)));
+    if !base.is_empty() {
+        chart
+            .draw_series(LineSeries::new(
+                base.iter().map(|r| (cost(r), r.psnr_heldout_db)),
+                grey.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label("baselines: mean colour, least-squares SH l = 2, 3, 4 on the samples")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], grey.stroke_width(2))
+            });
+        for r in &base {
+            let short = r
+                .label
+                .trim_start_matches("baseline: ")
+                .replace("least-squares SH ", "LS ")
+                .replace(" on the samples", "");
+            chart
+                .draw_series([EmptyElement::at((cost(r), r.psnr_heldout_db))
+                    + Rectangle::new([(-4, -4), (4, 4)], grey.filled())
+                    + Text::new(short, (6, 4), ("sans-serif", 11).into_font().color(&grey))])
+                .map_err(e)?;
+        }
+    }
+    for r in finite.iter().filter(|r| r.role != "baseline") {
         let c = if r.backend == "svd" { svd } else { sh };
         let style = if r.color == "yiq" {
             c.mix(0.45).filled()

@@ -8,7 +8,7 @@ use common::scenes_dir;
 use std::process::Command;
 
 use plf_color::ColorSpace;
-use plf_eval::matrix::{Evaluation, RowSpec, default_rows, paper_kb, run_row};
+use plf_eval::matrix::{Evaluation, RowSpec, default_rows, paper_kb, paper_row, run_row};
 use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
 
@@ -80,7 +80,19 @@ fn the_matrix_runs_end_to_end_and_writes_every_field() {
         serde_json::from_str(&std::fs::read_to_string(out.join("matrix.json")).unwrap()).unwrap();
     assert!(v["threads"].as_u64().unwrap() >= 1);
     let rows = v["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 4);
+    // The four baselines come first in every matrix, then the spec's rows.
+    assert_eq!(rows.len(), 8);
+    let roles: Vec<&str> = rows.iter().map(|r| r["role"].as_str().unwrap()).collect();
+    assert_eq!(&roles[..4], &["baseline"; 4]);
+    assert_eq!(rows[0]["label"], "baseline: mean colour");
+    // 24 bytes of point and 12 of colour, plus the header shared by 300 points.
+    let b = rows[0]["bytes_per_point"].as_f64().unwrap();
+    assert!((36.0..40.0).contains(&b), "{b}");
+    assert!(
+        stdout.contains("| baseline: least-squares SH l=4 on the samples |"),
+        "{stdout}"
+    );
+    assert_eq!(v["color_space"], "display");
     for key in [
         "label",
         "backend",
@@ -97,6 +109,9 @@ fn the_matrix_runs_end_to_end_and_writes_every_field() {
         "reconstruct_ns_per_point",
         "reconstruct_ns_per_point_all_threads",
         "psnr_heldout_db",
+        "psnr_heldout_pooled_db",
+        "psnr_heldout_linear_db",
+        "role",
         "rmse_heldout",
         "psnr_train_db",
         "rmse_train",
@@ -111,10 +126,10 @@ fn the_matrix_runs_end_to_end_and_writes_every_field() {
             assert!(r.get(key).is_some(), "row {} lacks {key}", r["label"]);
         }
     }
-    assert_eq!(rows[2]["resampling_count"], 320);
+    assert_eq!(rows[6]["resampling_count"], 320);
     assert!(rows.iter().any(|r| r["pareto_time"] == true));
     let csv = std::fs::read_to_string(out.join("matrix.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 5);
+    assert_eq!(csv.lines().count(), 9);
 }
 
 #[test]
@@ -128,7 +143,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
     let eyes = [s.test_cameras[0].position];
-    let row = |b: &str, c| run_row(&RowSpec::new(b, c), &eval, &eyes).unwrap();
+    let row = |b: &str, c| run_row(&paper_row(b, c), &eval, &eyes).unwrap();
     let a = row("svd:20x20:10%", ColorSpace::Rgb);
     let file = plf_io::plf::to_bytes(
         &plf_io::plf::Field {

@@ -25,6 +25,10 @@ use crate::ply::read_ply;
 /// Depth tolerance of the splatted depth test, in point spacings.
 pub const SPLAT_DEPTH_TOLERANCE: f32 = 3.0;
 
+/// Depth tolerance of the mesh ray test, in point spacings: a surface hit this close to the
+/// point, along the ray, is the point's own surface.
+pub const MESH_DEPTH_TOLERANCE: f32 = 0.5;
+
 /// The encoding of every colour a capture yields: the display values of its images.
 pub const CAPTURE_ENCODING: plf_color::ColorEncoding = plf_color::ColorEncoding::Display;
 
@@ -667,7 +671,12 @@ impl Dataset {
                             let dist = to_cam.length();
                             let dir = -to_cam / dist;
                             let toi = m.cast_local_ray(&Ray::new(v.position, dir), dist, false);
-                            toi.is_some_and(|t| t < dist - 1e-3 * spacing.max(1e-6) - 1e-4 * dist)
+                            // A hit within half a point spacing of the point is the point's own
+                            // surface (the points sample it at that spacing): rays that graze
+                            // a neighbouring triangle near a silhouette still see the point.
+                            toi.is_some_and(|t| {
+                                t < dist - MESH_DEPTH_TOLERANCE * spacing.max(1e-6) - 1e-4 * dist
+                            })
                         }
                         None => {
                             let k = (y as i64 * v.image.width() as i64 + x as i64) as usize;
