@@ -267,6 +267,90 @@ fn gaussian_splatting_export_matches_the_reconstructor() {
 }
 
 #[test]
+fn the_3dgs_export_of_any_field_is_in_display_values() {
+    use plf_color::ColorEncoding;
+    use plf_eval::export::{ExportMethod, export_3dgs};
+    use plf_io::Field;
+    let s = small("sphere", 300, 48, 16);
+    let sim = simulate(&s, true)
+        .unwrap()
+        .into_encoding(ColorEncoding::Display)
+        .unwrap();
+    let cloud = sim.samples.points().clone();
+    let field_of = |repr: Box<dyn plf_core::Representation>, encoding| Field {
+        points: cloud.clone(),
+        representation: repr,
+        source: "test".into(),
+        encoding,
+    };
+    let sh = |order, samples: &plf_core::SampleSet| {
+        let f = ShFitter::new(
+            ShParams::paper(order, 642, ColorSpace::Rgb)
+                .check()
+                .unwrap(),
+        )
+        .unwrap();
+        Box::new(encode(samples, &f, &|_| {}).unwrap().0)
+    };
+    let svd = {
+        let p = plf_svd::SvdParams::paper(20, 20, 10.0, ColorSpace::Rgb);
+        let f = plf_svd::SvdFitter::new(p.check().unwrap()).unwrap();
+        Box::new(encode(&sim.samples, &f, &|_| {}).unwrap().0)
+    };
+    let linear_samples = simulate(&s, true).unwrap().samples;
+    let cases: Vec<(&str, Field, Option<&str>)> = vec![
+        (
+            "display SH order 3",
+            field_of(sh(3, &sim.samples), ColorEncoding::Display),
+            None,
+        ),
+        (
+            "display SH order 5",
+            field_of(sh(5, &sim.samples), ColorEncoding::Display),
+            Some("order 5"),
+        ),
+        (
+            "linear SH order 2",
+            field_of(sh(2, &linear_samples), ColorEncoding::Linear),
+            Some("linear"),
+        ),
+        (
+            "display SVD",
+            field_of(svd, ColorEncoding::Display),
+            Some("`svd`"),
+        ),
+    ];
+    for (what, field, refit) in cases {
+        let (splats, method) = export_3dgs(&field).unwrap();
+        match (&method, refit) {
+            (ExportMethod::Exact, None) => {}
+            (ExportMethod::Refitted { reason, .. }, Some(word)) => {
+                assert!(reason.contains(word), "{what}: {reason}");
+            }
+            _ => panic!("{what}: {method:?}"),
+        }
+        // The Gaussians' colour (the 3DGS formula) against the field's display values.
+        let mut sums = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
+        for p in (0..cloud.len()).step_by(5) {
+            let fr = cloud.frame(p);
+            for k in 0..16 {
+                let a = k as f32 * 0.9;
+                let d = fr.to_world(Vec3::new(0.6 * a.cos(), 0.6 * a.sin(), 0.8));
+                let want = field
+                    .representation
+                    .reconstruct_direction(&cloud, p, d)
+                    .unwrap();
+                let got = gaussian_splatting_colour(&splats[p], -d);
+                sums.add(got, field.encoding.to_display(want));
+            }
+        }
+        println!("{what}: {method:?}, 3DGS vs field {:.2} dB", sums.psnr_db());
+        let floor = if refit.is_none() { 90.0 } else { 30.0 };
+        assert!(sums.psnr_db() > floor, "{what}: {} dB", sums.psnr_db());
+    }
+}
+
+#[test]
 fn the_readme_path_runs_from_the_command_line() {
     let exe = env!("CARGO_BIN_EXE_plf-eval");
     let dir = tempfile::tempdir().unwrap();
@@ -390,6 +474,76 @@ fn the_readme_path_runs_from_the_command_line() {
         plf.to_str().unwrap(),
         "-q",
     ]);
+    // The colour encoding is recorded; a plan sets each channel's budget; scoring and
+    // rendering report SSIM beside PSNR.
+    let lin = d.join("lin.plf");
+    run(&[
+        "encode",
+        ds,
+        "--backend",
+        "sh:4:642",
+        "--plan",
+        "Y:4,I:1,Q:2",
+        "--color-space",
+        "linear",
+        "-o",
+        lin.to_str().unwrap(),
+        "-q",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&run(&["inspect", lin.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(v["color_space"], "linear");
+    let orders: Vec<u64> = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["order"].as_u64().unwrap())
+        .collect();
+    assert_eq!(orders, [4, 1, 2]);
+    assert_eq!(v["channels"][0]["channel"], "Y");
+    let s: serde_json::Value =
+        serde_json::from_str(&run(&["score", lin.to_str().unwrap(), ds])).unwrap();
+    assert_eq!(s["color_space"], "linear");
+    let (disp, linear) = (
+        s["psnr_db"].as_f64().unwrap(),
+        s["psnr_linear_db"].as_f64().unwrap(),
+    );
+    assert!(
+        disp.is_finite() && linear.is_finite() && disp != linear,
+        "{disp} {linear}"
+    );
+    let ssim = s["image_ssim_mean"].as_f64().unwrap();
+    assert!(ssim > 0.0 && ssim <= 1.0, "{ssim}");
+    let table = run(&[
+        "render",
+        lin.to_str().unwrap(),
+        "--cameras",
+        &test_cams,
+        "--size",
+        "96x96",
+        "-o",
+        d.join("views_lin").to_str().unwrap(),
+    ]);
+    assert!(
+        table.contains("| image | PSNR dB (display) | SSIM |") && table.contains("| mean |"),
+        "{table}"
+    );
+    // A plan whose largest order is not the specification's is refused by name.
+    let out = Command::new(exe)
+        .args([
+            "encode",
+            ds,
+            "--backend",
+            "sh:3:642",
+            "--plan",
+            "Y:4,I:1,Q:1",
+            "-o",
+            "x.plf",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("largest order 4"));
     // Bad input: a clear error, not a panic.
     let out = Command::new(exe)
         .args(["encode", ds, "--backend", "svd:40:20%", "-o", "x.plf"])
