@@ -32,6 +32,9 @@ pub struct SpecOptions {
     pub fill: GridFill,
 }
 
+/// The paper's pipeline: projection fit, Delaunay fill, nearest lookup, no window, the colour
+/// space's paper plan. (`encode` and matrix rows without options use the sample-faithful fits
+/// instead: the SH sample fit and the SVD least-squares fill.)
 impl Default for SpecOptions {
     fn default() -> Self {
         Self {
