@@ -56,6 +56,8 @@ pub struct LsqFill {
     smoothing: f64,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
+    /// The same pattern as a faer matrix structure, built once.
+    pattern: SymbolicSparseColMat<usize>,
     membrane: Vec<f64>,
     symbolic: SymbolicLlt<usize>,
 }
@@ -95,20 +97,21 @@ impl LsqFill {
             }
             col_ptr.push(row_idx.len());
         }
+        let pattern =
+            SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, row_idx.clone());
+        let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Lower).map_err(|e| {
+            Error::InvalidParameter {
+                name: "grid",
+                reason: format!("{rows} x {cols}: the least-squares fill cannot be set up ({e:?})"),
+            }
+        })?;
         let mut fill = Self {
             rows,
             cols,
             smoothing,
             membrane: vec![0.0; row_idx.len()],
-            symbolic: SymbolicLlt::try_new(
-                SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, row_idx.clone())
-                    .as_ref(),
-                Side::Lower,
-            )
-            .map_err(|e| Error::InvalidParameter {
-                name: "grid",
-                reason: format!("{rows} x {cols}: the least-squares fill cannot be set up ({e:?})"),
-            })?,
+            pattern,
+            symbolic,
             col_ptr,
             row_idx,
         };
@@ -181,14 +184,7 @@ impl LsqFill {
                 }
             }
         }
-        let symbolic = SymbolicSparseColMat::new_checked(
-            n,
-            n,
-            self.col_ptr.clone(),
-            None,
-            self.row_idx.clone(),
-        );
-        let mat = SparseColMatRef::new(symbolic.as_ref(), &vals);
+        let mat = SparseColMatRef::new(self.pattern.as_ref(), &vals);
         let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Lower).map_err(
             |e| Error::Numerical {
                 point,
@@ -212,5 +208,84 @@ impl LsqFill {
     /// The membrane weight.
     pub fn smoothing(&self) -> f64 {
         self.smoothing
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn disk_samples(
+        n: usize,
+        radius: f32,
+        f: impl Fn(f32, f32) -> f64,
+    ) -> (Vec<Vec3>, Vec<Value3>) {
+        let mut local = Vec::new();
+        let mut values = Vec::new();
+        for k in 0..n {
+            let r = radius * ((k as f32 + 0.5) / n as f32).sqrt();
+            let a = k as f32 * 2.399_963;
+            let (u, v) = (r * a.cos(), r * a.sin());
+            local.push(Vec3::new(u, v, (1.0 - u * u - v * v).sqrt()));
+            values.push([f(u, v); 3]);
+        }
+        (local, values)
+    }
+
+    #[test]
+    fn a_linear_field_is_reproduced_where_the_samples_are() {
+        let fill = LsqFill::new(20, 20, GridFill::DEFAULT_SMOOTHING).unwrap();
+        let f = |u: f32, v: f32| 0.3 + 0.2 * f64::from(u) - 0.1 * f64::from(v);
+        let (local, values) = disk_samples(300, 0.6, f);
+        let mut out: [Vec<f64>; 3] = Default::default();
+        fill.fill(0, &local, &values, &mut out).unwrap();
+        let mut worst = 0.0f64;
+        for i in 0..20 {
+            for j in 0..20 {
+                let (u, v) = (
+                    crate::grid::cell_centre(j, 20) as f32,
+                    crate::grid::cell_centre(i, 20) as f32,
+                );
+                if u * u + v * v < 0.5 * 0.5 {
+                    worst = worst.max((out[0][i * 20 + j] - f(u, v)).abs());
+                }
+            }
+        }
+        assert!(worst < 5e-3, "{worst}");
+    }
+
+    #[test]
+    fn outside_the_samples_the_grid_stays_within_their_range() {
+        // The membrane's minimiser away from data is harmonic, and harmonic functions take
+        // their extremes on the data: no overshoot toward the corners, unlike an extrapolation.
+        let fill = LsqFill::new(30, 30, GridFill::DEFAULT_SMOOTHING).unwrap();
+        let (local, values) = disk_samples(40, 0.3, |u, v| {
+            0.5 + 0.3 * (7.0 * f64::from(u)).sin() * (5.0 * f64::from(v)).cos()
+        });
+        let lo = values.iter().map(|v| v[0]).fold(f64::MAX, f64::min);
+        let hi = values.iter().map(|v| v[0]).fold(f64::MIN, f64::max);
+        let mut out: [Vec<f64>; 3] = Default::default();
+        fill.fill(0, &local, &values, &mut out).unwrap();
+        for x in &out[0] {
+            assert!(
+                *x >= lo - 0.02 && *x <= hi + 0.02,
+                "{x} outside [{lo}, {hi}]"
+            );
+        }
+    }
+
+    #[test]
+    fn no_samples_fill_zero_and_a_bad_smoothing_is_refused_by_name() {
+        let fill = LsqFill::new(4, 6, 1e-3).unwrap();
+        let mut out: [Vec<f64>; 3] = Default::default();
+        fill.fill(0, &[], &[], &mut out).unwrap();
+        assert!(
+            out.iter()
+                .all(|c| c.len() == 24 && c.iter().all(|&x| x == 0.0))
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = LsqFill::new(4, 4, bad).unwrap_err().to_string();
+            assert!(e.contains("smoothing"), "{e}");
+        }
     }
 }
