@@ -1,5 +1,5 @@
 //! Which values a field's colour channels hold: display values (the encoding of image pixels)
-//! or linear light, and the sRGB transfer function between them (`DESIGN.md` section 3).
+//! or linear light, and the sRGB transfer function between them (`docs/CONVENTIONS.md` section 5).
 
 use std::fmt;
 use std::str::FromStr;

@@ -1,5 +1,5 @@
 //! Colour models of the point light field workspace: RGB <-> YIQ with the exact FCC NTSC
-//! matrices of `DESIGN.md` section 3, and [`ChannelPlan`], the per-channel budget of a fit.
+//! matrices of `docs/CONVENTIONS.md` section 5, and [`ChannelPlan`], the per-channel budget of a fit.
 //!
 //! ```
 //! use plf_color::{rgb_to_yiq, yiq_to_rgb, ChannelPlan, ColorSpace};

@@ -13,7 +13,7 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, Copy)]
 pub struct PointInput<'a> {
     /// Interpolated RGB values at the resampler's targets, in target order (the paper's
-    /// pipeline: Delaunay interpolation on the tangent plane, DESIGN 3).
+    /// pipeline: Delaunay interpolation on the tangent plane, CONVENTIONS 2).
     pub resampled: &'a [Value3],
     /// The point's samples as unit directions in its local frame (x = d.t, y = d.b, z = d.n > 0;
     /// samples below the horizon were dropped when the sample set was built).

@@ -9,7 +9,7 @@ use crate::{Error, Result};
 /// The construction is the branchless one of Duff et al., "Building an Orthonormal Basis,
 /// Revisited" (JCGT 6(1), 2017), which is exact to rounding for every normal including
 /// (0, 0, -1), and deterministic: the same normal always gives the same frame, bit for bit, so
-/// frames are never stored (DESIGN section 3).
+/// frames are never stored (CONVENTIONS 1).
 ///
 /// Local coordinates of a direction d are x = d.t, y = d.b, z = d.n; the tangent-plane
 /// position is (u, v) = (x, y).
@@ -83,7 +83,7 @@ pub fn unit_normal(point: usize, normal: Vec3) -> Result<Vec3> {
     })
 }
 
-/// The local view direction used for reconstruction (DESIGN section 3), always with z >= 0.
+/// The local view direction used for reconstruction (CONVENTIONS 2), always with z >= 0.
 ///
 /// Above the horizon (z > 0) it is the direction itself; its tangent-plane position is
 /// (u, v) = (x, y). At or below the horizon it is the horizon point in the same azimuth,
@@ -184,7 +184,7 @@ mod tests {
     #[test]
     fn frame_matches_duff_and_glam() {
         // glam implements the same construction; the two must agree, so the binding rule of
-        // DESIGN 3 is pinned against an independent implementation.
+        // CONVENTIONS 1 is pinned against an independent implementation.
         for n in [
             Vec3::new(0.3, -0.4, 0.866).normalize(),
             Vec3::new(-0.2, 0.1, -0.97).normalize(),

@@ -1,4 +1,4 @@
-//! Interpolation of one point's samples on its tangent plane (DESIGN section 3).
+//! Interpolation of one point's samples on its tangent plane (CONVENTIONS 2).
 
 use spade::handles::FixedVertexHandle;
 use spade::{DelaunayTriangulation, HasPosition, Point2, PositionInTriangulation, Triangulation};

@@ -13,7 +13,7 @@
 //!   [`encode`], the parallel per-point pipeline;
 //! - [`Registry`]: kind tag -> deserializer, filled from each backend's `const` [`Registration`].
 //!
-//! Conventions (directions, frames, the horizon rule) are those of `DESIGN.md` section 3.
+//! Conventions (directions, frames, the horizon rule) are those of `docs/CONVENTIONS.md` sections 1 and 2.
 #![warn(missing_docs)]
 
 mod encode;

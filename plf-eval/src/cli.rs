@@ -34,7 +34,7 @@ pub struct DatasetArgs {
     pub allow_outside: bool,
 }
 
-/// `--color-space`: which values a field is fitted, stored and scored in (DESIGN 3).
+/// `--color-space`: which values a field is fitted, stored and scored in (CONVENTIONS 5).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum EncodingArg {
     /// The source's display values (8-bit sRGB mapped to [0, 1], no linearisation), as

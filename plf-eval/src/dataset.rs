@@ -1,4 +1,4 @@
-//! Writing a simulated scene as a capture dataset in the NeRF-synthetic layout (DESIGN 5):
+//! Writing a simulated scene as a capture dataset in the NeRF-synthetic layout (CONVENTIONS 9):
 //! `points.ply`, `mesh.ply` where there is one, `transforms_{train,test}.json` and 8-bit sRGB
 //! RGBA PNG images rendered by casting a ray per pixel and shading with the scene's radiance.
 

@@ -1,5 +1,5 @@
 //! Export of any field as a Gaussian-splatting PLY (SH degree <= 3, display values), so that
-//! 3DGS viewers show the view-dependent colour (DESIGN 3). Every Gaussian-splatting viewer
+//! 3DGS viewers show the view-dependent colour (CONVENTIONS 8). Every Gaussian-splatting viewer
 //! treats SH colour as display values: an SH field of order <= 3 in display values converts
 //! exactly ([`to_splats`]); any other field (linear light, a higher order, SVD) is first
 //! refitted to degree-3 SH in display values from its own reconstruction ([`refit_display_sh3`]).

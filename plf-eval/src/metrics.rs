@@ -1,4 +1,4 @@
-//! Accuracy metrics (`DESIGN.md` section 3): the headline PSNR on display values clamped to
+//! Accuracy metrics (`docs/CONVENTIONS.md` section 7): the headline PSNR on display values clamped to
 //! [0, 1] with peak 1.0; beside it, PSNR on linear values (clamped, peak 1.0) and RMSE of the
 //! field's own values (unclamped); and SSIM of rendered images.
 

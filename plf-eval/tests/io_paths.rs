@@ -141,7 +141,7 @@ fn capture_of_a_simulated_dataset_gives_back_the_simulated_samples() {
 
 #[test]
 fn a_scene_encoded_directly_and_its_written_dataset_agree_in_display_values() {
-    // DESIGN 3: a simulated scene becomes display values through the sRGB encoding exactly
+    // CONVENTIONS 5: a simulated scene becomes display values through the sRGB encoding exactly
     // where its images are written, so the two paths fit the same values up to 8-bit rounding
     // and the pixel footprint of the capture's bilinear sample.
     use plf_color::ColorEncoding;

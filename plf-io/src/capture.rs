@@ -1,11 +1,11 @@
-//! Captures from calibrated photographs in the NeRF-synthetic layout (DESIGN 5).
+//! Captures from calibrated photographs in the NeRF-synthetic layout (CONVENTIONS 9).
 //!
 //! A dataset folder holds `points.ply` (points with normals), optionally `mesh.ply` (exact
 //! visibility), and `transforms_{train,val,test}.json`. Per point and camera: projection into
 //! the image, a facing test, an alpha test (alpha < 0.5 is background), a depth test (a ray
 //! against the mesh when there is one, else a depth map splatted from the points), and a
 //! bilinear sample of the image. Colours are the image's display values (8-bit sRGB mapped to
-//! [0, 1] with no linearisation, [`CAPTURE_ENCODING`]; DESIGN 3): a caller that wants linear
+//! [0, 1] with no linearisation, [`CAPTURE_ENCODING`]; CONVENTIONS 5): a caller that wants linear
 //! light converts them with [`plf_color::ColorEncoding::convert`].
 
 use std::path::{Path, PathBuf};
@@ -41,7 +41,7 @@ pub struct FrameJson {
     pub transform_matrix: [[f32; 4]; 4],
 }
 
-/// A `transforms_{split}.json` (DESIGN 5), read and validated by [`Transforms::read`]: the
+/// A `transforms_{split}.json` (CONVENTIONS 9), read and validated by [`Transforms::read`]: the
 /// same rules for capture and for every other command that takes cameras from such a file.
 #[derive(Debug, Clone, Deserialize)]
 pub struct Transforms {

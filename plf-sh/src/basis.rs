@@ -1,6 +1,6 @@
 //! Real spherical harmonics of any order, by a normalised recurrence on (x, y, z).
 //!
-//! Convention (DESIGN section 3): orthonormal over the whole sphere, no Condon-Shortley phase,
+//! Convention (CONVENTIONS 4): orthonormal over the whole sphere, no Condon-Shortley phase,
 //! index i = l^2 + l + m, so Y00 = 1/(2 sqrt(pi)), (Y1,-1, Y1,0, Y1,1) = sqrt(3/(4 pi)) (y, z, x).
 //!
 //! # Method

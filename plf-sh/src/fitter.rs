@@ -14,7 +14,7 @@ use crate::sphere::SphereSampling;
 /// Sphere directions (local frame) and their tangent-plane targets.
 ///
 /// Each direction takes the interpolated value at its projection (u, v) = (x, y), so the lower
-/// hemisphere mirrors the upper one (DESIGN 3). Mirrored pairs project to the same (u, v) bit for
+/// hemisphere mirrors the upper one (CONVENTIONS 4). Mirrored pairs project to the same (u, v) bit for
 /// bit, so the targets are the distinct projections (about half the directions) and each
 /// direction maps to one target. Targets are in serpentine row order over the disk (each next
 /// to the one before), which keeps the interpolant's point location to a short walk.

@@ -1,6 +1,6 @@
 //! The spherical-harmonics backend of the point light field workspace: real SH of any order.
 //!
-//! - [`eval_basis`], [`eval_basis_batch`], [`ShBasis`]: the real SH basis (DESIGN 3 convention)
+//! - [`eval_basis`], [`eval_basis_batch`], [`ShBasis`]: the real SH basis (CONVENTIONS 4)
 //!   in `f32` or `f64`, by a normalised recurrence with no trigonometric call, closed forms up to
 //!   order 4; usable on its own by any renderer.
 //! - [`SphereSampling`]: near-uniform directions from a subdivided icosahedron (vertices, or face

@@ -25,7 +25,7 @@ pub const MAX_LEVEL: u32 = 7;
 ///
 /// The base icosahedron is oriented with vertices (+-1, +-phi, 0) on the equator z = 0, so in a
 /// point's local frame some directions lie exactly on the horizon, and the set is symmetric under
-/// z -> -z bit for bit (the mirror rule of DESIGN 3 pairs each lower direction with an upper one).
+/// z -> -z bit for bit (the mirror rule of CONVENTIONS 4 pairs each lower direction with an upper one).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SphereSampling {
     layout: SphereLayout,

@@ -346,7 +346,7 @@ fn overshoot(field: &ShField, set: &plf_core::SampleSet) -> f32 {
 
 #[test]
 fn the_sample_fit_stays_bounded_where_samples_are_sparse_and_at_the_horizon() {
-    // DESIGN 6, hard case: six noisy samples in a cap of 20 degrees around the normal, order 6.
+    // CONVENTIONS 10, hard case: six noisy samples in a cap of 20 degrees around the normal, order 6.
     // Least squares on the samples alone has 49 unknowns per channel and six equations: only
     // the damping holds the rest of the sphere, and the fit runs far outside what the cameras
     // saw. The sample fit's prior (the Delaunay interpolant over the upper hemisphere: the hull

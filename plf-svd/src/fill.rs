@@ -1,6 +1,6 @@
-//! The grid fills of the SVD backend: the paper's Delaunay fill, and a regularised
-//! least-squares fit of the grid to the samples (`DESIGN.md` section 3 keeps the first as the
-//! default of the paper rows).
+//! The grid fills of the SVD backend (`docs/CONVENTIONS.md` section 3): the paper's Delaunay
+//! fill, and a regularised least-squares fit of the grid to the samples (the default of
+//! `encode`).
 
 use faer::linalg::solvers::SolveCore;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};

@@ -1,4 +1,4 @@
-//! The m x n tangent-plane grid of the SVD backend (DESIGN section 3).
+//! The m x n tangent-plane grid of the SVD backend (CONVENTIONS 3).
 
 use plf_core::{Error, Resampler, Result};
 
