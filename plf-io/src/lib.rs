@@ -1,11 +1,14 @@
 //! Everything that crosses the program's edge: the `.plf` file (versioned, checksummed, read
-//! with every length checked), PLY point clouds and meshes, atomic writes.
+//! with every length checked), samples files, PLY point clouds and meshes, dataset manifests,
+//! atomic writes, and (feature `capture`, on by default) captures from photographs.
 //!
 //! plf-io knows backends only through a [`plf_core::Registry`]: a program registers the
-//! backends it links, and a file of another kind is a clear error.
+//! backends it links, and a file of another kind is a clear error. A renderer that only reads
+//! `.plf` files depends on it with `default-features = false`: no image decoder, no ray caster.
 #![warn(missing_docs)]
 
 mod atomic;
+#[cfg(feature = "capture")]
 pub mod capture;
 mod error;
 pub mod files;

@@ -9,7 +9,7 @@
 //!
 //! Paths are relative to the dataset folder, with `/` separators. A hand-made dataset (real
 //! photographs) has no manifest; capture accepts it only when asked
-//! ([`crate::capture::CaptureOptions::require_manifest`] = false).
+//! (`capture::CaptureOptions::require_manifest` = false).
 
 use std::collections::BTreeMap;
 use std::path::{Component, Path};
