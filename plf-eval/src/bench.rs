@@ -175,17 +175,16 @@ fn bytes_touched(repr: &dyn Representation) -> f64 {
 }
 
 /// Median of 9 timed runs of `f` after one warm-up run, seconds.
-fn median_time(f: &mut dyn FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..9)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
+fn median_time(f: &mut dyn FnMut() -> plf_core::Result<()>) -> plf_core::Result<f64> {
+    f()?;
+    let mut t = Vec::with_capacity(9);
+    for _ in 0..9 {
+        let s = Instant::now();
+        f()?;
+        t.push(s.elapsed().as_secs_f64());
+    }
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    Ok(t[t.len() / 2])
 }
 
 /// The backends the reconstruction bench times by default (issue 6's rows).
@@ -235,12 +234,10 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
     for repr in fitted {
         let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n);
         let mut out = vec![[0.0f32; 3]; n];
-        let one = median_time(&mut || {
-            let _ = field.reconstruct_all(&cloud, eye, &mut out);
-        });
-        let all = median_time(&mut || {
-            let _ = field.par_reconstruct_all(&cloud, eye, &mut out);
-        });
+        let one = median_time(&mut || field.reconstruct_all(&cloud, eye, &mut out))
+            .map_err(|e| format!("{}: {e}", field.describe()))?;
+        let all = median_time(&mut || field.par_reconstruct_all(&cloud, eye, &mut out))
+            .map_err(|e| format!("{}: {e}", field.describe()))?;
         let bpp = bytes_touched(field.as_ref());
         let (ns1, nsa) = (one * 1e9 / n as f64, all * 1e9 / n as f64);
         let paper_ns = if field.kind() == "svd" {

@@ -452,7 +452,7 @@ fn time_batch(
     cloud: &plf_core::PointCloud,
     eyes: &[Vec3],
     parallel: bool,
-) -> f64 {
+) -> plf_core::Result<f64> {
     let mut out = vec![[0.0f32; 3]; cloud.len()];
     let mut run = |eye: Vec3| {
         if parallel {
@@ -461,19 +461,22 @@ fn time_batch(
             repr.reconstruct_all(cloud, eye, &mut out)
         }
     };
+    // With no eye given, one from outside the unit ball.
+    let fallback = [Vec3::new(3.0, 2.0, 4.0)];
+    let eyes = if eyes.is_empty() { &fallback[..] } else { eyes };
     for e in eyes {
-        let _ = run(*e);
+        run(*e)?;
     }
     let mut times = Vec::new();
     for _ in 0..5 {
         for e in eyes {
             let t = Instant::now();
-            let _ = run(*e);
+            run(*e)?;
             times.push(t.elapsed().as_secs_f64());
         }
     }
     times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    Ok(times[times.len() / 2])
 }
 
 /// What a matrix runs on: training samples and ground truth at held-out directions.
@@ -518,7 +521,7 @@ impl Accuracy {
     }
 }
 
-fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> Accuracy {
+fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> plf_core::Result<Accuracy> {
     let cloud = sim.samples.points();
     let nv = sim.heldout.view_count();
     let e = sim.encoding;
@@ -532,24 +535,21 @@ fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> Accuracy {
             let (hd, hv) = sim.heldout.point(p);
             let hviews = sim.heldout.point_views(p);
             for (k, (d, v)) in hd.iter().zip(hv).enumerate() {
-                if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
-                    h.add(c, *v);
-                    if let Some(&view) = hviews.get(k) {
-                        let mut one = ErrorSums::new(e);
-                        one.add(c, *v);
-                        views.push((view, one));
-                    }
+                let c = repr.reconstruct_direction(cloud, p, *d)?;
+                h.add(c, *v);
+                if let Some(&view) = hviews.get(k) {
+                    let mut one = ErrorSums::new(e);
+                    one.add(c, *v);
+                    views.push((view, one));
                 }
             }
             let (td, tv) = sim.samples.point_samples(p);
             for (d, v) in td.iter().zip(tv) {
-                if let Ok(c) = repr.reconstruct_direction(cloud, p, *d) {
-                    t.add(c, *v);
-                }
+                t.add(repr.reconstruct_direction(cloud, p, *d)?, *v);
             }
-            (h, t, views)
+            Ok((h, t, views))
         })
-        .collect();
+        .collect::<plf_core::Result<_>>()?;
     let mut acc = Accuracy {
         heldout: ErrorSums::new(e),
         per_view: vec![ErrorSums::new(e); nv],
@@ -569,7 +569,7 @@ fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> Accuracy {
             acc.worst_point = p;
         }
     }
-    acc
+    Ok(acc)
 }
 
 /// A fitted row: its measurements and its field (kept for the comparison images).
@@ -624,9 +624,10 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
         (BackendSpec::Sh(_), Some(sh)) => sh.directions(),
         (BackendSpec::Sh(p), None) => p.directions,
     };
-    let one = time_batch(repr.as_ref(), cloud, eyes, false);
-    let all = time_batch(repr.as_ref(), cloud, eyes, true);
-    let acc = accuracy(repr.as_ref(), sim);
+    let failed = |e: plf_core::Error| format!("row `{}`: {e}", spec.label());
+    let one = time_batch(repr.as_ref(), cloud, eyes, false).map_err(failed)?;
+    let all = time_batch(repr.as_ref(), cloud, eyes, true).map_err(failed)?;
+    let acc = accuracy(repr.as_ref(), sim).map_err(failed)?;
     let (h, tr) = (&acc.heldout, &acc.train);
     let paper = if scene_name == "sphere" {
         paper_kb(spec)
