@@ -34,7 +34,8 @@ pub use lanes::{LANES, ViewLanes, for_each_view_block};
 pub use points::PointCloud;
 pub use registry::{DeserializeFn, Registration, Registry, deserialize_validated, is_valid_kind};
 pub use representation::{
-    PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk, payload_bytes,
+    ChannelSummary, PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk,
+    payload_bytes,
 };
 pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
 

@@ -269,11 +269,43 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
     /// Human-readable parameters (`"svd 40x40 tau=20% nearest, plan rgb k<=40"`), for reports.
     fn describe(&self) -> String;
 
+    /// What a tool shows of each colour channel (`inspect`, the matrix): the channel's name and
+    /// the backend's figures for it, such as an SVD's mean and largest rank or an SH order.
+    /// Empty by default.
+    fn channel_summary(&self) -> Vec<ChannelSummary> {
+        Vec::new()
+    }
+
+    /// The resampling targets per point the fit used (grid cells, sphere directions), for
+    /// reports; `None` when the backend does not resample.
+    fn resampling_count(&self) -> Option<usize> {
+        None
+    }
+
     /// Upcast for downcasting to the concrete type.
     fn as_any(&self) -> &dyn Any;
 }
 
 erased_serde::serialize_trait_object!(Representation);
+
+/// One colour channel of a field, as [`Representation::channel_summary`] reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelSummary {
+    /// The channel's name in its colour space (`R`, `Y`, ...).
+    pub channel: &'static str,
+    /// Named figures (`("mean_rank", 2.6)`, `("order", 4.0)`), in the backend's order.
+    pub figures: Vec<(&'static str, f64)>,
+}
+
+impl ChannelSummary {
+    /// The figure named `name`, if the backend reports it.
+    pub fn figure(&self, name: &str) -> Option<f64> {
+        self.figures
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+    }
+}
 
 /// The exact length of a representation's payload encoding (postcard, the `.plf` payload
 /// format), counted without allocating the bytes.

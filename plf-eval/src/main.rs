@@ -18,8 +18,8 @@ use plf_io::capture::{CAPTURE_ENCODING, Dataset, dataset_files};
 use plf_io::files::{check_output_dir, check_output_file, escape_control};
 use plf_io::plf::Field;
 use plf_io::samples::{read_samples, write_samples};
-use plf_sh::{BandWindow, ShField, ShFit};
-use plf_svd::{Lookup, SvdField};
+use plf_sh::{BandWindow, ShFit};
+use plf_svd::Lookup;
 
 /// Point light fields: per-point, view-dependent colour for point renderers.
 ///
@@ -378,21 +378,24 @@ fn inspect(path: &Path, json: bool) -> Result<(), String> {
     let head = plf_io::read_header(path).map_err(|e| e.to_string())?;
     let field = plf_io::read_field(path, &registry()).map_err(|e| e.to_string())?;
     let repr = field.representation.as_ref();
-    let mut channels: Vec<serde_json::Value> = Vec::new();
-    if let Some(svd) = repr.as_any().downcast_ref::<SvdField>() {
-        let names = svd.plan().space().channel_names();
-        for (c, name) in names.iter().enumerate() {
-            let ranks: Vec<u16> = svd.ranks().iter().map(|r| r[c]).collect();
-            let mean = ranks.iter().map(|&k| f64::from(k)).sum::<f64>() / ranks.len().max(1) as f64;
-            let max = ranks.iter().copied().max().unwrap_or(0);
-            channels.push(serde_json::json!({"channel": name, "mean_rank": mean, "max_rank": max}));
-        }
-    } else if let Some(sh) = repr.as_any().downcast_ref::<ShField>() {
-        let names = sh.plan().space().channel_names();
-        for (c, name) in names.iter().enumerate() {
-            channels.push(serde_json::json!({"channel": name, "order": sh.plan().budgets()[c], "coefficients": (sh.plan().budgets()[c] + 1).pow(2)}));
-        }
-    }
+    // Each channel's figures as the backend reports them (ranks, orders), integers as such.
+    let channels: Vec<serde_json::Value> = repr
+        .channel_summary()
+        .iter()
+        .map(|c| {
+            let mut o = serde_json::Map::new();
+            o.insert("channel".into(), c.channel.into());
+            for (name, v) in &c.figures {
+                let v = if v.fract() == 0.0 && v.abs() < 1e15 {
+                    serde_json::json!(*v as i64)
+                } else {
+                    serde_json::json!(v)
+                };
+                o.insert((*name).into(), v);
+            }
+            serde_json::Value::Object(o)
+        })
+        .collect();
     let n = head.points.max(1);
     let v = serde_json::json!({
         "file": path.display().to_string(),

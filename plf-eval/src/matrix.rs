@@ -6,8 +6,8 @@ use plf_color::{ColorEncoding, ColorSpace};
 use plf_core::glam::Vec3;
 use plf_core::{EncodeReport, Representation};
 use plf_io::plf::{Field, to_bytes};
-use plf_sh::{BandWindow, ShField, ShFit};
-use plf_svd::{GridFill, Lookup, SvdField};
+use plf_sh::{BandWindow, ShFit};
+use plf_svd::{GridFill, Lookup};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -606,24 +606,19 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
         .len() as u64;
     let repr = field.representation;
     let n = cloud.len().max(1);
-    let (mean_rank, max_rank) = match repr.as_any().downcast_ref::<SvdField>() {
-        Some(svd) => {
-            let (mut sum, mut max) = (0u64, 0u16);
-            for r in svd.ranks() {
-                for &k in r {
-                    sum += u64::from(k);
-                    max = max.max(k);
-                }
-            }
-            (Some(sum as f64 / (3 * n) as f64), Some(max))
-        }
-        None => (None, None),
-    };
-    let resampling_count = match (&backend, repr.as_any().downcast_ref::<ShField>()) {
-        (BackendSpec::Svd(p), _) => p.rows * p.cols,
-        (BackendSpec::Sh(_), Some(sh)) => sh.directions(),
-        (BackendSpec::Sh(p), None) => p.directions,
-    };
+    // Ranks where the backend reports them (SVD), over points and channels.
+    let summary = repr.channel_summary();
+    let means: Vec<f64> = summary
+        .iter()
+        .filter_map(|c| c.figure("mean_rank"))
+        .collect();
+    let mean_rank = (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64);
+    let max_rank = summary
+        .iter()
+        .filter_map(|c| c.figure("max_rank"))
+        .reduce(f64::max)
+        .map(|k| k as u16);
+    let resampling_count = repr.resampling_count().unwrap_or(0);
     let failed = |e: plf_core::Error| format!("row `{}`: {e}", spec.label());
     let one = time_batch(repr.as_ref(), cloud, eyes, false).map_err(failed)?;
     let all = time_batch(repr.as_ref(), cloud, eyes, true).map_err(failed)?;

@@ -359,6 +359,25 @@ impl Representation for ShField {
         )
     }
 
+    fn channel_summary(&self) -> Vec<plf_core::ChannelSummary> {
+        let names = self.plan().space().channel_names();
+        names
+            .iter()
+            .zip(self.plan().budgets())
+            .map(|(&channel, order)| plf_core::ChannelSummary {
+                channel,
+                figures: vec![
+                    ("order", f64::from(order)),
+                    ("coefficients", f64::from((order + 1).pow(2))),
+                ],
+            })
+            .collect()
+    }
+
+    fn resampling_count(&self) -> Option<usize> {
+        Some(self.directions())
+    }
+
     fn as_any(&self) -> &dyn Any {
         self
     }

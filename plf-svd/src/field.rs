@@ -484,6 +484,28 @@ impl Representation for SvdField {
         )
     }
 
+    fn channel_summary(&self) -> Vec<plf_core::ChannelSummary> {
+        let names = self.plan().space().channel_names();
+        names
+            .iter()
+            .enumerate()
+            .map(|(c, &channel)| {
+                let ranks = self.ranks().iter().map(|r| r[c]);
+                let n = self.ranks().len().max(1) as f64;
+                let mean = ranks.clone().map(f64::from).sum::<f64>() / n;
+                let max = ranks.max().unwrap_or(0);
+                plf_core::ChannelSummary {
+                    channel,
+                    figures: vec![("mean_rank", mean), ("max_rank", f64::from(max))],
+                }
+            })
+            .collect()
+    }
+
+    fn resampling_count(&self) -> Option<usize> {
+        Some(self.rows() * self.cols())
+    }
+
     fn as_any(&self) -> &dyn Any {
         self
     }
