@@ -20,11 +20,6 @@ use crate::{Error, Result};
 pub trait Resampler: Sync {
     /// Tangent-plane positions (u, v) at which each point's interpolant is evaluated.
     fn targets(&self) -> &[[f64; 2]];
-
-    /// Quadrature weights, one per target, where the fit uses them (`None` for a plain grid).
-    fn weights(&self) -> Option<&[f64]> {
-        None
-    }
 }
 
 /// Reconstruction of colour from a fitted field: one direction of one point, and the batch call a
