@@ -277,6 +277,21 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
         None
     }
 
+    /// A field of `n` points whose point i is this field's point i mod `point_count()` (for
+    /// benches at scale from a small fit); `None` when the backend does not offer it or the
+    /// field has no points.
+    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
+        let _ = n;
+        None
+    }
+
+    /// Bytes of this field's data a batch reconstruction reads per point, beyond the point's
+    /// position and normal (for comparing a kernel with the machine's memory bandwidth);
+    /// `None` when unknown.
+    fn bytes_read_per_point(&self) -> Option<f64> {
+        None
+    }
+
     /// Upcast for downcasting to the concrete type.
     fn as_any(&self) -> &dyn Any;
 }

@@ -7,8 +7,6 @@ use std::time::Instant;
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
 use plf_core::{PointCloud, Representation};
-use plf_sh::ShField;
-use plf_svd::SvdField;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -91,11 +89,14 @@ pub fn stream_bandwidth(bytes: usize) -> (f64, f64) {
 /// Tile a fitted field of a few thousand points to `n` points (positions shifted per copy, the
 /// same normals and coefficients), so that reconstruction can be timed on a field larger than
 /// every cache without encoding a million points first.
+///
+/// # Errors
+/// A message naming the kind when the backend does not offer [`Representation::tiled`].
 pub fn tile(
     cloud: &PointCloud,
     repr: &dyn Representation,
     n: usize,
-) -> (PointCloud, Box<dyn Representation>) {
+) -> Result<(PointCloud, Box<dyn Representation>), String> {
     let base = cloud.len();
     let idx = |i: usize| i % base;
     let positions = (0..n)
@@ -103,75 +104,18 @@ pub fn tile(
         .collect();
     let normals = (0..n).map(|i| cloud.normals()[idx(i)]).collect();
     let cloud = PointCloud::new(positions, normals).unwrap_or_default();
-    let repr: Box<dyn Representation> = if let Some(s) = repr.as_any().downcast_ref::<SvdField>() {
-        let per_point: Vec<std::ops::Range<usize>> = {
-            let mut at = 0;
-            s.ranks()
-                .iter()
-                .map(|r| {
-                    let len = r
-                        .iter()
-                        .map(|&k| (s.rows() + s.cols()) * k as usize)
-                        .sum::<usize>();
-                    let range = at..at + len;
-                    at += len;
-                    range
-                })
-                .collect()
-        };
-        let mut data = Vec::new();
-        for i in 0..n {
-            data.extend_from_slice(&s.data()[per_point[idx(i)].clone()]);
-        }
-        let means = (0..n).map(|i| s.means()[idx(i)]).collect();
-        let ranks = (0..n).map(|i| s.ranks()[idx(i)]).collect();
-        Box::new(
-            SvdField::from_parts(
-                s.rows() as u32,
-                s.cols() as u32,
-                s.truncation(),
-                s.lookup(),
-                s.plan(),
-                means,
-                ranks,
-                data,
-                0,
-            )
-            .unwrap_or_else(|_| s.clone()),
+    let repr = repr.tiled(n).ok_or_else(|| {
+        format!(
+            "`{}` fields cannot be tiled for the bench (the backend does not offer it, or the field is empty)",
+            repr.kind()
         )
-    } else if let Some(s) = repr.as_any().downcast_ref::<ShField>() {
-        let st = s.stride();
-        let all = s.coefficients();
-        let mut coeffs = Vec::with_capacity(n * st);
-        for i in 0..n {
-            coeffs.extend_from_slice(&all[idx(i) * st..(idx(i) + 1) * st]);
-        }
-        Box::new(
-            ShField::from_parts(s.plan(), s.fit(), s.window(), s.layout(), s.level(), coeffs)
-                .unwrap_or_else(|_| s.clone()),
-        )
-    } else {
-        unreachable!("every backend is handled above")
-    };
-    (cloud, repr)
+    })?;
+    Ok((cloud, repr))
 }
 
+/// Bytes a batch reconstruction reads per point: position and normal, and the field's data.
 fn bytes_touched(repr: &dyn Representation) -> f64 {
-    let geometry = 24.0;
-    if let Some(s) = repr.as_any().downcast_ref::<SvdField>() {
-        let ks: f64 = s
-            .ranks()
-            .iter()
-            .map(|r| r.iter().map(|&k| f64::from(k)).sum::<f64>())
-            .sum::<f64>()
-            / s.ranks().len().max(1) as f64;
-        // mean (12) + ranks (6) + offset (8) + a row of U and a column of Sigma V^T per channel.
-        geometry + 12.0 + 6.0 + 8.0 + 8.0 * ks
-    } else if let Some(s) = repr.as_any().downcast_ref::<ShField>() {
-        geometry + 4.0 * s.stride() as f64
-    } else {
-        geometry
-    }
+    24.0 + repr.bytes_read_per_point().unwrap_or(0.0)
 }
 
 /// Median of 9 timed runs of `f` after one warm-up run, seconds.
@@ -232,7 +176,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
     let eye = Vec3::new(3.0, 2.0, 4.0);
     let mut rows = Vec::new();
     for repr in fitted {
-        let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n);
+        let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n)?;
         let mut out = vec![[0.0f32; 3]; n];
         let one = median_time(&mut || field.reconstruct_all(&cloud, eye, &mut out))
             .map_err(|e| format!("{}: {e}", field.describe()))?;

@@ -378,6 +378,35 @@ impl Representation for ShField {
         Some(self.directions())
     }
 
+    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
+        let base = self.point_count();
+        if base == 0 {
+            return None;
+        }
+        let st = self.stride();
+        let all = self.coefficients();
+        let mut coeffs = Vec::with_capacity(n * st);
+        for i in 0..n {
+            let p = i % base;
+            coeffs.extend_from_slice(&all[p * st..(p + 1) * st]);
+        }
+        let field = ShField::from_parts(
+            self.plan(),
+            self.fit(),
+            self.window(),
+            self.layout(),
+            self.level(),
+            coeffs,
+        )
+        .ok()?;
+        Some(Box::new(field))
+    }
+
+    fn bytes_read_per_point(&self) -> Option<f64> {
+        // Every coefficient of the point, f32.
+        Some(4.0 * self.stride() as f64)
+    }
+
     fn as_any(&self) -> &dyn Any {
         self
     }

@@ -506,6 +506,53 @@ impl Representation for SvdField {
         Some(self.rows() * self.cols())
     }
 
+    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
+        let base = self.ranks().len();
+        if base == 0 {
+            return None;
+        }
+        let (m, cols) = (self.rows(), self.cols());
+        let mut starts = Vec::with_capacity(base + 1);
+        starts.push(0usize);
+        for r in self.ranks() {
+            let len: usize = r.iter().map(|&k| (m + cols) * k as usize).sum();
+            starts.push(starts[starts.len() - 1] + len);
+        }
+        let mut data = Vec::new();
+        for i in 0..n {
+            let p = i % base;
+            data.extend_from_slice(&self.data()[starts[p]..starts[p + 1]]);
+        }
+        let means = (0..n).map(|i| self.means()[i % base]).collect();
+        let ranks = (0..n).map(|i| self.ranks()[i % base]).collect();
+        let field = SvdField::from_parts(
+            m as u32,
+            cols as u32,
+            self.truncation(),
+            self.lookup(),
+            self.plan(),
+            means,
+            ranks,
+            data,
+            0,
+        )
+        .ok()?;
+        Some(Box::new(field))
+    }
+
+    fn bytes_read_per_point(&self) -> Option<f64> {
+        let n = self.ranks().len().max(1) as f64;
+        let k: f64 = self
+            .ranks()
+            .iter()
+            .map(|r| r.iter().map(|&k| f64::from(k)).sum::<f64>())
+            .sum::<f64>()
+            / n;
+        // The mean (12), the ranks (6), the block offset (8), and a row of U and a column of
+        // Sigma V^T per channel (2 K floats).
+        Some(12.0 + 6.0 + 8.0 + 8.0 * k)
+    }
+
     fn as_any(&self) -> &dyn Any {
         self
     }
