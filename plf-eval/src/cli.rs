@@ -439,14 +439,10 @@ pub fn image_table(scores: &[ImageScore]) -> String {
             f(s.ssim, 4)
         ));
     }
-    let mean = |g: &dyn Fn(&ImageScore) -> Option<f64>| {
-        let v: Vec<f64> = scores.iter().filter_map(g).collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    };
     t.push_str(&format!(
         "| mean | {} | {} |\n",
-        f(mean(&|s| s.psnr_db), 2),
-        f(mean(&|s| s.ssim), 4)
+        f(mean_of(scores, |s| s.psnr_db), 2),
+        f(mean_of(scores, |s| s.ssim), 4)
     ));
     t
 }

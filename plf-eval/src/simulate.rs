@@ -179,21 +179,6 @@ impl Simulation {
     }
 }
 
-impl SimulationChunk {
-    /// The chunk's samples and ground truth in `encoding`, as [`Simulation::into_encoding`].
-    ///
-    /// # Errors
-    /// As [`Simulation::into_encoding`].
-    pub fn into_encoding(self, encoding: ColorEncoding) -> plf_core::Result<Self> {
-        let from = SIMULATION_ENCODING;
-        Ok(Self {
-            samples: self.samples.map_values(|v| from.convert(encoding, v))?,
-            heldout: self.heldout.into_encoding(from, encoding),
-            ..self
-        })
-    }
-}
-
 #[derive(Clone, Copy)]
 struct LightTerm {
     dir: Vec3,

@@ -158,32 +158,29 @@ fn a_scene_encoded_directly_and_its_written_dataset_agree_in_display_values() {
     let (a, _) = encode(&direct.samples, &f, &|_| {}).unwrap();
     let (b, _) = encode(&captured, &f, &|_| {}).unwrap();
     let cloud = direct.samples.points();
-    let mut sums = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
-    for cam in &s.test_cameras {
-        let (mut ca, mut cb) = (
-            vec![[0.0f32; 3]; cloud.len()],
-            vec![[0.0f32; 3]; cloud.len()],
-        );
-        a.reconstruct_all(cloud, cam.position, &mut ca).unwrap();
-        b.reconstruct_all(cloud, cam.position, &mut cb).unwrap();
-        for (x, y) in ca.iter().zip(&cb) {
-            sums.add(*x, *y);
-        }
-    }
+    // PSNR between two fields' colours (display values) seen from `eyes`.
+    let agreement =
+        |x: &dyn plf_core::Representation, y: &dyn plf_core::Representation, eyes: &[Vec3]| {
+            let mut sums = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
+            let (mut cx, mut cy) = (
+                vec![[0.0f32; 3]; cloud.len()],
+                vec![[0.0f32; 3]; cloud.len()],
+            );
+            for eye in eyes {
+                x.reconstruct_all(cloud, *eye, &mut cx).unwrap();
+                y.reconstruct_all(cloud, *eye, &mut cy).unwrap();
+                for (p, q) in cx.iter().zip(&cy) {
+                    sums.add(*p, *q);
+                }
+            }
+            sums
+        };
+    let eyes: Vec<Vec3> = s.test_cameras.iter().map(|c| c.position).collect();
+    let sums = agreement(&a, &b, &eyes);
     // Linear samples fitted directly disagree with the display-valued capture by far more:
     // the check can tell the two encodings apart.
     let (lin, _) = encode(&simulate(&s, true).unwrap().samples, &f, &|_| {}).unwrap();
-    let mut wrong = plf_eval::metrics::ErrorSums::new(ColorEncoding::Display);
-    let cam = &s.test_cameras[0];
-    let (mut ca, mut cb) = (
-        vec![[0.0f32; 3]; cloud.len()],
-        vec![[0.0f32; 3]; cloud.len()],
-    );
-    lin.reconstruct_all(cloud, cam.position, &mut ca).unwrap();
-    b.reconstruct_all(cloud, cam.position, &mut cb).unwrap();
-    for (x, y) in ca.iter().zip(&cb) {
-        wrong.add(*x, *y);
-    }
+    let wrong = agreement(&lin, &b, &eyes[..1]);
     println!(
         "direct vs dataset: {:.2} dB; linear direct vs dataset: {:.2} dB",
         sums.psnr_db(),

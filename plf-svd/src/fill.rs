@@ -132,8 +132,11 @@ impl LsqFill {
     /// Position of entry (r, q), r >= q, in the values array.
     fn at(&self, r: usize, q: usize) -> usize {
         let col = &self.row_idx[self.col_ptr[q]..self.col_ptr[q + 1]];
-        // The pattern holds every pair of cells a sample or an edge couples.
-        self.col_ptr[q] + col.iter().position(|&x| x == r).unwrap_or(0)
+        // The pattern holds every pair of cells a sample or an edge couples (the 3 x 3
+        // neighbourhood), so the search always finds the entry.
+        let k = col.iter().position(|&x| x == r);
+        debug_assert!(k.is_some(), "entry ({r}, {q}) outside the fill's pattern");
+        self.col_ptr[q] + k.unwrap_or(0)
     }
 
     /// Fill the grid of one point from its samples (local directions and values, already in

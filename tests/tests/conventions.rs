@@ -20,6 +20,23 @@ fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+/// Every `.rs` file of the workspace's crates.
+fn workspace_sources() -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for crate_dir in [
+        "plf-core",
+        "plf-color",
+        "plf-svd",
+        "plf-sh",
+        "plf-io",
+        "plf-eval",
+        "tests",
+    ] {
+        sources(&workspace().join(crate_dir), &mut files);
+    }
+    files
+}
+
 /// The backticked names in the "Pinned by:" paragraphs and in the hard-case table's test column.
 fn named_tests(text: &str) -> Vec<String> {
     let mut names = Vec::new();
@@ -60,18 +77,7 @@ fn every_test_the_conventions_name_exists() {
         "the conventions name {} tests",
         names.len()
     );
-    let mut files = Vec::new();
-    for crate_dir in [
-        "plf-core",
-        "plf-color",
-        "plf-svd",
-        "plf-sh",
-        "plf-io",
-        "plf-eval",
-        "tests",
-    ] {
-        sources(&workspace().join(crate_dir), &mut files);
-    }
+    let files = workspace_sources();
     let all: String = files
         .iter()
         .map(|f| std::fs::read_to_string(f).unwrap())
@@ -88,18 +94,7 @@ fn every_test_the_conventions_name_exists() {
 
 #[test]
 fn no_source_cites_a_document_outside_the_repository() {
-    let mut files = Vec::new();
-    for crate_dir in [
-        "plf-core",
-        "plf-color",
-        "plf-svd",
-        "plf-sh",
-        "plf-io",
-        "plf-eval",
-        "tests",
-    ] {
-        sources(&workspace().join(crate_dir), &mut files);
-    }
+    let files = workspace_sources();
     // Spelled in two parts so that this file does not match itself.
     let outside = format!("{}{}", "DES", "IGN");
     for f in files {
