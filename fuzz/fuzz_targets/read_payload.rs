@@ -7,8 +7,9 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let Some((&pick, payload)) = data.split_first() else { return };
-    let registry = plf_core::Registry::with(&[plf_svd::REGISTRATION, plf_sh::REGISTRATION]).expect("registry");
-    let kind = if pick % 2 == 0 { "svd" } else { "sh" };
+    let registry = plf_eval::backends::registry();
+    let backends = plf_eval::backends::BACKENDS;
+    let kind = backends[usize::from(pick) % backends.len()].kind();
     let mut de = postcard::Deserializer::from_bytes(payload);
     let mut erased = <dyn erased_serde::Deserializer<'_>>::erase(&mut de);
     if let Ok(repr) = registry.deserialize(kind, &mut erased) {

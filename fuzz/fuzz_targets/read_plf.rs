@@ -5,7 +5,7 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let registry = plf_core::Registry::with(&[plf_svd::REGISTRATION, plf_sh::REGISTRATION]).expect("registry");
+    let registry = plf_eval::backends::registry();
     if let Ok(field) = plf_io::plf::from_bytes(data, &registry) {
         let mut out = vec![[0.0f32; 3]; field.points.len()];
         let _ = field.representation.reconstruct_all(&field.points, plf_core::glam::Vec3::new(1.0, 2.0, 3.0), &mut out);

@@ -117,6 +117,15 @@ impl ColorSpace {
         }
     }
 
+    /// Channel `c` of RGB `values` in this space, appended to `out`: the per-channel split
+    /// every fit makes of its values.
+    ///
+    /// # Panics
+    /// When `c > 2`.
+    pub fn push_channel(self, values: &[[f64; 3]], c: usize, out: &mut Vec<f64>) {
+        out.extend(values.iter().map(|v| self.from_rgb(*v)[c]));
+    }
+
     /// The 3 x 3 matrix taking this space back to RGB (`f32`, for reconstruction kernels).
     pub fn to_rgb_matrix(self) -> [[f32; 3]; 3] {
         match self {
@@ -290,6 +299,65 @@ impl ChannelPlan {
             .collect::<Vec<_>>()
             .join(",")
     }
+}
+
+/// The options every backend's specification accepts besides its own: `color` (the colour
+/// space, the paper's plan for it) and `plan` (a budget per channel instead).
+pub const COLOR_OPTIONS: [plf_core::OptionDoc; 2] = [
+    plf_core::OptionDoc {
+        name: "color",
+        values: "rgb|yiq",
+        default: "rgb",
+        help: "colour model: rgb gives R, G, B the same budget; yiq (the paper's plan) the budget for Y, the mean for I and Q",
+    },
+    plf_core::OptionDoc {
+        name: "plan",
+        values: "Y:4,I:1,Q:1 or R:3,G:3,B:3",
+        default: "the colour model's paper plan",
+        help: "a budget per channel instead (SVD rank caps under the threshold, SH orders)",
+    },
+];
+
+/// The colour space and the optional per-channel plan of a specification's options
+/// ([`COLOR_OPTIONS`]): the plan's space when a plan is given (`color`, if given too, must
+/// agree), else `color`, else RGB.
+///
+/// # Errors
+/// [`Error::InvalidSpec`] naming `spec` and the option.
+pub fn color_options(
+    options: &plf_core::SpecOptions,
+    spec: &str,
+) -> Result<(ColorSpace, Option<ChannelPlan>)> {
+    let bad = |e: Error| Error::InvalidSpec {
+        spec: spec.to_owned(),
+        reason: e.to_string(),
+    };
+    let space: Option<ColorSpace> = options
+        .get("color")
+        .map(str::parse)
+        .transpose()
+        .map_err(bad)?;
+    let plan: Option<ChannelPlan> = options
+        .get("plan")
+        .map(str::parse)
+        .transpose()
+        .map_err(bad)?;
+    if let (Some(sp), Some(p)) = (space, plan)
+        && sp != p.space()
+    {
+        return Err(Error::InvalidSpec {
+            spec: spec.to_owned(),
+            reason: format!(
+                "the plan {} is in {}, not color={sp}",
+                p.to_plan_string(),
+                p.space()
+            ),
+        });
+    }
+    Ok((
+        plan.map_or(space.unwrap_or(ColorSpace::Rgb), |p| p.space()),
+        plan,
+    ))
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! The per-point encode pipeline shared by every backend.
 
 use glam::Vec3;
+#[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
 use crate::interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
@@ -87,7 +88,7 @@ pub struct EncodeReport {
 
 /// Encode a sample set with a backend: per point, project the samples to the tangent plane,
 /// interpolate ([`TangentInterpolant`]) at the resampler's targets, fit; in parallel over points
-/// (rayon); `progress` is called with the number of points finished since the last call.
+/// (rayon, with the default `parallel` feature); `progress` is called with the number of points finished since the last call.
 ///
 /// # Errors
 /// The first error of any point (interpolation or fit), naming the point.
@@ -164,24 +165,31 @@ impl<P: Send> ChunkState<P> {
     ) -> Result<()> {
         let index = &self.index;
         let first = self.report.points;
-        let results: Vec<(F::PointFit, PointStats)> = (0..samples.point_count())
+        let init = || (fitter.new_scratch(), PointBuffers::default());
+        let one = |(scratch, bufs): &mut (F::Scratch, PointBuffers), point: usize| {
+            let stats = resample_point(samples, point, first + point, index, bufs)?;
+            let input = PointInput {
+                resampled: &bufs.resampled,
+                local: &bufs.local,
+                values: &bufs.values,
+            };
+            let fit = fitter.fit_point(first + point, &input, scratch)?;
+            progress(1);
+            Ok((fit, stats))
+        };
+        let n = samples.point_count();
+        // In parallel over points with the `parallel` feature, else in order on this thread.
+        #[cfg(feature = "parallel")]
+        let results: Vec<(F::PointFit, PointStats)> = (0..n)
             .into_par_iter()
             .with_min_len(64)
-            .map_init(
-                || (fitter.new_scratch(), PointBuffers::default()),
-                |(scratch, bufs), point| {
-                    let stats = resample_point(samples, point, first + point, index, bufs)?;
-                    let input = PointInput {
-                        resampled: &bufs.resampled,
-                        local: &bufs.local,
-                        values: &bufs.values,
-                    };
-                    let fit = fitter.fit_point(first + point, &input, scratch)?;
-                    progress(1);
-                    Ok((fit, stats))
-                },
-            )
+            .map_init(init, one)
             .collect::<Result<_>>()?;
+        #[cfg(not(feature = "parallel"))]
+        let results: Vec<(F::PointFit, PointStats)> = {
+            let mut state = init();
+            (0..n).map(|p| one(&mut state, p)).collect::<Result<_>>()?
+        };
         let report = &mut self.report;
         report.points += samples.point_count();
         report.samples += samples.sample_count();

@@ -110,6 +110,22 @@ pub enum Error {
         /// What failed.
         reason: String,
     },
+    /// A backend specification (`svd:40x40:20%` with its options) is malformed or out of range.
+    #[error("backend `{spec}`: {reason}")]
+    InvalidSpec {
+        /// The specification as given.
+        spec: String,
+        /// What is wrong and what is accepted.
+        reason: String,
+    },
+    /// A `key=value` option list is malformed.
+    #[error("option `{option}`: {reason}")]
+    InvalidOption {
+        /// The piece as given.
+        option: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// Serialising or deserialising a representation failed.
     #[error("serialization of `{kind}`: {message}")]
     Serialization {

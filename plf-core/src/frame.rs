@@ -115,6 +115,18 @@ pub fn direction_to_eye(position: Vec3, eye: Vec3) -> Option<Vec3> {
     (eye - position).try_normalize()
 }
 
+/// The local view direction of a point at `position` with unit `normal` seen from `eye`: the
+/// direction to the eye in the point's frame under the horizon rule ([`view_direction`]), or
+/// the view along the normal when the eye is at the point. The one definition every
+/// reconstruction path uses (the batch driver, the lane kernels' reference).
+#[inline]
+pub fn local_view(position: Vec3, normal: Vec3, eye: Vec3) -> Vec3 {
+    match direction_to_eye(position, eye) {
+        Some(d) => view_direction(LocalFrame::from_unit_normal(normal).to_local(d)),
+        None => Vec3::Z,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,7 +15,6 @@ use glam::Vec3;
 use wide::f32x8;
 
 use crate::Result;
-use crate::frame::view_direction;
 use crate::points::PointCloud;
 
 /// Points per block (the width of [`f32x8`]).
@@ -275,10 +274,7 @@ fn store(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [f32x8; 3]
 /// [`crate::for_each_view`] computes), for tests of lane kernels.
 #[inline]
 pub fn scalar_view(position: Vec3, normal: Vec3, eye: Vec3) -> Vec3 {
-    match crate::frame::direction_to_eye(position, eye) {
-        Some(d) => view_direction(crate::LocalFrame::from_unit_normal(normal).to_local(d)),
-        None => Vec3::Z,
-    }
+    crate::frame::local_view(position, normal, eye)
 }
 
 #[cfg(test)]

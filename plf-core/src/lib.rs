@@ -11,11 +11,14 @@
 //!   every degenerate input;
 //! - the traits [`Resampler`], [`Fitter`], [`Representation`] and [`Reconstructor`], and
 //!   [`encode`], the parallel per-point pipeline;
-//! - [`Registry`]: kind tag -> deserializer, filled from each backend's `const` [`Registration`].
+//! - [`Registry`]: kind tag -> deserializer, filled from each backend's `const` [`Registration`];
+//! - [`Backend`]: the one `const` a backend exports (registration, specification parser with its
+//!   options, [`Encoder`], matrix rows), so that tools never name a backend.
 //!
 //! Conventions (directions, frames, the horizon rule) are those of `docs/CONVENTIONS.md` sections 1 and 2.
 #![warn(missing_docs)]
 
+mod backend;
 mod encode;
 mod error;
 pub mod frame;
@@ -26,12 +29,15 @@ mod registry;
 mod representation;
 mod samples;
 
+pub use backend::{
+    Backend, Encoder, MatrixRow, OptionDoc, ParseFn, SpecOptions, backend_of, parse_spec,
+};
 pub use encode::{EncodeReport, Fitter, PointInput, encode, encode_chunks};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 pub use lanes::{LANES, ViewLanes, for_each_view_block};
-pub use points::PointCloud;
+pub use points::{PointCloud, point_spacing};
 pub use registry::{DeserializeFn, Registration, Registry, deserialize_validated, is_valid_kind};
 pub use representation::{
     ChannelSummary, PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk,

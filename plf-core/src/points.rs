@@ -70,6 +70,11 @@ impl PointCloud {
         self.normals.extend_from_slice(&other.normals);
     }
 
+    /// The typical spacing between the points ([`point_spacing`]).
+    pub fn spacing(&self) -> f32 {
+        point_spacing(&self.positions)
+    }
+
     /// The local frame of point `i`.
     ///
     /// # Panics
@@ -78,4 +83,21 @@ impl PointCloud {
     pub fn frame(&self, i: usize) -> LocalFrame {
         LocalFrame::from_unit_normal(self.normals[i])
     }
+}
+
+/// The typical spacing between points: the diagonal of their bounding box over the square root
+/// of their number (about the distance to a neighbour on a surface), at least 1e-6 so that it
+/// can size discs and tolerances. The one rule the capture's depth test, the renderer's splats
+/// and the 3DGS export's scales share.
+pub fn point_spacing(positions: &[Vec3]) -> f32 {
+    let (lo, hi) = positions.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let diagonal = if positions.is_empty() {
+        0.0
+    } else {
+        (hi - lo).length()
+    };
+    (diagonal / (positions.len().max(1) as f32).sqrt()).max(1e-6)
 }

@@ -96,6 +96,18 @@ impl Registry {
         Ok(r)
     }
 
+    /// A registry of every backend listed.
+    ///
+    /// # Errors
+    /// As [`Registry::register`].
+    pub fn of(backends: &[crate::Backend]) -> Result<Self> {
+        let mut r = Self::new();
+        for b in backends {
+            r.register(b.registration)?;
+        }
+        Ok(r)
+    }
+
     /// Add a backend.
     ///
     /// # Errors

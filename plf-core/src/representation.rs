@@ -4,9 +4,10 @@ use std::any::Any;
 use std::fmt::Debug;
 
 use glam::Vec3;
+#[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
-use crate::frame::{LocalFrame, direction_to_eye, view_direction};
+use crate::frame::{local_view, view_direction};
 use crate::points::PointCloud;
 use crate::{Error, Result};
 
@@ -86,7 +87,7 @@ pub trait Reconstructor: Sync {
             if i >= n {
                 return Err(Error::IndexOutOfRange { index: i, len: n });
             }
-            let local = local_view(cloud, i, eye);
+            let local = local_view(cloud.positions()[i], cloud.normals()[i], eye);
             *slot = self.reconstruct_local(i, local);
         }
         Ok(())
@@ -107,7 +108,8 @@ pub trait Reconstructor: Sync {
     }
 
     /// Batch over every point on the rayon thread pool, in chunks of at most [`PAR_CHUNK`]
-    /// points (smaller for small fields, so that every thread gets work).
+    /// points (smaller for small fields, so that every thread gets work); without the
+    /// `parallel` feature, [`Reconstructor::reconstruct_all`] on this thread.
     ///
     /// # Errors
     /// As [`Reconstructor::reconstruct_all`].
@@ -123,10 +125,15 @@ pub trait Reconstructor: Sync {
                 got: out.len(),
             });
         }
-        let chunk = par_chunk(out.len());
-        out.par_chunks_mut(chunk)
-            .enumerate()
-            .try_for_each(|(c, part)| self.reconstruct_range(cloud, eye, c * chunk, part))
+        #[cfg(feature = "parallel")]
+        {
+            let chunk = par_chunk(out.len());
+            out.par_chunks_mut(chunk)
+                .enumerate()
+                .try_for_each(|(c, part)| self.reconstruct_range(cloud, eye, c * chunk, part))
+        }
+        #[cfg(not(feature = "parallel"))]
+        self.reconstruct_range(cloud, eye, 0, out)
     }
 
     /// Colour of one point toward a world direction (point to eye; need not be unit length).
@@ -162,7 +169,11 @@ pub const PAR_CHUNK: usize = 8192;
 /// Points per parallel task for `n` points: about four tasks per thread, at least 256 points
 /// (so that task overhead stays negligible) and at most [`PAR_CHUNK`].
 pub fn par_chunk(n: usize) -> usize {
-    (n / (4 * rayon::current_num_threads()).max(1)).clamp(256, PAR_CHUNK)
+    #[cfg(feature = "parallel")]
+    let threads = rayon::current_num_threads();
+    #[cfg(not(feature = "parallel"))]
+    let threads = 1;
+    (n / (4 * threads).max(1)).clamp(256, PAR_CHUNK)
 }
 
 fn check_query(cloud: &PointCloud, n: usize, eye: Vec3) -> Result<()> {
@@ -200,15 +211,6 @@ pub(crate) fn check_range(
     Ok(())
 }
 
-#[inline]
-fn local_view(cloud: &PointCloud, i: usize, eye: Vec3) -> Vec3 {
-    let p = cloud.positions()[i];
-    match direction_to_eye(p, eye) {
-        Some(d) => view_direction(LocalFrame::from_unit_normal(cloud.normals()[i]).to_local(d)),
-        None => Vec3::Z,
-    }
-}
-
 /// The batch driver a backend's [`Reconstructor::reconstruct_range`] calls: checks the query,
 /// then for each point `i` in `start .. start + out.len()` computes the local view direction (frame
 /// built from the normal, eye direction, horizon rule) and stores `kernel(i, local)`.
@@ -236,11 +238,7 @@ where
     let positions = &cloud.positions()[start..end];
     let normals = &cloud.normals()[start..end];
     for (k, ((slot, &p), &nrm)) in out.iter_mut().zip(positions).zip(normals).enumerate() {
-        let local = match direction_to_eye(p, eye) {
-            Some(d) => view_direction(LocalFrame::from_unit_normal(nrm).to_local(d)),
-            None => Vec3::Z,
-        };
-        *slot = kernel(start + k, local);
+        *slot = kernel(start + k, local_view(p, nrm, eye));
     }
     Ok(())
 }
@@ -252,6 +250,10 @@ where
 /// `kind` is the stable lowercase tag under which the backend registers its deserializer
 /// ([`crate::Registration`]), never a Rust type name; it is written into files, so it must never
 /// change once released.
+///
+/// `Any` is a supertrait so that a `&dyn Representation` upcasts to `&dyn Any`, for a backend
+/// tool that recognises its own type (the SH backend's exact 3DGS conversion); tools ask of any
+/// field through the defaulted methods instead.
 pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug + Any {
     /// The stable lowercase kind tag (`"svd"`, `"sh"`).
     fn kind(&self) -> &'static str;
@@ -291,9 +293,6 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
     fn bytes_read_per_point(&self) -> Option<f64> {
         None
     }
-
-    /// Upcast for downcasting to the concrete type.
-    fn as_any(&self) -> &dyn Any;
 }
 
 erased_serde::serialize_trait_object!(Representation);

@@ -14,7 +14,7 @@ fn run(args: &[String]) -> Result<(), String> {
     let [_, field, cameras, out] = args else {
         return Err("usage: reconstruct_views FIELD.plf TRANSFORMS.json OUT.f32".into());
     };
-    let f = plf_io::read_field(field.as_ref(), &plf_eval::spec::registry())
+    let f = plf_io::read_field(field.as_ref(), &plf_eval::backends::registry())
         .map_err(|e| e.to_string())?;
     let t = plf_io::capture::Transforms::read(cameras.as_ref()).map_err(|e| e.to_string())?;
     let mut bytes = Vec::with_capacity(t.frames.len() * f.points.len() * 12);

@@ -4,15 +4,15 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
-use plf_core::{PointCloud, Representation};
+use plf_core::{PointCloud, Representation, backend_of};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::scene::{DEFAULT_SCENE, Scene, SceneFile};
+use crate::backends::{BACKENDS, parse_spec};
+use crate::error::{Context, Error, Result};
+use crate::scene::sphere_scene;
 use crate::simulate::{simulate, simulate_chunks};
-use crate::spec::{BackendSpec, SpecOptions};
 
 /// One row of the reconstruction bench.
 #[derive(Debug, Clone, Serialize)]
@@ -39,8 +39,9 @@ pub struct BenchRow {
     pub ratio_to_stream_all: f64,
     /// One-thread time over all-thread time.
     pub thread_scaling: f64,
-    /// The paper's per-point time (6 us SVD, 24 us SH) over ours on all threads.
-    pub speedup_vs_paper: f64,
+    /// The paper's per-point time (its backend's [`plf_core::Backend::paper_ns_per_point`]: 6 us
+    /// SVD, 24 us SH) over ours on all threads, where the paper reports one.
+    pub speedup_vs_paper: Option<f64>,
 }
 
 /// Size in bytes of the bandwidth probe for fields of `field_bytes` bytes: four times the field,
@@ -91,12 +92,12 @@ pub fn stream_bandwidth(bytes: usize) -> (f64, f64) {
 /// every cache without encoding a million points first.
 ///
 /// # Errors
-/// A message naming the kind when the backend does not offer [`Representation::tiled`].
+/// An input error naming the kind when the backend does not offer [`Representation::tiled`].
 pub fn tile(
     cloud: &PointCloud,
     repr: &dyn Representation,
     n: usize,
-) -> Result<(PointCloud, Box<dyn Representation>), String> {
+) -> Result<(PointCloud, Box<dyn Representation>)> {
     let base = cloud.len();
     let idx = |i: usize| i % base;
     let positions = (0..n)
@@ -105,10 +106,10 @@ pub fn tile(
     let normals = (0..n).map(|i| cloud.normals()[idx(i)]).collect();
     let cloud = PointCloud::new(positions, normals).unwrap_or_default();
     let repr = repr.tiled(n).ok_or_else(|| {
-        format!(
+        Error::input(format!(
             "`{}` fields cannot be tiled for the bench (the backend does not offer it, or the field is empty)",
             repr.kind()
-        )
+        ))
     })?;
     Ok((cloud, repr))
 }
@@ -131,40 +132,36 @@ fn median_time(f: &mut dyn FnMut() -> plf_core::Result<()>) -> plf_core::Result<
     Ok(t[t.len() / 2])
 }
 
-/// The backends the reconstruction bench times by default (issue 6's rows).
-pub const DEFAULT_SPECS: [&str; 5] = [
-    "sh:2:2560",
-    "sh:3:2560",
-    "sh:4:2560",
-    "sh:8:2560",
-    "svd:40x40:20%",
-];
+/// The specifications the reconstruction bench times by default: every backend's
+/// [`plf_core::Backend::bench_specs`].
+pub fn default_specs() -> Vec<&'static str> {
+    BACKENDS
+        .iter()
+        .flat_map(|b| b.bench_specs.iter().copied())
+        .collect()
+}
 
 /// Run the reconstruction bench on fields of `n` points for each backend spec (`encode --backend`
-/// syntax, RGB); returns the rows and the streaming bandwidths (one thread, all threads) in
-/// GB/s.
+/// syntax, RGB, fitted with its backend's paper options); returns the rows and the streaming
+/// bandwidths (one thread, all threads) in GB/s.
 ///
 /// # Errors
-/// A message when a spec does not parse, or the embedded scene or an encode fails.
-pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), String> {
+/// A usage error when a spec does not parse; an input error when an encode fails.
+pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64))> {
     // Every spec parses before anything is simulated or timed.
-    let specs = specs
+    let encoders = specs
         .iter()
-        .map(|s| BackendSpec::parse(s, ColorSpace::Rgb, SpecOptions::default()))
-        .collect::<Result<Vec<_>, _>>()?;
+        .map(|s| parse_spec(s, &backend_of(BACKENDS, s)?.paper()))
+        .collect::<plf_core::Result<Vec<_>>>()?;
     // Positions and normals (24 bytes), the point cloud's copy and the output colours: a
     // lower bound on any field's memory, checked before anything is allocated.
     check_points(n, 60.0)?;
-    let f = SceneFile::parse(DEFAULT_SCENE, "scenes/sphere.toml (embedded)".as_ref())
-        .map_err(|e| e.to_string())?;
-    let scene =
-        Scene::build(f, ".".as_ref(), "scenes/sphere.toml".as_ref()).map_err(|e| e.to_string())?;
-    let sim = simulate(&scene, true).map_err(|e| e.to_string())?;
-    let fitted = specs
+    let scene = sphere_scene(None)?;
+    let sim = simulate(&scene, true)?;
+    let fitted = encoders
         .iter()
-        .map(|spec| spec.encode(&sim.samples, &|_| {}).map(|(r, _)| r))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())?;
+        .map(|e| e.encode(&sim.samples, &|_| {}).map(|(r, _)| r))
+        .collect::<plf_core::Result<Vec<_>>>()?;
     // The largest field per point, as stored, held twice while it is tiled.
     let base = sim.samples.point_count().max(1) as f64;
     let per_point = fitted
@@ -179,16 +176,14 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
         let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n)?;
         let mut out = vec![[0.0f32; 3]; n];
         let one = median_time(&mut || field.reconstruct_all(&cloud, eye, &mut out))
-            .map_err(|e| format!("{}: {e}", field.describe()))?;
+            .input_at(field.describe())?;
         let all = median_time(&mut || field.par_reconstruct_all(&cloud, eye, &mut out))
-            .map_err(|e| format!("{}: {e}", field.describe()))?;
+            .input_at(field.describe())?;
         let bpp = bytes_touched(field.as_ref());
         let (ns1, nsa) = (one * 1e9 / n as f64, all * 1e9 / n as f64);
-        let paper_ns = if field.kind() == "svd" {
-            6000.0
-        } else {
-            24000.0
-        };
+        let paper_ns = backend_of(BACKENDS, field.kind())
+            .ok()
+            .and_then(|b| b.paper_ns_per_point);
         rows.push(BenchRow {
             row: field.describe(),
             points: n,
@@ -201,20 +196,20 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64)), St
             ratio_to_stream_1t: bpp / ns1 / stream.0,
             ratio_to_stream_all: bpp / nsa / stream.1,
             thread_scaling: one / all,
-            speedup_vs_paper: paper_ns / nsa,
+            speedup_vs_paper: paper_ns.map(|p| p / nsa),
         });
     }
     Ok((rows, stream))
 }
 
 /// Refuse a field of `n` points at `bytes_per_point` that would not fit the memory budget.
-fn check_points(n: usize, bytes_per_point: f64) -> Result<(), String> {
+fn check_points(n: usize, bytes_per_point: f64) -> Result<()> {
     plf_io::files::check_memory(
         "--points".as_ref(),
         &format!("{n} points x {bytes_per_point:.0} bytes per point"),
         n as f64 * bytes_per_point,
-    )
-    .map_err(|e| e.to_string())
+    )?;
+    Ok(())
 }
 
 /// The reconstruction bench as a Markdown table.
@@ -225,12 +220,16 @@ pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> Str
     );
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0} |\n",
-            r.row, r.points, r.ns_per_point_1t, r.ns_per_point_all, r.points_per_s_all / 1e6, r.bytes_per_point, r.implied_gb_s_1t, r.implied_gb_s_all, r.ratio_to_stream_1t, r.ratio_to_stream_all, r.thread_scaling, r.speedup_vs_paper
+            "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |\n",
+            r.row, r.points, r.ns_per_point_1t, r.ns_per_point_all, r.points_per_s_all / 1e6, r.bytes_per_point, r.implied_gb_s_1t, r.implied_gb_s_all, r.ratio_to_stream_1t, r.ratio_to_stream_all, r.thread_scaling, r.speedup_vs_paper.map_or_else(|| "-".into(), |x| format!("{x:.0}"))
         ));
     }
     s
 }
+
+/// The configuration the scale bench encodes (with its backend's paper options): the paper's
+/// smallest SH row, so that the time is the pipeline's (simulation, resampling), not a large fit.
+pub const SCALE_SPEC: &str = "sh:2:320";
 
 /// Points per chunk in the scale bench (as the default of `encode --chunk-points`).
 pub const SCALE_CHUNK: usize = 65_536;
@@ -240,24 +239,21 @@ pub const SCALE_CHUNK: usize = 65_536;
 /// one chunk's samples: seconds spent simulating, seconds fitting, and the number of samples.
 ///
 /// # Errors
-/// A message when the scene or the encode fails.
-pub fn scale_once(points: usize) -> Result<(f64, f64, usize), String> {
-    let text = DEFAULT_SCENE.replace("points = 4902", &format!("points = {points}"));
-    let f = SceneFile::parse(&text, "sphere".as_ref()).map_err(|e| e.to_string())?;
-    let scene = Scene::build(f, ".".as_ref(), "sphere".as_ref()).map_err(|e| e.to_string())?;
-    let spec = BackendSpec::parse("sh:2:320", ColorSpace::Rgb, SpecOptions::default())?;
+/// An input error when the scene or the encode fails.
+pub fn scale_once(points: usize) -> Result<(f64, f64, usize)> {
+    let scene = sphere_scene(Some(points))?;
+    let spec = SCALE_SPEC;
+    let encoder = parse_spec(spec, &backend_of(BACKENDS, spec)?.paper())?;
     let t = Instant::now();
     let mut sim_s = 0.0;
     let mut chunks = simulate_chunks(&scene, SCALE_CHUNK, true);
-    let timed = std::iter::from_fn(|| {
+    let mut timed = std::iter::from_fn(|| {
         let t = Instant::now();
         let c = chunks.next();
         sim_s += t.elapsed().as_secs_f64();
         c.map(|c| c.map(|c| c.samples))
     });
-    let (repr, cloud, report) = spec
-        .encode_chunks(timed, &|_| {})
-        .map_err(|e| e.to_string())?;
+    let (repr, cloud, report) = encoder.encode_chunks(&mut timed, &|_| {})?;
     let total = t.elapsed().as_secs_f64();
     black_box((repr.point_count(), cloud.len()));
     Ok((sim_s, total - sim_s, report.samples))

@@ -184,6 +184,67 @@ pub fn ssim(a: &RgbaImage, b: &RgbaImage) -> Option<f64> {
     Some(total / count as f64)
 }
 
+/// One rendered view scored against its photograph: PSNR of display values within the
+/// foreground both cover, and SSIM over the whole image (both composited over black).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImageScore {
+    /// The photograph (or, for a scene, the camera index).
+    pub image: String,
+    /// PSNR, display values, peak 1, dB (`None` when no pixel is covered by both).
+    pub psnr_db: Option<f64>,
+    /// SSIM (`None` when the image is smaller than the 11 x 11 window).
+    pub ssim: Option<f64>,
+}
+
+impl ImageScore {
+    /// Score `render` against `truth` (same size).
+    pub fn new(image: String, render: &RgbaImage, truth: &RgbaImage) -> Self {
+        let (_, psnr) = crate::render::error_image(render, truth, 1.0);
+        Self {
+            image,
+            psnr_db: psnr.is_finite().then_some(psnr),
+            ssim: ssim(render, truth),
+        }
+    }
+}
+
+/// A Markdown table of image scores with their means.
+pub fn image_table(scores: &[ImageScore]) -> String {
+    let mut t = String::from("| image | PSNR dB (display) | SSIM |\n|---|---:|---:|\n");
+    let f = |v: Option<f64>, d: usize| v.map_or_else(|| "-".into(), |v| format!("{v:.d$}"));
+    for s in scores {
+        t.push_str(&format!(
+            "| {} | {} | {} |\n",
+            s.image,
+            f(s.psnr_db, 2),
+            f(s.ssim, 4)
+        ));
+    }
+    t.push_str(&format!(
+        "| mean | {} | {} |\n",
+        f(mean_of(scores, |s| s.psnr_db), 2),
+        f(mean_of(scores, |s| s.ssim), 4)
+    ));
+    t
+}
+
+/// The mean of a score over the images that have it.
+pub fn mean_of(scores: &[ImageScore], f: impl Fn(&ImageScore) -> Option<f64>) -> Option<f64> {
+    let v: Vec<f64> = scores.iter().filter_map(f).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// A figure for JSON: the number, `"inf"` for +infinity (an exact reconstruction), else null.
+pub fn finite_or_null(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        serde_json::json!(x)
+    } else if x == f64::INFINITY {
+        serde_json::json!("inf")
+    } else {
+        serde_json::Value::Null
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,6 +7,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::backends::BACKENDS;
 use crate::matrix::RowResult;
 
 const FONT: &[u8] = include_bytes!("../../data/fonts/DejaVuSans.ttf");
@@ -66,8 +67,19 @@ where
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
-    let svd = RGBColor(31, 119, 180);
-    let sh = RGBColor(214, 39, 40);
+    // One colour per backend, in the backend list's order.
+    const PALETTE: [RGBColor; 6] = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(140, 86, 75),
+    ];
+    let colour_of = |kind: &str| {
+        let i = BACKENDS.iter().position(|b| b.kind() == kind).unwrap_or(0);
+        PALETTE[i % PALETTE.len()]
+    };
     let grey = RGBColor(90, 90, 90);
     // The baselines: one line through them, so a row above it earns its cost.
     let mut base: Vec<&RowResult> = finite
@@ -101,7 +113,7 @@ where
         }
     }
     for r in finite.iter().filter(|r| r.role != "baseline") {
-        let c = if r.backend == "svd" { svd } else { sh };
+        let c = colour_of(&r.backend);
         let style = if r.color == "yiq" {
             c.mix(0.45).filled()
         } else {
@@ -134,16 +146,14 @@ where
         .map_err(e)?
         .label("Pareto front")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
-    chart
-        .draw_series(std::iter::once(Circle::new((xmin, ymin), 0, svd.filled())))
-        .map_err(e)?
-        .label("SVD (pale: YIQ)")
-        .legend(move |(x, y)| Circle::new((x + 9, y), 4, svd.filled()));
-    chart
-        .draw_series(std::iter::once(Circle::new((xmin, ymin), 0, sh.filled())))
-        .map_err(e)?
-        .label("SH (pale: YIQ)")
-        .legend(move |(x, y)| Circle::new((x + 9, y), 4, sh.filled()));
+    for b in BACKENDS {
+        let c = colour_of(b.kind());
+        chart
+            .draw_series(std::iter::once(Circle::new((xmin, ymin), 0, c.filled())))
+            .map_err(e)?
+            .label(format!("{} (pale: YIQ)", b.kind()))
+            .legend(move |(x, y)| Circle::new((x + 9, y), 4, c.filled()));
+    }
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
@@ -159,8 +169,12 @@ where
 /// Write `psnr_vs_time.{png,svg}` and `psnr_vs_size.{png,svg}` into `dir`; returns the paths.
 ///
 /// # Errors
-/// A message naming the file that could not be drawn.
-pub fn write_plots(dir: &Path, rows: &[RowResult]) -> Result<Vec<std::path::PathBuf>, String> {
+/// An error naming the file that could not be drawn or written.
+pub fn write_plots(
+    dir: &Path,
+    rows: &[RowResult],
+) -> crate::error::Result<Vec<std::path::PathBuf>> {
+    use crate::error::Error;
     register_font();
     let mut written = Vec::new();
     let plots: [PlotSpec; 2] = [
@@ -187,19 +201,20 @@ pub fn write_plots(dir: &Path, rows: &[RowResult]) -> Result<Vec<std::path::Path
         {
             let area = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
             draw(&area, rows, cost, front, xl, title)
-                .map_err(|e| format!("{}: {e}", png.display()))?;
+                .map_err(|e| Error::input(format!("{}: {e}", png.display())))?;
         }
-        let img = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb)
-            .ok_or_else(|| format!("{}: plot buffer of the wrong size", png.display()))?;
-        crate::cli::save_image(&png, &image::DynamicImage::ImageRgb8(img).to_rgba8())?;
+        let img = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb).ok_or_else(|| {
+            Error::input(format!("{}: plot buffer of the wrong size", png.display()))
+        })?;
+        crate::output::save_image(&png, &image::DynamicImage::ImageRgb8(img).to_rgba8())?;
         let svg = dir.join(format!("{name}.svg"));
         let mut text = String::new();
         {
             let area = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
             draw(&area, rows, cost, front, xl, title)
-                .map_err(|e| format!("{}: {e}", svg.display()))?;
+                .map_err(|e| Error::input(format!("{}: {e}", svg.display())))?;
         }
-        crate::cli::save_text(&svg, &text)?;
+        crate::output::save_text(&svg, &text)?;
         written.push(png);
         written.push(svg);
     }

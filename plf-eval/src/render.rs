@@ -6,7 +6,8 @@ use image::RgbaImage;
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
 
-use crate::scene::Camera;
+use crate::scene::{Camera, Scene};
+use crate::simulate::SIMULATION_ENCODING;
 
 /// Splat size and blending depth, relative to the point spacing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,11 +22,7 @@ impl SplatParams {
     /// Radius from the cloud's spacing (bounding-box diagonal over sqrt(points)), epsilon twice
     /// the radius.
     pub fn for_cloud(cloud: &PointCloud) -> Self {
-        let (lo, hi) = cloud.positions().iter().fold(
-            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        let spacing = ((hi - lo).length() / (cloud.len().max(1) as f32).sqrt()).max(1e-6);
+        let spacing = cloud.spacing();
         Self {
             radius: 0.75 * spacing,
             epsilon: 1.5 * spacing,
@@ -128,4 +125,20 @@ pub fn error_image(a: &RgbaImage, b: &RgbaImage, gain: f32) -> (RgbaImage, f64) 
         po.0 = [g, g, g, 255];
     }
     (out, crate::metrics::psnr_from_mse(se / n.max(1) as f64))
+}
+
+/// Exact colours of every point toward an eye, from the scene's radiance function, as display
+/// values (for images).
+pub fn truth_colours(scene: &Scene, eye: Vec3) -> Vec<[f32; 3]> {
+    (0..scene.len())
+        .map(|p| {
+            let v = (eye - scene.positions[p]).normalize_or_zero();
+            SIMULATION_ENCODING.to_display(scene.radiance(
+                scene.positions[p],
+                scene.normals[p],
+                scene.offset_normals[p],
+                v,
+            ))
+        })
+        .collect()
 }

@@ -22,22 +22,18 @@ fn the_development_capture_matrix_reproduces_the_reference_figures_and_ranks_the
         r#"
         [[rows]]
         backend = "sh:4:2560"
-        color = "rgb"
-        fit = "projection"
+        options = "fit=projection"
         [[rows]]
         backend = "sh:4:2560"
-        color = "rgb"
         [[rows]]
         backend = "sh:6:2560"
-        color = "yiq"
-        plan = "Y:6,I:2,Q:2"
+        options = "plan=Y:6,I:2,Q:2"
         [[rows]]
         backend = "svd:20x20:20%"
-        color = "rgb"
-        fill = "delaunay"
+        options = "fill=delaunay"
         [[rows]]
         backend = "svd:20x20:20%"
-        color = "rgb"
+        options = "color=rgb"
         "#,
     )
     .unwrap();

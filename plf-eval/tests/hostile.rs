@@ -78,15 +78,16 @@ fn encode<'a>(input: &'a str, backend: &'a str, out: &'a str, extra: &[&'a str])
     args
 }
 
-/// The command fails promptly with a message containing every one of `needles`, no panic.
+/// The command fails promptly with a message containing every one of `needles`, no panic, and
+/// the exit code of an error's category (2 usage, 3 input, 4 I/O).
 #[track_caller]
 fn refused(dir: &Path, args: &[&str], needles: &[&str]) -> String {
     let (o, t) = run_in(dir, args);
     let e = stderr(&o);
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{args:?} should fail with exit 1: {e}"
+    assert!(
+        matches!(o.status.code(), Some(2..=4)),
+        "{args:?} should fail with exit 2, 3 or 4: {:?} {e}",
+        o.status.code()
     );
     assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
     for n in needles {
@@ -572,7 +573,7 @@ fn errors_name_what_is_wrong_and_where_in_the_users_terms() {
             "s.toml",
             "sh:2:320",
             "x.plf",
-            &["--fit", "least-squares", "--damping", "1e308"],
+            &["-O", "fit=least-squares,damping=1e308"],
         ),
         &["damping", "too large"],
     );
@@ -597,7 +598,7 @@ fn readers_refuse_non_finite_stored_parameters_and_commands_validate_their_input
             "s.toml",
             "sh:2:320",
             "ls.plf",
-            &["--fit", "least-squares", "--damping", "0.125"],
+            &["-O", "fit=least-squares,damping=0.125"],
         ),
     );
     // The stored damping (0.125 as f64) replaced by NaN, the checksum made right.
@@ -713,4 +714,29 @@ fn written_files_take_the_umask_and_stale_temporaries_are_removed() {
         fresh.exists(),
         "a fresh temporary (another writer's) was removed"
     );
+}
+
+#[test]
+fn the_exit_code_says_the_category_of_the_error() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    small_scene(dir, "s.toml", 50, |t| t);
+    std::fs::write(dir.join("bad.toml"), "name = 3\n").unwrap();
+    let code = |args: &[&str]| run_in(dir, args).0.status.code();
+    // Usage: a malformed specification, or an option no backend has.
+    assert_eq!(code(&encode("s.toml", "svd:9", "x.plf", &[])), Some(2));
+    assert_eq!(
+        code(&encode(
+            "s.toml",
+            "sh:2:320",
+            "x.plf",
+            &["-O", "lookup=bilinear"]
+        )),
+        Some(2)
+    );
+    // Input: a scene file that does not parse.
+    assert_eq!(code(&encode("bad.toml", "sh:2:320", "x.plf", &[])), Some(3));
+    // I/O: a field that is not there.
+    assert_eq!(code(&["inspect", "missing.plf"]), Some(4));
+    assert!(!dir.join("x.plf").exists());
 }

@@ -13,10 +13,10 @@ use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
 use plf_core::{Reconstructor, encode};
 use plf_eval::dataset::write_dataset;
-use plf_eval::export::{gaussian_splatting_colour, to_splats};
 use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
 use plf_io::capture::Dataset;
+use plf_sh::splat::{gaussian_splatting_colour, to_splats};
 use plf_sh::{ShFitter, ShParams};
 
 fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
@@ -259,6 +259,7 @@ fn gaussian_splatting_export_matches_the_reconstructor() {
     assert!(
         to_splats(&field, sim.samples.points())
             .unwrap_err()
+            .to_string()
             .contains("order 4")
     );
 }
@@ -266,8 +267,8 @@ fn gaussian_splatting_export_matches_the_reconstructor() {
 #[test]
 fn the_3dgs_export_of_any_field_is_in_display_values() {
     use plf_color::ColorEncoding;
-    use plf_eval::export::{ExportMethod, export_3dgs};
     use plf_io::Field;
+    use plf_sh::splat::{ExportMethod, export_3dgs};
     let s = small("sphere", 300, 48, 16);
     let sim = simulate(&s, true)
         .unwrap()
@@ -318,7 +319,8 @@ fn the_3dgs_export_of_any_field_is_in_display_values() {
         ),
     ];
     for (what, field, refit) in cases {
-        let (splats, method) = export_3dgs(&field).unwrap();
+        let (splats, method) =
+            export_3dgs(field.representation.as_ref(), &field.points, field.encoding).unwrap();
         match (&method, refit) {
             (ExportMethod::Exact, None) => {}
             (ExportMethod::Refitted { reason, .. }, Some(word)) => {

@@ -7,8 +7,7 @@ use common::scenes_dir;
 
 use std::process::Command;
 
-use plf_color::ColorSpace;
-use plf_eval::matrix::{Evaluation, RowSpec, default_rows, paper_kb, paper_row, run_row};
+use plf_eval::matrix::{Evaluation, RowSpec, default_rows, run_row};
 use plf_eval::scene::Scene;
 use plf_eval::simulate::simulate;
 
@@ -30,20 +29,15 @@ fn the_matrix_runs_end_to_end_and_writes_every_field() {
         r#"
         [[rows]]
         backend = "svd:20x20:20%"
-        color = "rgb"
         [[rows]]
         backend = "svd:20x20:20%"
-        color = "yiq"
-        lookup = "bilinear"
+        options = "color=yiq,lookup=bilinear"
         [[rows]]
         backend = "sh:2:320"
-        color = "rgb"
+        options = "color=rgb"
         [[rows]]
         backend = "sh:4:642"
-        color = "yiq"
-        fit = "least-squares"
-        damping = 0.001
-        window = "hann"
+        options = "color=yiq,fit=least-squares,damping=0.001,window=hann"
         "#,
     )
     .unwrap();
@@ -143,8 +137,12 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
     let eyes = [s.test_cameras[0].position];
-    let row = |b: &str, c| run_row(&paper_row(b, c), &eval, &eyes).unwrap();
-    let a = row("svd:20x20:10%", ColorSpace::Rgb);
+    // The default matrix's row, with the paper's size for it.
+    let paper = default_rows()
+        .into_iter()
+        .find(|r| r.label() == "svd:20x20:10% rgb paper")
+        .unwrap();
+    let a = run_row(&paper, &eval, &eyes).unwrap();
     let file = plf_io::plf::to_bytes(
         &plf_io::plf::Field {
             points: eval.samples.points().clone(),
@@ -170,7 +168,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         heldout: sim2.heldout,
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
-    let r = run_row(&RowSpec::new("sh:2:320", ColorSpace::Rgb), &e2, &eyes).unwrap();
+    let r = run_row(&RowSpec::new("sh:2:320", ""), &e2, &eyes).unwrap();
     assert!(
         r.result.psnr_heldout_db > 120.0,
         "{}",
@@ -181,10 +179,17 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
 #[test]
 fn the_default_matrix_holds_every_figure_3_row() {
     let rows = default_rows();
-    let paper: Vec<_> = rows.iter().filter(|r| paper_kb(r).is_some()).collect();
+    let paper: Vec<_> = rows.iter().filter(|r| r.paper_kb.is_some()).collect();
     assert_eq!(paper.len(), 18, "14 SVD rows and 4 SH rows");
     for r in &rows {
-        r.spec().unwrap();
+        r.encoder().unwrap();
+    }
+    for r in &paper {
+        assert!(
+            r.is_paper(),
+            "{} has the paper's size but is not its pipeline",
+            r.label()
+        );
     }
     let labels: std::collections::HashSet<String> = rows.iter().map(RowSpec::label).collect();
     assert_eq!(labels.len(), rows.len(), "no duplicate rows");

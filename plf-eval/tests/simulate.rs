@@ -370,20 +370,20 @@ fn field_bits(repr: &dyn plf_core::Representation, cloud: &plf_core::PointCloud)
 
 #[test]
 fn chunked_simulation_and_encode_equal_the_whole_bit_for_bit() {
-    use plf_color::ColorSpace;
+    use plf_eval::backends::{BACKENDS, parse_spec};
     use plf_eval::simulate::simulate_chunks;
-    use plf_eval::spec::{BackendSpec, SpecOptions};
     // The bunny lists occlusion and shadows, so every stage runs on every chunk.
     let s = small("bunny", 300, 12, None);
     let whole = simulate(&s, true).unwrap();
     for spec in ["sh:3:320", "svd:20x20:20%"] {
-        let spec = BackendSpec::parse(spec, ColorSpace::Rgb, SpecOptions::default()).unwrap();
+        let paper = plf_core::backend_of(BACKENDS, spec).unwrap().paper();
+        let spec = parse_spec(spec, &paper).unwrap();
         let (repr, report) = spec.encode(&whole.samples, &|_| {}).unwrap();
         let want = field_bits(repr.as_ref(), whole.samples.points());
         for chunk in [1usize, 7, 64, 300, 1000] {
             let mut chunks = simulate_chunks(&s, chunk, true);
             let (r, cloud, rep) = spec
-                .encode_chunks(chunks.by_ref().map(|c| c.map(|c| c.samples)), &|_| {})
+                .encode_chunks(&mut chunks.by_ref().map(|c| c.map(|c| c.samples)), &|_| {})
                 .unwrap();
             assert!(field_bits(r.as_ref(), &cloud) == want, "chunk {chunk}");
             assert_eq!(rep, report, "chunk {chunk}");
@@ -430,7 +430,6 @@ fn chunked_simulation_and_encode_equal_the_whole_bit_for_bit() {
 #[test]
 fn chunk_errors_pass_through_the_chunked_encode_unchanged() {
     use plf_core::{Error, SampleSetBuilder};
-    use plf_eval::spec::{BackendSpec, SpecOptions};
     // A chunk producer names points in the whole cloud (as simulate_chunks and capture_chunks
     // do); the chunked encode stops at the first failing chunk and returns its error as is.
     let chunk = |first: usize| {
@@ -442,14 +441,10 @@ fn chunk_errors_pass_through_the_chunked_encode_unchanged() {
         }
         b.build().map_err(|e| e.offset_points(first))
     };
-    let spec = BackendSpec::parse(
-        "sh:2:320",
-        plf_color::ColorSpace::Rgb,
-        SpecOptions::default(),
-    )
-    .unwrap();
+    let spec =
+        plf_eval::backends::parse_spec("sh:2:320", &"fit=projection".parse().unwrap()).unwrap();
     let err = spec
-        .encode_chunks((0..3).map(|c| chunk(10 * c)), &|_| {})
+        .encode_chunks(&mut (0..3).map(|c| chunk(10 * c)), &|_| {})
         .unwrap_err();
     assert!(
         matches!(err, Error::NonFiniteValue { point: 23, .. }),

@@ -524,13 +524,9 @@ impl Dataset {
         })
     }
 
-    /// Typical spacing between points: the diagonal of the bounding box over sqrt(points).
+    /// Typical spacing between points ([`plf_core::point_spacing`]).
     fn spacing(&self) -> f32 {
-        let (lo, hi) = self.positions.iter().fold(
-            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-        );
-        (hi - lo).length() / (self.positions.len().max(1) as f32).sqrt()
+        plf_core::point_spacing(&self.positions)
     }
 
     /// Depth map of view `v` splatted from the points that face it (discs of about the point

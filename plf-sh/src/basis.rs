@@ -65,7 +65,7 @@ pub const fn sh_index(l: usize, m: i64) -> usize {
 }
 
 /// Highest order with a closed form.
-pub const CLOSED_FORM_MAX_ORDER: usize = 4;
+pub(crate) const CLOSED_FORM_MAX_ORDER: usize = 4;
 
 /// Precomputed recurrence coefficients for evaluating the basis up to a fixed order.
 ///
@@ -90,7 +90,7 @@ pub struct ShBasis<T> {
 /// the recurrence runs band by band over slices, which vectorises and wins for long bands.
 /// Measured with `cargo bench -p plf-sh --bench sh_basis`: columns are faster up to order 16,
 /// bands at 32.
-pub const COLUMN_MAX_ORDER: usize = 16;
+pub(crate) const COLUMN_MAX_ORDER: usize = 16;
 
 impl<T: Real> ShBasis<T> {
     /// Tables for order `order` (any order; memory grows as order^2 / 2 pairs).
@@ -281,7 +281,7 @@ impl<T: Real> ShBasis<T> {
 /// # Panics
 /// When `order > 4` or `out` is too short.
 #[inline]
-pub fn closed_form<T: Real>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
+pub(crate) fn closed_form<T: Real>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
     assert!(order <= CLOSED_FORM_MAX_ORDER);
     let k = |v: f64| T::from_f64(v);
     out[0] = k(0.282_094_791_773_878_14);

@@ -1,7 +1,5 @@
 //! The fitted SH field: struct of arrays over all points, and its reconstruction.
 
-use std::any::Any;
-
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{LANES, block_count, mat3_lanes};
@@ -405,10 +403,6 @@ impl Representation for ShField {
     fn bytes_read_per_point(&self) -> Option<f64> {
         // Every coefficient of the point, f32.
         Some(4.0 * self.stride() as f64)
-    }
-
-    fn as_any(&self) -> &dyn Any {
-        self
     }
 }
 

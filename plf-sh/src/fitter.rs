@@ -350,8 +350,7 @@ impl ShFitter {
         // Resampled values in the fit's colour space, channel-major, for the prior.
         s.channel.clear();
         for c in 0..3 {
-            s.channel
-                .extend(input.resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            space.push_channel(input.resampled, c, &mut s.channel);
         }
         let total: usize = orders.iter().map(|&o| sh_count(o)).sum();
         let mut coeffs = vec![0.0f32; total];
@@ -450,8 +449,7 @@ impl Fitter for ShFitter {
         for (c, &mi) in self.channel_matrix.iter().enumerate() {
             let fm = &self.matrices[mi];
             s.channel.clear();
-            s.channel
-                .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+            space.push_channel(resampled, c, &mut s.channel);
             for row in fm.p.chunks_exact(fm.cols).take(fm.rows) {
                 let acc: f64 = row.iter().zip(&s.channel).map(|(a, b)| a * b).sum();
                 coeffs.push(acc as f32);

@@ -8,23 +8,31 @@
 //! - [`ShFitter`]: resampling by the mirror rule and the fits `projection` (the paper),
 //!   `quadrature` and damped `least-squares`, with an optional band window.
 //! - [`ShField`]: the fitted field, struct of arrays, with batch reconstruction.
+//! - [`splat`]: any field as Gaussian-splatting splats (SH degree 3, display values).
+//! - [`BACKEND`]: this backend for a program's backend list: `sh:L:N` with its options
+//!   (`fit=samples|projection|quadrature|least-squares`, `damping`, `prior`, `window`, and the
+//!   common `color` and `plan`), the encoder and its matrix rows.
 #![warn(missing_docs)]
 
+mod backend;
 mod basis;
 mod field;
 mod fitter;
 mod params;
 mod rotate;
 mod sphere;
+pub mod splat;
 
-pub use basis::{
-    CLOSED_FORM_MAX_ORDER, COLUMN_MAX_ORDER, Real, ShBasis, closed_form, eval_basis,
-    eval_basis_batch, sh_count, sh_index,
-};
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod basis_tests;
+
+pub use backend::{BACKEND, parse as parse_spec};
+pub use basis::{Real, ShBasis, eval_basis, eval_basis_batch, sh_count, sh_index};
 pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
 pub use params::{BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
-pub use rotate::{ShRotation, gauss_legendre};
+pub use rotate::ShRotation;
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
 
 use plf_core::Registration;

@@ -8,7 +8,7 @@
 use crate::basis::{ShBasis, sh_count};
 
 /// Gauss-Legendre nodes and weights on [-1, 1] (Newton's method on P_n, to machine precision).
-pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut x = vec![0.0; n];
     let mut w = vec![0.0; n];
     for i in 0..n {

@@ -1,7 +1,5 @@
 //! The fitted SVD field: struct of arrays over all points, and its reconstruction.
 
-use std::any::Any;
-
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{LANES, ViewLanes, for_each_view_block_ahead, mat3_lanes, prefetch};
@@ -551,10 +549,6 @@ impl Representation for SvdField {
         // The mean (12), the ranks (6), the block offset (8), and a row of U and a column of
         // Sigma V^T per channel (2 K floats).
         Some(12.0 + 6.0 + 8.0 + 8.0 * k)
-    }
-
-    fn as_any(&self) -> &dyn Any {
-        self
     }
 }
 

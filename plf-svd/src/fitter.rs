@@ -121,8 +121,7 @@ impl Fitter for SvdFitter {
             if self.lsq.is_some() {
                 s.channel.extend_from_slice(&s.grids[c]);
             } else {
-                s.channel
-                    .extend(resampled.iter().map(|v| space.from_rgb(*v)[c]));
+                space.push_channel(resampled, c, &mut s.channel);
             }
             let fit = TruncatedSvd::fit(&s.channel, m, n, self.params.truncation(), cap, &mut s.ws);
             out.mean[c] = fit.mean as f32;

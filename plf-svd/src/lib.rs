@@ -7,10 +7,12 @@
 //! nearest cell (the paper) or interpolates bilinearly (an option). Besides the paper's Delaunay
 //! fill of the grid, [`GridFill::LeastSquares`] fits the grid to the samples themselves.
 //!
-//! A renderer links plf-core and this crate, registers [`REGISTRATION`], and calls the batch
+//! Tools list [`BACKEND`] (the specification `svd:MxN:T%` with its options, the encoder, the
+//! matrix rows). A renderer links plf-core and this crate, registers [`REGISTRATION`], and calls the batch
 //! reconstruction of [`plf_core::Reconstructor`] each frame.
 #![warn(missing_docs)]
 
+mod backend;
 mod field;
 mod fill;
 mod fitter;
@@ -18,12 +20,17 @@ mod grid;
 mod params;
 mod truncated;
 
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod truncated_tests;
+
+pub use backend::{BACKEND, parse as parse_spec};
 pub use field::{KIND, SvdField};
 pub use fill::{GridFill, LsqFill};
 pub use fitter::{PointSvd, SvdFitter, SvdScratch};
 pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, nearest_cell};
 pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};
-pub use truncated::{SvdWorkspace, TruncatedSvd, keep_count};
+pub use truncated::{SvdWorkspace, TruncatedSvd};
 
 use plf_core::Registration;
 

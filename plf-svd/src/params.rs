@@ -146,6 +146,10 @@ impl ValidSvdParams {
     pub fn lookup(&self) -> Lookup {
         self.0.lookup
     }
+    /// The cap on every channel's rank, if any.
+    pub fn k_max(&self) -> Option<u32> {
+        self.0.k_max
+    }
     /// The grid fill.
     pub fn fill(&self) -> GridFill {
         self.0.fill

@@ -248,7 +248,7 @@ fn faer_svd(ws: &mut SvdWorkspace) -> Result<(), SvdError> {
 ///
 /// Values at or below `noise_floor` count as zero ([`TruncatedSvd::noise_floor`]); the same
 /// slack makes a singular value tie with sigma_1 at the 100 % threshold.
-pub fn keep_count(s: &[f64], noise_floor: f64, truncation: Truncation) -> usize {
+pub(crate) fn keep_count(s: &[f64], noise_floor: f64, truncation: Truncation) -> usize {
     let Some(&s1) = s.first() else { return 0 };
     if s1 <= noise_floor {
         return 0;

@@ -14,7 +14,8 @@ use plf_svd::{Lookup, SvdFitter, SvdParams};
 use plf_tests::sphere_samples;
 
 fn registry() -> Registry {
-    Registry::with(&[plf_svd::REGISTRATION, plf_sh::REGISTRATION]).unwrap()
+    // The one backend list every program shares.
+    plf_eval::backends::registry()
 }
 
 fn colour(i: usize, d: Vec3) -> [f32; 3] {

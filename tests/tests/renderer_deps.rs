@@ -1,5 +1,6 @@
-//! A renderer links `plf-core`, one backend and `plf-io` without its `capture` feature: that set
-//! must not pull in the image decoder or the ray caster (`.ci/run` also builds it).
+//! A renderer links `plf-core` (without `parallel`), one backend and `plf-io` without its
+//! `capture` feature: that set must not pull in the image decoder, the ray caster or a thread
+//! pool (`.ci/run` also builds and lints it).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
@@ -22,16 +23,20 @@ fn tree(package: &str, args: &[&str]) -> String {
 #[test]
 fn a_renderers_dependency_set_has_no_image_decoder_and_no_ray_caster() {
     let lean = tree("plf-io", &["--no-default-features"]);
-    for heavy in ["parry3d", "image v"] {
+    for heavy in ["parry3d", "image v", "rayon"] {
         assert!(
             !lean.contains(heavy),
             "plf-io without `capture` depends on {heavy}:\n{lean}"
         );
     }
+    for backend in ["plf-svd", "plf-sh"] {
+        let t = tree(backend, &[]);
+        assert!(!t.contains("rayon"), "{backend} depends on rayon:\n{t}");
+    }
     // The check can see them: with the default features they are there.
     let full = tree("plf-io", &[]);
     assert!(
-        full.contains("parry3d") && full.contains("image v"),
+        full.contains("parry3d") && full.contains("image v") && full.contains("rayon"),
         "{full}"
     );
 }

@@ -1,263 +1,48 @@
 //! Scenes: the file, the geometry it builds, cameras, lights, and the radiance function that is
 //! the ground truth of every accuracy figure.
 
+mod camera;
+mod error;
 mod file;
 mod geometry;
+mod light;
+mod validate;
 
 use std::path::Path;
 
 use plf_core::glam::Vec3;
 
+pub use camera::Camera;
+pub use error::SceneError;
 pub use file::{
-    CameraLayout, CameraSpec, Effect, GeometrySpec, HeldOutSpec, LightSpec, Material, SceneError,
-    SceneFile,
+    CameraLayout, CameraSpec, Effect, GeometrySpec, HeldOutSpec, LightSpec, Material, SceneFile,
 };
 pub use geometry::{Hit, Mesh, Occluder, SplitMix64, cup_mesh, fibonacci};
+pub use light::{Light, LightSample};
 
 /// The reference sphere scene, embedded so that `plf-eval matrix` runs with no file at hand.
 pub const DEFAULT_SCENE: &str = include_str!("../../../scenes/sphere.toml");
 
-/// A pinhole camera in the OpenGL convention (looks down -Z, +Y up, +X right).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Camera {
-    /// Centre of projection.
-    pub position: Vec3,
-    /// Camera +X in world coordinates.
-    pub right: Vec3,
-    /// Camera +Y in world coordinates.
-    pub up: Vec3,
-    /// Viewing direction (camera -Z) in world coordinates.
-    pub forward: Vec3,
-    /// Horizontal field of view, radians.
-    pub fov_x: f32,
-    /// Image width, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
+/// The embedded reference sphere ([`DEFAULT_SCENE`]) with `points` points instead of its own
+/// (`None`: as written), built: the one place every command and bench loads it.
+///
+/// # Errors
+/// [`SceneError`] only if the embedded text were broken (it is tested).
+pub fn sphere_scene(points: Option<usize>) -> Result<Scene, SceneError> {
+    let name = Path::new("scenes/sphere.toml (embedded)");
+    let mut file = SceneFile::parse(DEFAULT_SCENE, name)?;
+    if let (Some(n), GeometrySpec::Sphere { points, .. }) = (points, &mut file.geometry) {
+        *points = n;
+    }
+    Scene::build(file, Path::new("."), name)
 }
 
-impl Camera {
-    /// A camera at `position` looking at `target`, world +Z up (or +Y when looking along Z).
-    pub fn look_at(position: Vec3, target: Vec3, fov_x: f32, width: u32, height: u32) -> Self {
-        let forward = (target - position).normalize_or(Vec3::NEG_Z);
-        let world_up = if forward.cross(Vec3::Z).length() < 1e-3 {
-            Vec3::Y
-        } else {
-            Vec3::Z
-        };
-        let right = forward.cross(world_up).normalize();
-        let up = right.cross(forward);
-        Self {
-            position,
-            right,
-            up,
-            forward,
-            fov_x,
-            width,
-            height,
-        }
-    }
-
-    /// Focal length in pixels.
-    pub fn focal(&self) -> f32 {
-        0.5 * self.width as f32 / (0.5 * self.fov_x).tan()
-    }
-
-    /// Pixel coordinates (x right, y down, continuous, pixel centres at +0.5) of a world point
-    /// in front of the camera, or `None` behind it.
-    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
-        let d = p - self.position;
-        let depth = d.dot(self.forward);
-        if depth <= 0.0 {
-            return None;
-        }
-        let f = self.focal();
-        let x = 0.5 * self.width as f32 + f * d.dot(self.right) / depth;
-        let y = 0.5 * self.height as f32 - f * d.dot(self.up) / depth;
-        Some((x, y))
-    }
-
-    /// True when `p` projects inside the image.
-    pub fn sees_in_frame(&self, p: Vec3) -> bool {
-        self.project(p).is_some_and(|(x, y)| {
-            x >= 0.0 && y >= 0.0 && x < self.width as f32 && y < self.height as f32
-        })
-    }
-
-    /// Unit direction of the ray through pixel coordinates (x, y).
-    pub fn ray(&self, x: f32, y: f32) -> Vec3 {
-        let f = self.focal();
-        let cx = (x - 0.5 * self.width as f32) / f;
-        let cy = (0.5 * self.height as f32 - y) / f;
-        (self.forward + self.right * cx + self.up * cy).normalize()
-    }
-
-    /// Camera-to-world matrix, row-major, OpenGL convention (as in `transforms_*.json`).
-    pub fn transform_matrix(&self) -> [[f32; 4]; 4] {
-        let (r, u, b, p) = (self.right, self.up, -self.forward, self.position);
-        [
-            [r.x, u.x, b.x, p.x],
-            [r.y, u.y, b.y, p.y],
-            [r.z, u.z, b.z, p.z],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    }
-
-    /// The camera of a camera-to-world matrix (row-major, OpenGL convention).
-    pub fn from_transform(m: [[f32; 4]; 4], fov_x: f32, width: u32, height: u32) -> Self {
-        let col = |j: usize| Vec3::new(m[0][j], m[1][j], m[2][j]);
-        Self {
-            position: col(3),
-            right: col(0).normalize_or(Vec3::X),
-            up: col(1).normalize_or(Vec3::Y),
-            forward: -col(2).normalize_or(Vec3::Z),
-            fov_x,
-            width,
-            height,
-        }
-    }
-}
-
-/// A light with world vectors resolved.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Light {
-    /// A point light.
-    Point {
-        /// Position.
-        position: Vec3,
-        /// RGB intensity.
-        intensity: Vec3,
-    },
-    /// A light at infinity; `toward` points from the scene to the light.
-    Directional {
-        /// Unit direction toward the light.
-        toward: Vec3,
-        /// RGB irradiance.
-        intensity: Vec3,
-    },
-    /// A spot light.
-    Spot {
-        /// Position.
-        position: Vec3,
-        /// Unit axis of the cone.
-        axis: Vec3,
-        /// RGB intensity.
-        intensity: Vec3,
-        /// cos of the full-intensity half-angle.
-        cos_inner: f32,
-        /// cos of the outer edge of the soft falloff.
-        cos_outer: f32,
-    },
-}
-
-/// Where a light is seen from a point: unit direction toward it, its distance (infinite for a
-/// directional light) and its intensity.
-#[derive(Debug, Clone, Copy)]
-pub struct LightSample {
-    /// Unit direction from the point toward the light.
-    pub dir: Vec3,
-    /// Distance to the light.
-    pub dist: f32,
-    /// RGB intensity.
-    pub intensity: Vec3,
-}
-
-impl Light {
-    fn resolve(spec: &LightSpec) -> Self {
-        let v = |a: [f32; 3]| Vec3::from_array(a);
-        match *spec {
-            LightSpec::Point {
-                position,
-                intensity,
-            } => Light::Point {
-                position: v(position),
-                intensity: v(intensity),
-            },
-            LightSpec::Directional {
-                direction,
-                intensity,
-            } => Light::Directional {
-                toward: -v(direction).normalize(),
-                intensity: v(intensity),
-            },
-            LightSpec::Spot {
-                position,
-                target,
-                intensity,
-                cone_deg,
-                falloff_deg,
-            } => Light::Spot {
-                position: v(position),
-                axis: (v(target) - v(position)).normalize_or(Vec3::NEG_Z),
-                intensity: v(intensity),
-                cos_inner: cone_deg.to_radians().cos(),
-                cos_outer: (cone_deg + falloff_deg).to_radians().cos(),
-            },
-        }
-    }
-
-    /// The light as seen from `p`.
-    pub fn sample(&self, p: Vec3) -> LightSample {
-        match *self {
-            Light::Point {
-                position,
-                intensity,
-            }
-            | Light::Spot {
-                position,
-                intensity,
-                ..
-            } => {
-                let d = position - p;
-                let dist = d.length();
-                LightSample {
-                    dir: d / dist.max(f32::MIN_POSITIVE),
-                    dist,
-                    intensity,
-                }
-            }
-            Light::Directional { toward, intensity } => LightSample {
-                dir: toward,
-                dist: f32::INFINITY,
-                intensity,
-            },
-        }
-    }
-
-    /// The spot cone factor at `p` (1 for other lights): 1 inside the cone, 0 beyond the soft
-    /// edge, smoothstep between.
-    pub fn cone_factor(&self, p: Vec3) -> f32 {
-        match *self {
-            Light::Spot {
-                position,
-                axis,
-                cos_inner,
-                cos_outer,
-                ..
-            } => {
-                let c = (p - position).normalize_or_zero().dot(axis);
-                if c >= cos_inner {
-                    1.0
-                } else if c <= cos_outer || cos_inner <= cos_outer {
-                    0.0
-                } else {
-                    let t = (c - cos_outer) / (cos_inner - cos_outer);
-                    t * t * (3.0 - 2.0 * t)
-                }
-            }
-            _ => 1.0,
-        }
-    }
-
-    /// True for lights whose intensity falls with distance (point and spot).
-    pub fn has_distance(&self) -> bool {
-        !matches!(self, Light::Directional { .. })
-    }
-
-    /// True for spot lights.
-    pub fn is_spot(&self) -> bool {
-        matches!(self, Light::Spot { .. })
-    }
+/// The embedded reference sphere as written.
+///
+/// # Errors
+/// As [`sphere_scene`].
+pub fn default_scene() -> Result<Scene, SceneError> {
+    sphere_scene(None)
 }
 
 /// The set of effects a scene lists, for fast tests.

@@ -1,8 +1,8 @@
-//! The truncated SVD against its mathematical properties, faer-style: seeded random matrices
+//! Tests: the truncated SVD against its mathematical properties, faer-style: seeded random matrices
 //! from 1 x 1 to 64 x 64, tall and wide, plus zero, constant, rank one and magnitude extremes.
-#![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use plf_svd::{SvdWorkspace, TruncatedSvd, Truncation, keep_count};
+use crate::truncated::keep_count;
+use crate::{SvdWorkspace, TruncatedSvd, Truncation};
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 

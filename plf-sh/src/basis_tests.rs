@@ -1,12 +1,11 @@
-//! The real SH basis against independent formulas, to order 128: closed forms for l <= 4, an
+//! Tests: the real SH basis against independent formulas, to order 128: closed forms for l <= 4, an
 //! independent slow evaluation (trigonometric angles, unnormalised Legendre recurrence with
 //! exponent tracking, log-factorial normalisation), orthonormality by a Gauss-Legendre x uniform
 //! quadrature exact to the order tested, and stability a hair from the poles.
-#![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use plf_sh::{
-    ShBasis, closed_form, eval_basis, eval_basis_batch, gauss_legendre, sh_count, sh_index,
-};
+use crate::basis::{COLUMN_MAX_ORDER, closed_form};
+use crate::rotate::gauss_legendre;
+use crate::{ShBasis, eval_basis, eval_basis_batch, sh_count, sh_index};
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 
@@ -104,8 +103,8 @@ fn design_convention_values() {
 }
 
 proptest! {
-    // Integration tests have no lib.rs for proptest to place its regression file beside, so it
-    // is named here, relative to the package root (where cargo runs tests); commit it.
+    // The regression file is named here, relative to the package root (where cargo runs
+    // tests), where it has always been; commit it.
     #![proptest_config(ProptestConfig {
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct("proptest-regressions/basis.txt"))),
         ..ProptestConfig::with_cases(256)
@@ -146,7 +145,7 @@ proptest! {
 #[test]
 fn both_recurrence_layouts_match_around_the_switch_order() {
     // Orders up to COLUMN_MAX_ORDER run column by column, higher ones band by band.
-    for order in 5..=plf_sh::COLUMN_MAX_ORDER + 4 {
+    for order in 5..=COLUMN_MAX_ORDER + 4 {
         for i in 0..20 {
             let d = unit(-0.95 + 0.1 * i as f64, 1.3 * i as f64);
             let err = max_abs_diff(&eval(order, d), &slow(order, d));

@@ -1,0 +1,109 @@
+//! `plf-eval encode`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use plf_color::ColorSpace;
+use plf_core::SpecOptions;
+use plf_io::files::check_output_file;
+
+use crate::backends::{parse_spec, spec_help};
+use crate::error::{Context, Result};
+use crate::input::{DatasetArgs, EncodingArg, Input};
+
+/// The options of a specification from the command line: each `-O key=value,...` in order, then
+/// `--color` and `--plan` on top.
+///
+/// # Errors
+/// A usage error naming the malformed option.
+pub fn spec_options(
+    options: &[String],
+    color: Option<ColorSpace>,
+    plan: Option<&str>,
+) -> Result<SpecOptions> {
+    let mut o = SpecOptions::default();
+    for text in options {
+        o = o.with(&text.parse()?);
+    }
+    if let Some(c) = color {
+        o.set("color", &c.to_string());
+    }
+    if let Some(p) = plan {
+        o.set("plan", p);
+    }
+    Ok(o)
+}
+
+/// Encode samples into a .plf file with one backend.
+#[derive(Debug, clap::Args)]
+#[command(after_long_help = spec_help())]
+pub struct Args {
+    /// A scene file (.toml, simulated on the fly), a dataset folder (its train split is
+    /// captured) or a samples file (.plfs, from `capture`).
+    pub input: PathBuf,
+    /// The backend specification: svd:MxN:T% (e.g. svd:40x40:20%), svd:MxN:k=K, or sh:L:N
+    /// (order L, about N sphere directions); see --help for every form.
+    #[arg(long)]
+    pub backend: String,
+    /// The backend's options, key=value separated by commas (repeatable): for example
+    /// `-O lookup=bilinear,k_max=3` or `-O fit=projection` (the paper's pipeline); --help lists
+    /// every backend's.
+    #[arg(short = 'O', long = "options", value_name = "KEY=VALUE,...")]
+    pub options: Vec<String>,
+    /// Colour model (the `color` option): rgb, or yiq (the paper's plan: the budget for Y, the
+    /// mean for I and Q).
+    #[arg(long)]
+    pub color: Option<ColorSpace>,
+    /// A budget per channel instead of --color's plan (the `plan` option): `Y:4,I:1,Q:1` or
+    /// `R:3,G:3,B:3` (SVD rank caps under the threshold; SH orders, the largest being L).
+    #[arg(long)]
+    pub plan: Option<String>,
+    /// Which values the field is fitted and stored in (recorded in the file).
+    #[arg(long = "color-space", value_enum, default_value = "display")]
+    pub color_space: EncodingArg,
+    /// The .plf file to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Points simulated or captured and fitted at a time: memory holds one chunk's samples,
+    /// whatever the number of points times views.
+    #[arg(long, default_value_t = 65_536, value_parser = clap::value_parser!(u64).range(1..))]
+    pub chunk_points: u64,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+    /// How a dataset folder is read.
+    #[command(flatten)]
+    pub dataset_args: DatasetArgs,
+}
+
+/// Run it.
+///
+/// # Errors
+/// The specification's, the input's, the encode's or the output's error.
+pub fn run(a: Args) -> Result<()> {
+    let input = Input::new(Some(&a.input), &a.dataset_args);
+    check_output_file(&a.output, &input.files())?;
+    let options = spec_options(&a.options, a.color, a.plan.as_deref())?;
+    let encoder = parse_spec(&a.backend, &options)?;
+    let t = Instant::now();
+    let chunk = usize::try_from(a.chunk_points).unwrap_or(usize::MAX);
+    let (field, report) = input.encode(encoder.as_ref(), chunk, a.quiet, a.color_space.into())?;
+    let secs = t.elapsed().as_secs_f64();
+    plf_io::write_field(&a.output, &field)?;
+    let bytes = std::fs::metadata(&a.output)
+        .io_at(a.output.display())?
+        .len();
+    eprintln!(
+        "encoded {} points ({} samples, {} dropped below the horizon, {} without samples) in {secs:.2} s, read and fitted in chunks of {} points, in {} values: {} = {bytes} bytes ({:.1} KiB, {:.1} B/point)",
+        report.points,
+        report.samples,
+        report.dropped_below_horizon,
+        report.points_without_samples,
+        a.chunk_points,
+        field.encoding,
+        field.representation.describe(),
+        bytes as f64 / 1024.0,
+        bytes as f64 / report.points.max(1) as f64
+    );
+    Ok(())
+}

@@ -1,0 +1,345 @@
+//! What a command reads: a scene file (simulated), a dataset folder (captured), a samples file
+//! (`.plfs`) or, for `matrix`, the embedded default scene. Every command dispatches on the one
+//! [`Input`].
+
+use std::path::{Path, PathBuf};
+
+use plf_color::ColorEncoding;
+use plf_core::{EncodeReport, Encoder, SampleSet, SampleSetBuilder};
+use plf_io::capture::{CAPTURE_ENCODING, CaptureOptions, Dataset, Sampling};
+use plf_io::plf::Field;
+
+use crate::error::{Context, Result};
+use crate::matrix::Evaluation;
+use crate::scene::{GeometrySpec, Scene, SceneFile, default_scene};
+use crate::simulate::{HeldOut, SIMULATION_ENCODING, simulate, simulate_chunks};
+
+/// How a dataset folder is read, for every command that reads one.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct DatasetArgs {
+    /// Accept a dataset without plf-manifest.json (a hand-made one, such as real photographs).
+    /// Image sizes are still checked against the transforms file.
+    #[arg(long)]
+    pub no_manifest: bool,
+    /// Accept a `file_path` in a transforms file that leaves the dataset folder (absolute, or
+    /// through `..`).
+    #[arg(long)]
+    pub allow_outside: bool,
+}
+
+impl DatasetArgs {
+    /// The capture options these flags ask for.
+    pub fn options(&self) -> CaptureOptions {
+        CaptureOptions {
+            require_manifest: !self.no_manifest,
+            allow_outside: self.allow_outside,
+        }
+    }
+}
+
+/// `--color-space`: which values a field is fitted, stored and scored in (CONVENTIONS 5).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum EncodingArg {
+    /// The source's display values (8-bit sRGB mapped to [0, 1], no linearisation), as
+    /// photographs store them and as image-based methods fit them (the default; a simulated
+    /// scene is sRGB-encoded where its images would be written).
+    #[default]
+    Display,
+    /// Linear light: photographs are linearised through the sRGB decoding, a simulated scene
+    /// keeps its radiance. For HDR sources.
+    Linear,
+}
+
+impl From<EncodingArg> for ColorEncoding {
+    fn from(a: EncodingArg) -> Self {
+        match a {
+            EncodingArg::Display => Self::Display,
+            EncodingArg::Linear => Self::Linear,
+        }
+    }
+}
+
+/// A command's input, told apart by its path: a folder is a dataset, `.toml` a scene file,
+/// anything else a samples file; no path is the embedded default scene (scenes/sphere.toml).
+#[derive(Debug, Clone)]
+pub enum Input {
+    /// The embedded reference sphere.
+    Embedded,
+    /// A scene file, simulated.
+    Scene(PathBuf),
+    /// A dataset folder (NeRF-synthetic layout), captured.
+    Dataset(PathBuf, CaptureOptions),
+    /// A samples file written by `capture`.
+    Samples(PathBuf),
+}
+
+/// Every eighth sample of each point in a samples file is held out when a matrix or a score
+/// needs ground truth the fit did not see.
+pub const SAMPLES_HOLDOUT_EVERY: usize = 8;
+
+impl Input {
+    /// The input at `path` (or the embedded scene).
+    pub fn new(path: Option<&Path>, dataset: &DatasetArgs) -> Self {
+        match path {
+            None => Self::Embedded,
+            Some(p) if p.is_dir() => Self::Dataset(p.to_path_buf(), dataset.options()),
+            Some(p) if p.extension().is_some_and(|e| e == "toml") => Self::Scene(p.to_path_buf()),
+            Some(p) => Self::Samples(p.to_path_buf()),
+        }
+    }
+
+    /// The files reading this input may read, so that an output can be refused when it is one
+    /// of them: a dataset's files, a scene and its mesh, or the samples file.
+    pub fn files(&self) -> Vec<PathBuf> {
+        match self {
+            Self::Embedded => Vec::new(),
+            Self::Dataset(p, _) => plf_io::capture::dataset_files(p),
+            Self::Samples(p) => vec![p.clone()],
+            Self::Scene(p) => {
+                let mut files = vec![p.clone()];
+                if let Ok(f) = SceneFile::load(p)
+                    && let GeometrySpec::Mesh { path, .. } = &f.geometry
+                {
+                    files.push(p.parent().unwrap_or(Path::new(".")).join(path));
+                }
+                files
+            }
+        }
+    }
+
+    /// The scene this input simulates, checked for memory when simulated `chunk` points at a
+    /// time (`usize::MAX`: at once); `None` for a dataset or samples file.
+    ///
+    /// # Errors
+    /// The scene's error, naming the file, the field and its line.
+    pub fn scene(&self, chunk: usize) -> Result<Option<Scene>> {
+        Ok(match self {
+            Self::Embedded => Some(default_scene()?),
+            Self::Scene(p) => Some(load_scene(p, chunk)?),
+            _ => None,
+        })
+    }
+
+    /// Encode this input with `encoder` into a field in `encoding`, `chunk` points at a time
+    /// (one chunk's samples in memory; a samples file is read whole): a dataset's train split
+    /// captured, a scene simulated. Every colour is converted from the source's encoding.
+    ///
+    /// # Errors
+    /// The input's error or the encode's, naming the file and the point.
+    pub fn encode(
+        &self,
+        encoder: &dyn Encoder,
+        chunk: usize,
+        quiet: bool,
+        encoding: ColorEncoding,
+    ) -> Result<(Field, EncodeReport)> {
+        let at = self.to_string();
+        let encode = |chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
+                      points: usize,
+                      source: String,
+                      from: ColorEncoding| {
+            let b = crate::progress::bar("encode", "points", points, quiet);
+            let mut converted =
+                chunks.map(|c| c.and_then(|s| s.map_values(|v| from.convert(encoding, v))));
+            let (representation, points, report) = encoder
+                .encode_chunks(&mut converted, &|k| b.inc(k as u64))
+                .input_at(&at)?;
+            b.finish_and_clear();
+            let field = Field {
+                points,
+                representation,
+                source,
+                encoding,
+            };
+            Ok((field, report))
+        };
+        if let Self::Dataset(p, opts) = self {
+            let d = Dataset::load_with(p, "train", opts)?;
+            let mut chunks = d.capture_chunks(chunk);
+            let mut failed = None;
+            let mut samples = chunks.by_ref().map_while(|c| match c {
+                Ok((set, _)) => Some(Ok(set)),
+                Err(e) => {
+                    failed = Some(e);
+                    None
+                }
+            });
+            let source = format!("dataset {} (train)", p.display());
+            let out = encode(&mut samples, d.positions.len(), source, CAPTURE_ENCODING)?;
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            let r = chunks.report();
+            for w in r.warnings() {
+                eprintln!("warning: {}: {w}", p.display());
+            }
+            if !quiet {
+                eprintln!(
+                    "captured {} samples ({} facing, {} frame, {} alpha, {} depth removed)",
+                    r.samples, r.facing, r.frame, r.alpha, r.depth
+                );
+            }
+            Ok(out)
+        } else if let Some(s) = self.scene(chunk)? {
+            let mut chunks = simulate_chunks(&s, chunk, quiet);
+            let source = format!("scene {} ({at})", s.file.name);
+            let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
+            let out = encode(&mut samples, s.len(), source, SIMULATION_ENCODING)?;
+            for w in &chunks.report().warnings {
+                eprintln!("warning: {w}");
+            }
+            Ok(out)
+        } else {
+            let Self::Samples(p) = self else {
+                unreachable!("every other input is handled above")
+            };
+            let file = plf_io::samples::read_samples(p)?;
+            let n = file.set.point_count();
+            encode(
+                &mut std::iter::once(Ok(file.set)),
+                n,
+                file.source,
+                file.encoding,
+            )
+        }
+    }
+
+    /// What a matrix or a score runs on, every colour in `encoding`: a scene simulated
+    /// (training samples and held-out truth), a dataset's train split captured with `split`
+    /// captured as the truth (at the nearest pixel), or a samples file with every
+    /// [`SAMPLES_HOLDOUT_EVERY`]th sample of each point held out. Returns the scene too, for
+    /// images.
+    ///
+    /// # Errors
+    /// The input's error, naming the file.
+    pub fn evaluation(
+        &self,
+        split: &str,
+        quiet: bool,
+        encoding: ColorEncoding,
+    ) -> Result<(Evaluation, Option<Scene>)> {
+        let name = self.to_string();
+        match self {
+            Self::Dataset(p, opts) => {
+                let train = Dataset::load_with(p, "train", opts)?;
+                let (samples, _, r) = train.capture()?;
+                let samples = samples
+                    .map_values(|v| CAPTURE_ENCODING.convert(encoding, v))
+                    .input_at(&name)?;
+                for w in r.warnings() {
+                    eprintln!("warning: {name} (train): {w}");
+                }
+                let mut test = Dataset::load_with(p, split, opts)?;
+                test.sampling = Sampling::GroundTruth;
+                let (truth, views, _) = test.capture()?;
+                let heldout = heldout_of(&truth, views).into_encoding(CAPTURE_ENCODING, encoding);
+                let e = Evaluation {
+                    name,
+                    samples,
+                    heldout,
+                    encoding,
+                };
+                Ok((e, None))
+            }
+            Self::Samples(p) => {
+                let file = plf_io::samples::read_samples(p)?;
+                let set = file
+                    .set
+                    .map_values(|v| file.encoding.convert(encoding, v))
+                    .input_at(&name)?;
+                let (samples, truth) = hold_out(&set).input_at(&name)?;
+                let e = Evaluation {
+                    name,
+                    samples,
+                    heldout: heldout_of(&truth, Vec::new()),
+                    encoding,
+                };
+                Ok((e, None))
+            }
+            _ => {
+                let s = self.scene(usize::MAX)?.unwrap_or_else(|| unreachable!());
+                let sim = simulate(&s, quiet)
+                    .and_then(|sim| sim.into_encoding(encoding))
+                    .input_at(format!("scene `{}`", s.file.name))?;
+                for w in &sim.report.warnings {
+                    eprintln!("warning: {w}");
+                }
+                let e = Evaluation {
+                    name: s.file.name.clone(),
+                    samples: sim.samples,
+                    heldout: sim.heldout,
+                    encoding,
+                };
+                Ok((e, Some(s)))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for Input {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Embedded => f.write_str("scenes/sphere.toml (embedded)"),
+            Self::Scene(p) | Self::Dataset(p, _) | Self::Samples(p) => {
+                write!(f, "{}", p.display())
+            }
+        }
+    }
+}
+
+/// Load a scene file to be simulated `chunk` points at a time (`usize::MAX`: all at once),
+/// refusing one whose memory estimate for that exceeds the budget before anything is built.
+///
+/// # Errors
+/// The scene's error, naming the file, the field and its line.
+pub fn load_scene(path: &Path, chunk: usize) -> Result<Scene> {
+    let f = SceneFile::load(path)?;
+    f.check_memory(path, chunk)?;
+    Ok(Scene::build(
+        f,
+        path.parent().unwrap_or(Path::new(".")),
+        path,
+    )?)
+}
+
+/// Held-out truth from captured samples, grouped by `views` when they line up one per sample.
+fn heldout_of(truth: &SampleSet, mut views: Vec<u32>) -> HeldOut {
+    let mut heldout = HeldOut {
+        offsets: vec![0],
+        ..HeldOut::default()
+    };
+    for pt in 0..truth.point_count() {
+        let (d, v) = truth.point_samples(pt);
+        heldout.directions.extend_from_slice(d);
+        heldout.values.extend_from_slice(v);
+        heldout.offsets.push(heldout.directions.len());
+    }
+    if views.len() != heldout.directions.len() {
+        // A sample dropped at the horizon after capture: views no longer line up, so the
+        // held-out PSNR is pooled over directions instead of averaged over views.
+        views.clear();
+    }
+    heldout.views = views;
+    heldout
+}
+
+/// Split each point's samples: every [`SAMPLES_HOLDOUT_EVERY`]th one held out, the rest kept.
+fn hold_out(set: &SampleSet) -> plf_core::Result<(SampleSet, SampleSet)> {
+    let (mut keep, mut out) = (SampleSetBuilder::new(), SampleSetBuilder::new());
+    let cloud = set.points();
+    for p in 0..set.point_count() {
+        for b in [&mut keep, &mut out] {
+            b.push_point(cloud.positions()[p], cloud.normals()[p]);
+        }
+        let (d, v) = set.point_samples(p);
+        for (k, (d, v)) in d.iter().zip(v).enumerate() {
+            let b = if k % SAMPLES_HOLDOUT_EVERY == SAMPLES_HOLDOUT_EVERY - 1 {
+                &mut out
+            } else {
+                &mut keep
+            };
+            b.push_sample(*d, *v);
+        }
+    }
+    Ok((keep.build()?, out.build()?))
+}
