@@ -104,7 +104,7 @@ pub fn tile(
         .map(|i| cloud.positions()[idx(i)] * (1.0 + 1e-4 * (i / base) as f32))
         .collect();
     let normals = (0..n).map(|i| cloud.normals()[idx(i)]).collect();
-    let cloud = PointCloud::new(positions, normals).unwrap_or_default();
+    let cloud = PointCloud::new(positions, normals)?;
     let repr = repr.tiled(n).ok_or_else(|| {
         Error::input(format!(
             "`{}` fields cannot be tiled for the bench (the backend does not offer it, or the field is empty)",

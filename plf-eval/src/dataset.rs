@@ -6,10 +6,10 @@ use std::io::Write;
 use std::path::Path;
 
 use image::{ImageEncoder, RgbaImage};
+use plf_io::capture::{FrameJson, Transforms};
 use plf_io::ply::{PlyData, PlyEncoding, write_ply};
 use plf_io::{IoError, write_atomically};
 use rayon::prelude::*;
-use serde::Serialize;
 
 use crate::scene::{Camera, Occluder, Scene};
 
@@ -57,18 +57,6 @@ pub fn render_truth(scene: &Scene, cam: &Camera) -> RgbaImage {
     img
 }
 
-#[derive(Serialize)]
-struct Frame {
-    file_path: String,
-    transform_matrix: [[f32; 4]; 4],
-}
-
-#[derive(Serialize)]
-struct Transforms {
-    camera_angle_x: f32,
-    frames: Vec<Frame>,
-}
-
 /// Write an RGBA image as PNG, atomically (an existing FIFO or device at `path` is refused).
 ///
 /// # Errors
@@ -101,9 +89,15 @@ fn write_split(
         write_png(&sub.join(format!("r_{i:03}.png")), &img)
     })?;
     let t = Transforms {
-        camera_angle_x: scene.file.cameras.fov_deg.to_radians(),
+        camera_angle_x: Some(scene.file.cameras.fov_deg.to_radians()),
+        fl_x: None,
+        fl_y: None,
+        cx: None,
+        cy: None,
+        w: None,
+        h: None,
         frames: (0..cams.len())
-            .map(|i| Frame {
+            .map(|i| FrameJson {
                 file_path: format!("./{split}/r_{i:03}"),
                 transform_matrix: cams[i].transform_matrix(),
             })

@@ -9,7 +9,7 @@ use plf_core::{EncodeReport, Encoder, SampleSet, SampleSetBuilder};
 use plf_io::capture::{CAPTURE_ENCODING, CaptureOptions, Dataset, Sampling};
 use plf_io::plf::Field;
 
-use crate::error::{Context, Result};
+use crate::error::{Context, Error, Result};
 use crate::matrix::Evaluation;
 use crate::scene::{GeometrySpec, Scene, SceneFile, default_scene};
 use crate::simulate::{HeldOut, SIMULATION_ENCODING, simulate, simulate_chunks};
@@ -120,6 +120,12 @@ impl Input {
         })
     }
 
+    /// The scene of a scene input (as [`Input::scene`]), or a usage error naming the input.
+    fn simulated(&self, chunk: usize) -> Result<Scene> {
+        self.scene(chunk)?
+            .ok_or_else(|| Error::usage(format!("{self}: not a scene file (.toml)")))
+    }
+
     /// Encode this input with `encoder` into a field in `encoding`, `chunk` points at a time
     /// (one chunk's samples in memory; a samples file is read whole): a dataset's train split
     /// captured, a scene simulated. Every colour is converted from the source's encoding.
@@ -180,19 +186,7 @@ impl Input {
                 );
             }
             Ok(out)
-        } else if let Some(s) = self.scene(chunk)? {
-            let mut chunks = simulate_chunks(&s, chunk, quiet);
-            let source = format!("scene {} ({at})", s.file.name);
-            let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
-            let out = encode(&mut samples, s.len(), source, SIMULATION_ENCODING)?;
-            for w in &chunks.report().warnings {
-                eprintln!("warning: {w}");
-            }
-            Ok(out)
-        } else {
-            let Self::Samples(p) = self else {
-                unreachable!("every other input is handled above")
-            };
+        } else if let Self::Samples(p) = self {
             let file = plf_io::samples::read_samples(p)?;
             let n = file.set.point_count();
             encode(
@@ -201,6 +195,16 @@ impl Input {
                 file.source,
                 file.encoding,
             )
+        } else {
+            let s = self.simulated(chunk)?;
+            let mut chunks = simulate_chunks(&s, chunk, quiet);
+            let source = format!("scene {} ({at})", s.file.name);
+            let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
+            let out = encode(&mut samples, s.len(), source, SIMULATION_ENCODING)?;
+            for w in &chunks.report().warnings {
+                eprintln!("warning: {w}");
+            }
+            Ok(out)
         }
     }
 
@@ -257,7 +261,7 @@ impl Input {
                 Ok((e, None))
             }
             _ => {
-                let s = self.scene(usize::MAX)?.unwrap_or_else(|| unreachable!());
+                let s = self.simulated(usize::MAX)?;
                 let sim = simulate(&s, quiet)
                     .and_then(|sim| sim.into_encoding(encoding))
                     .input_at(format!("scene `{}`", s.file.name))?;

@@ -33,7 +33,7 @@ pub const MESH_DEPTH_TOLERANCE: f32 = 0.5;
 pub const CAPTURE_ENCODING: plf_color::ColorEncoding = plf_color::ColorEncoding::Display;
 
 /// One frame of a transforms file.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct FrameJson {
     /// The image, relative to the dataset folder, with or without `.png`.
     pub file_path: String,
@@ -42,22 +42,30 @@ pub struct FrameJson {
 }
 
 /// A `transforms_{split}.json` (CONVENTIONS 9), read and validated by [`Transforms::read`]: the
-/// same rules for capture and for every other command that takes cameras from such a file.
-#[derive(Debug, Clone, Deserialize)]
+/// same rules for capture and for every other command that takes cameras from such a file. The
+/// dataset writer writes the same struct: one definition of the file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct Transforms {
     /// Horizontal field of view, radians, in (0, pi) (needed unless `fl_x` is given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_angle_x: Option<f32>,
     /// Focal length in pixels along x (overrides `camera_angle_x`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_x: Option<f32>,
     /// Focal length in pixels along y (default `fl_x`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_y: Option<f32>,
     /// Principal point x, pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cx: Option<f32>,
     /// Principal point y, pixels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cy: Option<f32>,
     /// Image width, pixels (checked against every image).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub w: Option<u32>,
     /// Image height, pixels (checked against every image).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h: Option<u32>,
     /// The views.
     pub frames: Vec<FrameJson>,
