@@ -206,7 +206,8 @@ fn the_bench_command_reports_every_row_and_field() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["stream_gb_s_1t"].as_f64().unwrap() > 0.0);
     let rows = v["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 5, "SH l = 2, 3, 4, 8 and SVD 40x40 20 %");
+    // Every listed backend's bench configurations (SH l = 2, 3, 4, 8 and SVD 40x40 20 %, ...).
+    assert_eq!(rows.len(), plf_eval::bench::default_specs().len());
     for r in rows {
         assert_eq!(r["points"], 6000);
         for k in [
@@ -216,13 +217,14 @@ fn the_bench_command_reports_every_row_and_field() {
             "implied_gb_s_all",
             "ratio_to_stream_all",
             "thread_scaling",
-            "speedup_vs_paper",
         ] {
             assert!(
                 r[k].as_f64().is_some_and(|x| x.is_finite() && x > 0.0),
                 "{k} in {r}"
             );
         }
+        // The paper's time where it gives one (SVD, SH), null for a backend it does not have.
+        assert!(r["speedup_vs_paper"].is_null() || r["speedup_vs_paper"].as_f64().unwrap() > 0.0);
     }
     // --spec picks the rows; a bad spec is an error that names it.
     let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
