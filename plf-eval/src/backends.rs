@@ -4,7 +4,7 @@
 use plf_core::{Backend, Encoder, Registry, SpecOptions};
 
 /// Every backend `plf-eval` links, in the order tables and plots show them.
-pub const BACKENDS: &[Backend] = &[plf_svd::BACKEND, plf_sh::BACKEND];
+pub const BACKENDS: &[Backend] = &[plf_svd::BACKEND, plf_sh::BACKEND, plf_sg::BACKEND];
 
 /// The Gaussian-splatting conversion (any field to degree-3 SH in display values), which the
 /// SH backend provides.

@@ -1,0 +1,162 @@
+//! This backend's side of the backend contract ([`plf_core::Backend`]): the specification `sg:K`
+//! with its options, the encoder, and its rows of the default matrix.
+
+use plf_color::{COLOR_OPTIONS, color_options};
+use plf_core::{
+    Backend, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud, Representation,
+    Result, SampleSet, SpecOptions, encode, encode_chunks,
+};
+
+use crate::field::KIND;
+use crate::fit::SgFitter;
+use crate::params::{DEFAULT_MAX_SHARPNESS, LobeRule, SgFit, SgParams, ValidSgParams};
+
+const FORMS: &str = "sg:K e.g. sg:2 (a mean colour and up to K lobes per point, K <= 4)";
+
+/// The margin of `lobes=auto` without a value.
+const DEFAULT_AUTO_MARGIN: f64 = 0.05;
+
+/// This backend's options besides `color` and `plan`.
+const OPTIONS: [OptionDoc; 3] = [
+    OptionDoc {
+        name: "fit",
+        values: "refined|greedy",
+        default: "refined",
+        help: "greedy: the global start alone (axes x sharpness ladder, linear least squares); refined: then a joint Levenberg-Marquardt refinement of every lobe",
+    },
+    OptionDoc {
+        name: "max_sharpness",
+        values: "a number in [0.25, 1e5]",
+        default: "256",
+        help: "the sharpest lobe allowed (half-width about sqrt(1.4 / s) rad)",
+    },
+    OptionDoc {
+        name: "lobes",
+        values: "fixed|auto|auto:M",
+        default: "fixed",
+        help: "fixed: up to K lobes, each kept if it lowers the point's error at all; auto:M: only if it lowers it by the fraction M (default 0.05), so points get the lobes their samples call for",
+    },
+];
+
+fn bad(spec: &str, reason: impl Into<String>) -> Error {
+    Error::InvalidSpec {
+        spec: spec.to_owned(),
+        reason: format!("{} (forms: {FORMS})", reason.into()),
+    }
+}
+
+/// Parse `sg:K` with its options.
+///
+/// # Errors
+/// [`Error::InvalidSpec`] naming the specification and what is wrong.
+pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSgParams> {
+    let known: Vec<&str> = OPTIONS
+        .iter()
+        .chain(&COLOR_OPTIONS)
+        .map(|o| o.name)
+        .collect();
+    options.only(&known, spec)?;
+    let ["sg", k] = spec.split(':').collect::<Vec<_>>()[..] else {
+        return Err(bad(spec, "unknown form"));
+    };
+    let k: u32 = k
+        .parse()
+        .map_err(|_| bad(spec, "the lobe count is not a number"))?;
+    let (space, plan) = color_options(options, spec)?;
+    let mut p = SgParams::new(k, space);
+    if let Some(plan) = plan {
+        let top = plan.budgets().into_iter().max().unwrap_or(0);
+        if top != k {
+            return Err(bad(
+                spec,
+                format!(
+                    "the plan {} has at most {top} lobes, not the specification's {k}",
+                    plan.to_plan_string()
+                ),
+            ));
+        }
+        p.plan = plan;
+    }
+    p.fit =
+        [SgFit::Refined, SgFit::Greedy][options.choice("fit", &["refined", "greedy"], 0, spec)?];
+    p.max_sharpness = options.parse_or("max_sharpness", DEFAULT_MAX_SHARPNESS, spec)?;
+    p.lobes = match options.get("lobes") {
+        None | Some("fixed") => LobeRule::Fixed,
+        Some("auto") => LobeRule::Auto {
+            margin: DEFAULT_AUTO_MARGIN,
+        },
+        Some(v) => match v.strip_prefix("auto:").map(str::parse::<f64>) {
+            Some(Ok(margin)) => LobeRule::Auto { margin },
+            _ => {
+                return Err(bad(
+                    spec,
+                    format!("option `lobes={v}`: not fixed, auto or auto:M"),
+                ));
+            }
+        },
+    };
+    p.check().map_err(|e| bad(spec, e.to_string()))
+}
+
+impl Encoder for ValidSgParams {
+    fn kind(&self) -> &'static str {
+        KIND
+    }
+
+    fn is_paper(&self) -> bool {
+        // The paper has no lobes.
+        false
+    }
+
+    fn encode(
+        &self,
+        samples: &SampleSet,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<(Box<dyn Representation>, EncodeReport)> {
+        let (field, report) = encode(samples, &SgFitter::new(*self)?, progress)?;
+        Ok((Box::new(field), report))
+    }
+
+    fn encode_chunks(
+        &self,
+        chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<(Box<dyn Representation>, PointCloud, EncodeReport)> {
+        let (field, cloud, report) = encode_chunks(chunks, &SgFitter::new(*self)?, progress)?;
+        Ok((Box::new(field), cloud, report))
+    }
+}
+
+fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {
+    Ok(Box::new(parse(spec, options)?))
+}
+
+/// One to four lobes in RGB; YIQ with the lobes on the luminance only and with a lobe of chroma;
+/// the greedy start alone; and adaptive lobe counts.
+fn matrix_rows() -> Vec<MatrixRow> {
+    let mut rows: Vec<MatrixRow> = (1..=4)
+        .map(|k| MatrixRow::new(&format!("sg:{k}"), ""))
+        .collect();
+    for k in [2, 3] {
+        rows.push(MatrixRow::new(&format!("sg:{k}"), "color=yiq"));
+        rows.push(MatrixRow::new(
+            &format!("sg:{k}"),
+            &format!("plan=Y:{k},I:1,Q:1"),
+        ));
+    }
+    rows.push(MatrixRow::new("sg:2", "fit=greedy"));
+    rows.push(MatrixRow::new("sg:4", "lobes=auto"));
+    rows
+}
+
+/// This backend, kind `"sg"`, for the backend list of a program.
+pub const BACKEND: Backend = Backend {
+    registration: crate::REGISTRATION,
+    forms: FORMS,
+    options: &OPTIONS,
+    paper_options: "",
+    parse: parse_boxed,
+    matrix_rows,
+    bench_specs: &["sg:1", "sg:2"],
+    paper_ns_per_point: None,
+};

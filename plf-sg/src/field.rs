@@ -1,0 +1,550 @@
+//! The fitted SG field: struct of arrays over all points, and its lane batch kernel.
+
+use plf_color::ChannelPlan;
+use plf_core::glam::Vec3;
+use plf_core::lanes::{LANES, block_count, for_each_view_block_ahead, mat3_lanes, prefetch};
+use plf_core::wide::f32x8;
+use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit};
+
+/// The stable kind tag of this backend.
+pub const KIND: &str = "sg";
+
+/// A lobe's axis may differ from unit length by this much in a file (it is stored as three
+/// `f32` after normalisation in `f64`).
+pub const AXIS_TOLERANCE: f32 = 1e-4;
+
+/// The smallest argument of the exponential: below it a lobe's value (about 1.8e-35) is zero in
+/// any colour, and the exponential stays clear of subnormal numbers ([`exp_lanes`]).
+const MIN_EXP_ARG: f32 = -80.0;
+
+/// exp(x) on eight lanes for x in [[`MIN_EXP_ARG`], 0] (arguments are clamped to it): range
+/// reduction x = n ln 2 + r with n = round(x log2 e) by the 1.5 * 2^23 rounding constant and
+/// |r| <= ln 2 / 2 (ln 2 in two parts, so r is exact to rounding), a degree-6 Taylor polynomial
+/// of e^r (truncation below 1.2e-7 relative), and 2^n built in the exponent bits from the same
+/// rounded sum. Only adds, multiplies, a clamp and integer shifts, so it is fast on every x86-64
+/// (no rounding instruction needed). Every lane's result depends on its own argument only, by
+/// the same IEEE operations in every call, so the batch and the single-point path agree bit for
+/// bit; within 3e-7 relative of the exact value (tested), never subnormal, infinite or NaN.
+#[inline]
+pub(crate) fn exp_lanes(x: f32x8) -> f32x8 {
+    use plf_core::wide::{bytemuck::cast, i32x8};
+    const LOG2_E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // 1.5 * 2^23: adding it rounds to an integer, held in the low mantissa bits.
+    const ROUND: f32 = 12_582_912.0;
+    let s = f32x8::splat;
+    // Arguments are s (d . x - 1) <= 0 up to rounding (at most about 1e-2 above 0 at the
+    // sharpness limit): only the lower end needs the clamp.
+    let x = x.max(s(MIN_EXP_ARG));
+    let t = x * s(LOG2_E) + s(ROUND);
+    let n = t - s(ROUND);
+    let r = x - n * s(LN2_HI) - n * s(LN2_LO);
+    let mut p = s(1.0 / 720.0);
+    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+        p = p * r + s(c);
+    }
+    let k = cast::<_, i32x8>(t) - i32x8::splat(ROUND.to_bits() as i32);
+    p * cast::<_, f32x8>((k + i32x8::splat(127)) << 23)
+}
+
+/// Vectors per lobe slot in a lane block: sharpness times the axis (x, y, z), the sharpness,
+/// and the amplitude per channel.
+const SLOT: usize = 7;
+
+/// One lobe: G(d) = amplitude exp(sharpness (d . axis - 1)), per channel of the plan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lobe {
+    /// Unit axis in the point's local frame.
+    pub axis: [f32; 3],
+    /// Sharpness s > 0 (the lobe falls to 1/e at an angle of about sqrt(2 / s)).
+    pub sharpness: f32,
+    /// Amplitude per channel of the plan's colour space (0 where the plan gives the channel
+    /// fewer lobes).
+    pub amplitude: [f32; 3],
+}
+
+/// One point's fit: its mean colour in the plan's colour space and its lobes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointSg {
+    /// The colour away from every lobe, per channel of the plan.
+    pub mean: [f32; 3],
+    /// The lobes, at most the plan's largest budget.
+    pub lobes: Vec<Lobe>,
+}
+
+/// A whole field of spherical Gaussian lobes: per point a mean colour and 0 to K lobes, in the
+/// plan's colour space (channel c has amplitudes for its first `budget_c` lobes).
+///
+/// In memory the points are grouped in blocks of [`LANES`]; a block holds its means and, per
+/// lobe slot up to the block's largest count, the axis, sharpness and amplitudes of its eight
+/// points side by side (a point with fewer lobes has zero amplitude there). The batch kernel
+/// evaluates one dot product and one exponential per slot for eight points at once; the
+/// single-point path runs the same kernel on the point's block, so the two agree bit for bit.
+/// The stored form is point after point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "SgFieldData", into = "SgFieldData")]
+pub struct SgField {
+    plan: ChannelPlan,
+    fit: SgFit,
+    rule: LobeRule,
+    max_sharpness: f32,
+    counts: Vec<u8>,
+    points: Vec<PointSg>,
+    // Derived.
+    block_means: Vec<f32x8>,
+    block_start: Vec<usize>,
+    block_lobes: Vec<f32x8>,
+    rgb: [[f32; 3]; 3],
+    identity: bool,
+}
+
+#[derive(Serialize, Deserialize)]
+pub(crate) struct SgFieldData {
+    plan: ChannelPlan,
+    fit: SgFit,
+    rule: LobeRule,
+    max_sharpness: f32,
+    counts: Vec<u8>,
+    means: Vec<f32>,
+    lobes: Vec<f32>,
+}
+
+/// The channels of the plan that have an amplitude for lobe `j`.
+pub(crate) fn active(budgets: [usize; 3], j: usize) -> impl Iterator<Item = usize> {
+    (0..3).filter(move |&c| j < budgets[c])
+}
+
+impl From<SgField> for SgFieldData {
+    fn from(f: SgField) -> Self {
+        let budgets = f.budgets();
+        let mut means = Vec::with_capacity(3 * f.points.len());
+        let mut lobes = Vec::new();
+        for p in &f.points {
+            means.extend_from_slice(&p.mean);
+            for (j, l) in p.lobes.iter().enumerate() {
+                lobes.extend_from_slice(&l.axis);
+                lobes.push(l.sharpness);
+                lobes.extend(active(budgets, j).map(|c| l.amplitude[c]));
+            }
+        }
+        Self {
+            plan: f.plan,
+            fit: f.fit,
+            rule: f.rule,
+            max_sharpness: f.max_sharpness,
+            counts: f.counts,
+            means,
+            lobes,
+        }
+    }
+}
+
+impl TryFrom<SgFieldData> for SgField {
+    type Error = Error;
+    fn try_from(d: SgFieldData) -> Result<Self> {
+        let bad = |what: String| Error::Layout(format!("sg: {what}"));
+        let budgets = d.plan.budgets().map(|b| b as usize);
+        let k = budgets.into_iter().max().unwrap_or(0);
+        if k > MAX_LOBES {
+            return Err(bad(format!("{k} lobes exceed {MAX_LOBES}")));
+        }
+        let s_max = d.max_sharpness;
+        if !(s_max.is_finite()
+            && f64::from(s_max) >= MIN_SHARPNESS
+            && f64::from(s_max) <= SHARPNESS_LIMIT)
+        {
+            return Err(bad(format!("stored sharpness cap {s_max} is out of range")));
+        }
+        if d.means.len() != 3 * d.counts.len() {
+            return Err(bad(format!(
+                "{} means for {} points",
+                d.means.len(),
+                d.counts.len()
+            )));
+        }
+        let mut at = 0usize;
+        let mut points = Vec::with_capacity(d.counts.len());
+        for (p, (&count, mean)) in d.counts.iter().zip(d.means.chunks_exact(3)).enumerate() {
+            if count as usize > k {
+                return Err(bad(format!(
+                    "point {p}: {count} lobes, the plan allows {k}"
+                )));
+            }
+            if let Some(m) = mean.iter().find(|m| !m.is_finite()) {
+                return Err(bad(format!("point {p}: mean {m} is not finite")));
+            }
+            let mut lobes = Vec::with_capacity(count as usize);
+            for j in 0..count as usize {
+                let n = 4 + active(budgets, j).count();
+                let v = d
+                    .lobes
+                    .get(at..at + n)
+                    .ok_or_else(|| bad(format!("point {p}: lobe {j} is missing")))?;
+                at += n;
+                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                    return Err(bad(format!("point {p}, lobe {j}: {x} is not finite")));
+                }
+                let axis = [v[0], v[1], v[2]];
+                let len = Vec3::from_array(axis).length();
+                if (len - 1.0).abs() > AXIS_TOLERANCE {
+                    return Err(bad(format!(
+                        "point {p}, lobe {j}: axis {axis:?} is not a unit vector (length {len})"
+                    )));
+                }
+                let s = v[3];
+                if !(f64::from(s) >= MIN_SHARPNESS * (1.0 - 1e-6) && s <= s_max * (1.0 + 1e-6)) {
+                    return Err(bad(format!(
+                        "point {p}, lobe {j}: sharpness {s} is outside [{MIN_SHARPNESS}, {s_max}]"
+                    )));
+                }
+                let mut amplitude = [0.0f32; 3];
+                for (c, &a) in active(budgets, j).zip(&v[4..]) {
+                    amplitude[c] = a;
+                }
+                lobes.push(Lobe {
+                    axis,
+                    sharpness: s,
+                    amplitude,
+                });
+            }
+            points.push(PointSg {
+                mean: [mean[0], mean[1], mean[2]],
+                lobes,
+            });
+        }
+        if at != d.lobes.len() {
+            return Err(bad(format!(
+                "{} lobe values stored, {at} used by the counts",
+                d.lobes.len()
+            )));
+        }
+        Ok(Self::assemble(
+            d.plan,
+            d.fit,
+            d.rule,
+            d.max_sharpness,
+            points,
+        ))
+    }
+}
+
+impl SgField {
+    /// A field from every point's fit, in point order (validated by the fit: unit axes,
+    /// sharpness in range, counts within the plan).
+    pub(crate) fn assemble(
+        plan: ChannelPlan,
+        fit: SgFit,
+        rule: LobeRule,
+        max_sharpness: f32,
+        points: Vec<PointSg>,
+    ) -> Self {
+        let counts = points.iter().map(|p| p.lobes.len() as u8).collect();
+        let nb = block_count(points.len());
+        let mut block_means = vec![f32x8::ZERO; 3 * nb];
+        let mut block_start = Vec::with_capacity(nb + 1);
+        let mut block_lobes = Vec::new();
+        block_start.push(0);
+        for b in 0..nb {
+            let members = &points[b * LANES..((b + 1) * LANES).min(points.len())];
+            let slots = members.iter().map(|p| p.lobes.len()).max().unwrap_or(0);
+            let base = block_lobes.len();
+            // Padding: an axis along the normal, sharpness 1, zero amplitude.
+            for _ in 0..slots {
+                block_lobes.extend_from_slice(&[
+                    f32x8::ZERO,
+                    f32x8::ZERO,
+                    f32x8::ONE,
+                    f32x8::ONE,
+                    f32x8::ZERO,
+                    f32x8::ZERO,
+                    f32x8::ZERO,
+                ]);
+            }
+            for (lane, p) in members.iter().enumerate() {
+                for c in 0..3 {
+                    block_means[3 * b + c].as_mut_array()[lane] = p.mean[c];
+                }
+                for (j, l) in p.lobes.iter().enumerate() {
+                    let slot = &mut block_lobes[base + SLOT * j..base + SLOT * (j + 1)];
+                    let s = l.sharpness;
+                    let vals = [
+                        s * l.axis[0],
+                        s * l.axis[1],
+                        s * l.axis[2],
+                        s,
+                        l.amplitude[0],
+                        l.amplitude[1],
+                        l.amplitude[2],
+                    ];
+                    for (v, x) in slot.iter_mut().zip(vals) {
+                        v.as_mut_array()[lane] = x;
+                    }
+                }
+            }
+            block_start.push(block_lobes.len());
+        }
+        Self {
+            plan,
+            fit,
+            rule,
+            max_sharpness,
+            counts,
+            points,
+            block_means,
+            block_start,
+            block_lobes,
+            rgb: plan.space().to_rgb_matrix(),
+            identity: plan.space() == plf_color::ColorSpace::Rgb,
+        }
+    }
+
+    /// The channel plan (colour space and lobes per channel).
+    pub fn plan(&self) -> ChannelPlan {
+        self.plan
+    }
+    /// The lobes each channel has amplitudes for.
+    pub fn budgets(&self) -> [usize; 3] {
+        self.plan.budgets().map(|b| b as usize)
+    }
+    /// The fit used.
+    pub fn fit(&self) -> SgFit {
+        self.fit
+    }
+    /// The lobe rule used.
+    pub fn rule(&self) -> LobeRule {
+        self.rule
+    }
+    /// The sharpness cap.
+    pub fn max_sharpness(&self) -> f32 {
+        self.max_sharpness
+    }
+    /// Point `p`'s mean and lobes.
+    ///
+    /// # Panics
+    /// When `p` is out of range.
+    pub fn point(&self, p: usize) -> &PointSg {
+        &self.points[p]
+    }
+    /// The number of lobes of every point.
+    pub fn lobe_counts(&self) -> &[u8] {
+        &self.counts
+    }
+
+    /// The kernel: the eight points of block `b` toward the local view directions (x, y, z).
+    #[inline]
+    fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8) -> [f32x8; 3] {
+        let m = &self.block_means[3 * b..3 * b + 3];
+        let mut c = [m[0], m[1], m[2]];
+        let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
+        for l in lobes.chunks_exact(SLOT) {
+            // s (d . x - 1) as (s x) . d - s.
+            let e = exp_lanes(x * l[0] + y * l[1] + z * l[2] - l[3]);
+            c[0] += l[4] * e;
+            c[1] += l[5] * e;
+            c[2] += l[6] * e;
+        }
+        if self.identity {
+            c
+        } else {
+            mat3_lanes(&self.rgb, c)
+        }
+    }
+}
+
+impl Reconstructor for SgField {
+    fn point_count(&self) -> usize {
+        self.points.len()
+    }
+
+    fn reconstruct_local(&self, point: usize, local: Vec3) -> [f32; 3] {
+        // The batch kernel on the point's block, with every lane toward `local`: the same
+        // operations as the batch path, so the same bits.
+        let s = f32x8::splat;
+        let rgb = self.eval_block(point / LANES, s(local.x), s(local.y), s(local.z));
+        rgb.map(|c| c.as_array()[point % LANES])
+    }
+
+    fn reconstruct_range(
+        &self,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        let n = self.point_count();
+        for_each_view_block_ahead(
+            cloud,
+            n,
+            eye,
+            start,
+            out,
+            |b, v| {
+                // The block's lobes, a cache line (two vectors) at a time, two blocks ahead.
+                let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
+                for l in lobes.iter().step_by(2) {
+                    prefetch(l);
+                }
+                prefetch(&self.block_means[3 * b]);
+                v
+            },
+            |b, v| self.eval_block(b, v.x, v.y, v.z),
+        )
+    }
+}
+
+/// Figure names of the lobe-count histogram, by count.
+const HISTOGRAM: [&str; MAX_LOBES + 1] = [
+    "points_with_0_lobes",
+    "points_with_1_lobe",
+    "points_with_2_lobes",
+    "points_with_3_lobes",
+    "points_with_4_lobes",
+];
+
+impl Representation for SgField {
+    fn kind(&self) -> &'static str {
+        KIND
+    }
+
+    fn stored_bytes(&self) -> u64 {
+        plf_core::payload_bytes(self)
+    }
+
+    fn describe(&self) -> String {
+        let rule = match self.rule {
+            LobeRule::Fixed => String::new(),
+            LobeRule::Auto { margin } => format!(" lobes=auto:{margin}"),
+        };
+        format!(
+            "sg K={} {} max_sharpness={}{rule}, plan {}",
+            self.budgets().into_iter().max().unwrap_or(0),
+            self.fit.name(),
+            self.max_sharpness,
+            self.plan
+        )
+    }
+
+    fn channel_summary(&self) -> Vec<plf_core::ChannelSummary> {
+        let names = self.plan.space().channel_names();
+        let n = self.counts.len().max(1) as f64;
+        names
+            .iter()
+            .zip(self.budgets())
+            .map(|(&channel, budget)| {
+                let mut hist = [0usize; MAX_LOBES + 1];
+                for &k in &self.counts {
+                    hist[(k as usize).min(budget)] += 1;
+                }
+                let mean = hist.iter().enumerate().map(|(k, &h)| k * h).sum::<usize>() as f64 / n;
+                let mut figures = vec![("lobes", budget as f64), ("mean_lobes", mean)];
+                figures.extend((0..=budget).map(|k| (HISTOGRAM[k], hist[k] as f64)));
+                plf_core::ChannelSummary { channel, figures }
+            })
+            .collect()
+    }
+
+    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
+        let base = self.points.len();
+        if base == 0 {
+            return None;
+        }
+        let points = (0..n).map(|i| self.points[i % base].clone()).collect();
+        Some(Box::new(Self::assemble(
+            self.plan,
+            self.fit,
+            self.rule,
+            self.max_sharpness,
+            points,
+        )))
+    }
+
+    fn bytes_read_per_point(&self) -> Option<f64> {
+        // The means and every lobe slot of the point's block (padded lanes included), f32.
+        let vectors = self.block_means.len() + self.block_lobes.len();
+        Some((vectors * LANES * 4) as f64 / self.points.len().max(1) as f64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two points: one mean-only, one with two RGB lobes.
+    fn data() -> SgFieldData {
+        SgFieldData {
+            plan: ChannelPlan::rgb(2),
+            fit: SgFit::Refined,
+            rule: LobeRule::Fixed,
+            max_sharpness: 256.0,
+            counts: vec![0, 2],
+            means: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+            lobes: vec![
+                0.0, 0.0, 1.0, 10.0, 0.5, 0.4, 0.3, //
+                0.6, 0.0, 0.8, 100.0, 0.2, 0.1, 0.0,
+            ],
+        }
+    }
+
+    fn refused(edit: impl FnOnce(&mut SgFieldData), needle: &str) {
+        let mut d = data();
+        edit(&mut d);
+        let e = SgField::try_from(d).unwrap_err().to_string();
+        assert!(e.contains(needle), "`{needle}` not in: {e}");
+    }
+
+    #[test]
+    fn every_stored_value_is_validated_on_read() {
+        let f = SgField::try_from(data()).unwrap();
+        assert_eq!(f.lobe_counts(), &[0, 2]);
+        refused(|d| d.lobes[2] = 0.9, "not a unit vector");
+        refused(|d| d.lobes[10] = 300.0, "sharpness 300");
+        refused(|d| d.lobes[3] = 0.0, "sharpness 0");
+        refused(|d| d.lobes[4] = f32::NAN, "not finite");
+        refused(|d| d.means[0] = f32::INFINITY, "mean inf");
+        refused(|d| d.counts[1] = 3, "3 lobes, the plan allows 2");
+        refused(|d| d.counts[0] = 1, "lobe 1 is missing");
+        refused(|d| d.lobes.push(0.0), "15 lobe values stored, 14 used");
+        refused(
+            |d| d.means.pop().map(|_| ()).unwrap_or(()),
+            "5 means for 2 points",
+        );
+        refused(|d| d.max_sharpness = f32::NAN, "sharpness cap");
+        refused(|d| d.plan = ChannelPlan::rgb(5), "5 lobes exceed 4");
+    }
+
+    #[test]
+    fn the_stored_form_round_trips_and_luma_only_lobes_store_one_amplitude() {
+        let f = SgField::try_from(data()).unwrap();
+        let back = SgField::try_from(SgFieldData::from(f.clone())).unwrap();
+        assert_eq!(f, back);
+        // A YIQ plan with lobes on Y only stores one amplitude per lobe.
+        let mut d = data();
+        d.plan = ChannelPlan::paper_yiq(2);
+        d.lobes = vec![0.0, 0.0, 1.0, 10.0, 0.5, 0.6, 0.0, 0.8, 100.0, 0.2];
+        let f = SgField::try_from(d).unwrap();
+        assert_eq!(f.point(1).lobes[1].amplitude, [0.2, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn the_lane_exponential_is_accurate_and_never_subnormal_or_infinite() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let x = MIN_EXP_ARG * i as f32 / 200_000.0;
+            let got = f64::from(exp_lanes(f32x8::splat(x)).as_array()[0]);
+            let want = f64::from(x).exp();
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst < 3e-7, "worst relative error {worst:e}");
+        // Clamped below MIN_EXP_ARG: the sharpness at its cap cannot underflow; the rounding
+        // excess above 0 stays near 1.
+        for x in [-1e30f32, -1e5, -81.0, 1e-3, 1e-2] {
+            let e = exp_lanes(f32x8::splat(x)).as_array()[0];
+            assert!(e.is_normal() && e <= 1.011, "{x}: {e}");
+        }
+        assert_eq!(exp_lanes(f32x8::ZERO).as_array()[0], 1.0);
+    }
+}
