@@ -14,7 +14,7 @@ use crate::params::{DEFAULT_MAX_SHARPNESS, LobeRule, SgFit, SgParams, ValidSgPar
 const FORMS: &str = "sg:K e.g. sg:2 (a mean colour and up to K lobes per point, K <= 4)";
 
 /// The margin of `lobes=auto` without a value.
-const DEFAULT_AUTO_MARGIN: f64 = 0.05;
+const DEFAULT_AUTO_MARGIN: f64 = 0.2;
 
 /// This backend's options besides `color` and `plan`.
 const OPTIONS: [OptionDoc; 3] = [
@@ -34,7 +34,7 @@ const OPTIONS: [OptionDoc; 3] = [
         name: "lobes",
         values: "fixed|auto|auto:M",
         default: "fixed",
-        help: "fixed: up to K lobes, each kept if it lowers the point's error at all; auto:M: only if it lowers it by the fraction M (default 0.05), so points get the lobes their samples call for",
+        help: "fixed: up to K lobes, each kept if it lowers the point's error at all; auto:M: only if it lowers it by the fraction M (default 0.2), so points get the lobes their samples call for",
     },
 ];
 

@@ -16,9 +16,11 @@ pub const KIND: &str = "sg";
 /// `f32` after normalisation in `f64`).
 pub const AXIS_TOLERANCE: f32 = 1e-4;
 
-/// The smallest argument of the exponential: below it a lobe's value (about 1.8e-35) is zero in
-/// any colour, and the exponential stays clear of subnormal numbers ([`exp_lanes`]).
-const MIN_EXP_ARG: f32 = -80.0;
+/// The smallest argument of the exponential: below it a lobe's value (e^-40, about 4e-18 of its
+/// amplitude) is invisible beside any colour, and the exponential and its products with the
+/// amplitudes stay clear of subnormal numbers, whose arithmetic is a hundred times slower on
+/// x86 ([`exp_lanes`]).
+const MIN_EXP_ARG: f32 = -40.0;
 
 /// exp(x) on eight lanes for x in [[`MIN_EXP_ARG`], 0] (arguments are clamped to it): range
 /// reduction x = n ln 2 + r with n = round(x log2 e) by the 1.5 * 2^23 rounding constant and

@@ -20,20 +20,21 @@ fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// Every `.rs` file of the workspace's crates.
+/// Every `.rs` file of the workspace's member crates (as the workspace manifest lists them).
 fn workspace_sources() -> Vec<PathBuf> {
+    let manifest = std::fs::read_to_string(workspace().join("Cargo.toml")).unwrap();
+    let members = manifest
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("members = "))
+        .expect("the workspace lists its members on one line");
     let mut files = Vec::new();
-    for crate_dir in [
-        "plf-core",
-        "plf-color",
-        "plf-svd",
-        "plf-sh",
-        "plf-io",
-        "plf-eval",
-        "tests",
-    ] {
-        sources(&workspace().join(crate_dir), &mut files);
+    for crate_dir in members.trim_matches(['[', ']']).split(',') {
+        sources(
+            &workspace().join(crate_dir.trim().trim_matches('"')),
+            &mut files,
+        );
     }
+    assert!(files.len() > 50, "{members}");
     files
 }
 
