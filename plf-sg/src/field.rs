@@ -25,7 +25,7 @@ const MIN_EXP_ARG: f32 = -40.0;
 /// exp(x) on eight lanes for x in [[`MIN_EXP_ARG`], 0] (arguments are clamped to it): range
 /// reduction x = n ln 2 + r with n = round(x log2 e) by the 1.5 * 2^23 rounding constant and
 /// |r| <= ln 2 / 2 (ln 2 in two parts, so r is exact to rounding), a degree-6 Taylor polynomial
-/// of e^r (truncation below 1.2e-7 relative), and 2^n built in the exponent bits from the same
+/// of e^r by Estrin's scheme (truncation below 1.2e-7 relative), and 2^n built in the exponent bits from the same
 /// rounded sum. Only adds, multiplies, a clamp and integer shifts, so it is fast on every x86-64
 /// (no rounding instruction needed). Every lane's result depends on its own argument only, by
 /// the same IEEE operations in every call, so the batch and the single-point path agree bit for
@@ -45,10 +45,13 @@ pub(crate) fn exp_lanes(x: f32x8) -> f32x8 {
     let t = x * s(LOG2_E) + s(ROUND);
     let n = t - s(ROUND);
     let r = x - n * s(LN2_HI) - n * s(LN2_LO);
-    let mut p = s(1.0 / 720.0);
-    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-        p = p * r + s(c);
-    }
+    // e^r = sum r^k / k!, k <= 6, by Estrin's scheme: a short dependency chain (the kernel's
+    // latency), the same operations in every call.
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let lo = (s(1.0) + r) + r2 * (s(0.5) + r * s(1.0 / 6.0));
+    let hi = (s(1.0 / 24.0) + r * s(1.0 / 120.0)) + r2 * s(1.0 / 720.0);
+    let p = lo + r4 * hi;
     let k = cast::<_, i32x8>(t) - i32x8::splat(ROUND.to_bits() as i32);
     p * cast::<_, f32x8>((k + i32x8::splat(127)) << 23)
 }

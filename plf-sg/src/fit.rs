@@ -237,8 +237,10 @@ impl SgFitter {
         for _ in 0..MAX_ITERATIONS {
             let mut m = Mat::zeros();
             let mut q = Vect::zeros();
-            let frames: Vec<([f64; 3], [f64; 3])> =
-                lobes.iter().map(|l| tangents(l.axis)).collect();
+            let mut frames = [([0.0f64; 3], [0.0f64; 3]); MAX_LOBES];
+            for (f, l) in frames.iter_mut().zip(lobes.iter()) {
+                *f = tangents(l.axis);
+            }
             for (d, r) in s.dirs.iter().zip(&s.residual) {
                 // This sample's lobe values and their derivatives by alpha, beta, t.
                 let mut parts = [[0.0f64; 4]; MAX_LOBES];
