@@ -16,9 +16,10 @@ pub const KIND: &str = "sg";
 /// `f32` after normalisation in `f64`).
 pub const AXIS_TOLERANCE: f32 = 1e-4;
 
-/// The smallest argument of the exponential: below it a lobe's value (e^-40, about 4e-18 of its
-/// amplitude) is invisible beside any colour, and the exponential and its products with the
-/// amplitudes stay clear of subnormal numbers, whose arithmetic is a hundred times slower on
+/// The smallest argument of the exponential: below it a lobe's value is zero (above it, at least
+/// e^-40, about 4e-18 of its amplitude, so the cut is invisible beside any colour), the kernel
+/// skips a slot whose eight lanes are all below it, and the exponential and its products with
+/// the amplitudes stay clear of subnormal numbers, whose arithmetic is a hundred times slower on
 /// x86 ([`exp_lanes`]).
 const MIN_EXP_ARG: f32 = -40.0;
 
@@ -271,7 +272,8 @@ impl SgField {
             }
             for (lane, p) in members.iter().enumerate() {
                 for c in 0..3 {
-                    block_means[3 * b + c].as_mut_array()[lane] = p.mean[c];
+                    // + 0.0 turns a -0 into +0, so that no sum in the kernel is -0.
+                    block_means[3 * b + c].as_mut_array()[lane] = p.mean[c] + 0.0;
                 }
                 for (j, l) in p.lobes.iter().enumerate() {
                     let slot = &mut block_lobes[base + SLOT * j..base + SLOT * (j + 1)];
@@ -345,9 +347,19 @@ impl SgField {
         let m = &self.block_means[3 * b..3 * b + 3];
         let mut c = [m[0], m[1], m[2]];
         let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
+        let floor = f32x8::splat(MIN_EXP_ARG);
         for l in lobes.chunks_exact(SLOT) {
-            // s (d . x - 1) as (s x) . d - s.
-            let e = exp_lanes(x * l[0] + y * l[1] + z * l[2] - l[3]);
+            // s (d . x - 1) as (s x) . d - s. Below the floor a lobe's value is zero: when it is
+            // for all eight points the slot adds nothing (the common case for a sharp lobe seen
+            // away from its axis), so it is skipped, which leaves every sum as it is (no sum is
+            // -0: the means are stored as +0 at worst), and the single-point path, whose lanes
+            // skip differently, still agrees bit for bit.
+            let arg = x * l[0] + y * l[1] + z * l[2] - l[3];
+            let live = arg.simd_ge(floor);
+            if !live.any() {
+                continue;
+            }
+            let e = live.select(exp_lanes(arg), f32x8::ZERO);
             c[0] += l[4] * e;
             c[1] += l[5] * e;
             c[2] += l[6] * e;

@@ -279,3 +279,45 @@ proptest! {
         prop_assert!(err < tol, "worst {} > {} for {:?}", err, tol, field.point(0));
     }
 }
+
+#[test]
+fn sharp_lobes_skipped_for_a_whole_block_agree_bit_for_bit_with_the_single_point_path() {
+    // Forty points on a sphere, each with a sharp highlight toward its own axis: for most eyes
+    // whole blocks of lobes are below the exponential's floor and skipped in the batch.
+    let mut b = SampleSetBuilder::new();
+    let dirs = hemisphere(120);
+    for p in 0..40 {
+        let a = p as f32 * 0.7;
+        let n = Vec3::new(a.cos() * 0.6, a.sin() * 0.6, 0.53).normalize();
+        b.push_point(n * 2.0, n);
+        let frame = plf_core::LocalFrame::from_unit_normal(n);
+        let axis = Vec3::new(0.3 * a.sin(), 0.2, 0.93).normalize();
+        for d in &dirs {
+            b.push_sample(
+                frame.to_world(*d),
+                lobe(*d, axis, 200.0, [0.8, 0.6, 0.4], [0.1; 3]),
+            );
+        }
+    }
+    let set = b.build().unwrap();
+    let field = fit(&set, 2);
+    let cloud = set.points();
+    for eye in [
+        Vec3::new(9.0, 1.0, 3.0),
+        Vec3::new(-4.0, 6.0, 2.0),
+        Vec3::new(0.5, 0.2, 9.0),
+    ] {
+        let mut all = vec![[0.0f32; 3]; cloud.len()];
+        field.reconstruct_all(cloud, eye, &mut all).unwrap();
+        for (p, c) in all.iter().enumerate() {
+            let one = field
+                .reconstruct_direction(cloud, p, eye - cloud.positions()[p])
+                .unwrap();
+            assert_eq!(
+                c.map(f32::to_bits),
+                one.map(f32::to_bits),
+                "point {p}, eye {eye}"
+            );
+        }
+    }
+}
