@@ -9,7 +9,7 @@ use plf_core::{
 
 use crate::field::KIND;
 use crate::fit::SgFitter;
-use crate::params::{DEFAULT_MAX_SHARPNESS, LobeRule, SgFit, SgParams, ValidSgParams};
+use crate::params::{DEFAULT_MAX_SHARPNESS, LobeRule, Quantize, SgFit, SgParams, ValidSgParams};
 
 const FORMS: &str = "sg:K e.g. sg:2 (a mean colour and up to K lobes per point, K <= 4)";
 
@@ -17,7 +17,7 @@ const FORMS: &str = "sg:K e.g. sg:2 (a mean colour and up to K lobes per point, 
 const DEFAULT_AUTO_MARGIN: f64 = 0.2;
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 3] = [
+const OPTIONS: [OptionDoc; 4] = [
     OptionDoc {
         name: "fit",
         values: "refined|greedy",
@@ -35,6 +35,12 @@ const OPTIONS: [OptionDoc; 3] = [
         values: "fixed|auto|auto:M",
         default: "fixed",
         help: "fixed: up to K lobes, each kept if it lowers the point's error at all; auto:M: only if it lowers it by the fraction M (default 0.2), so points get the lobes their samples call for",
+    },
+    OptionDoc {
+        name: "quantize",
+        values: "f32|q8",
+        default: "f32",
+        help: "q8: means and amplitudes in 8-bit steps of their ranges, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28)",
     },
 ];
 
@@ -80,6 +86,8 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSgParams> {
     p.fit =
         [SgFit::Refined, SgFit::Greedy][options.choice("fit", &["refined", "greedy"], 0, spec)?];
     p.max_sharpness = options.parse_or("max_sharpness", DEFAULT_MAX_SHARPNESS, spec)?;
+    p.quantize =
+        [Quantize::F32, Quantize::Q8][options.choice("quantize", &["f32", "q8"], 0, spec)?];
     p.lobes = match options.get("lobes") {
         None | Some("fixed") => LobeRule::Fixed,
         Some("auto") => LobeRule::Auto {
@@ -132,7 +140,7 @@ fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {
 }
 
 /// One to four lobes in RGB; YIQ with the lobes on the luminance only and with a lobe of chroma;
-/// the greedy start alone; and adaptive lobe counts.
+/// the greedy start alone; adaptive lobe counts; and the 8-bit form of one to three lobes.
 fn matrix_rows() -> Vec<MatrixRow> {
     let mut rows: Vec<MatrixRow> = (1..=4)
         .map(|k| MatrixRow::new(&format!("sg:{k}"), ""))
@@ -146,6 +154,11 @@ fn matrix_rows() -> Vec<MatrixRow> {
     }
     rows.push(MatrixRow::new("sg:2", "fit=greedy"));
     rows.push(MatrixRow::new("sg:4", "lobes=auto"));
+    // The compact forms of the best rows per byte.
+    for k in [1, 2, 3] {
+        rows.push(MatrixRow::new(&format!("sg:{k}"), "quantize=q8"));
+    }
+    rows.push(MatrixRow::new("sg:2", "plan=Y:2,I:1,Q:1,quantize=q8"));
     rows
 }
 

@@ -8,6 +8,7 @@ use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit};
+use crate::quant::{Q8Data, dequantize};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sg";
@@ -100,6 +101,9 @@ pub struct SgField {
     max_sharpness: f32,
     counts: Vec<u8>,
     points: Vec<PointSg>,
+    /// The quantised stored form, when the field is quantised (its `points` are what it reads
+    /// back as).
+    q8: Option<Q8Data>,
     // Derived.
     block_means: Vec<f32x8>,
     block_start: Vec<usize>,
@@ -115,8 +119,14 @@ pub(crate) struct SgFieldData {
     rule: LobeRule,
     max_sharpness: f32,
     counts: Vec<u8>,
-    means: Vec<f32>,
-    lobes: Vec<f32>,
+    payload: Payload,
+}
+
+/// The stored numbers: f32, or the 8-bit form of [`crate::quant`].
+#[derive(Serialize, Deserialize)]
+enum Payload {
+    F32 { means: Vec<f32>, lobes: Vec<f32> },
+    Q8(Q8Data),
 }
 
 /// The channels of the plan that have an amplitude for lobe `j`.
@@ -127,26 +137,80 @@ pub(crate) fn active(budgets: [usize; 3], j: usize) -> impl Iterator<Item = usiz
 impl From<SgField> for SgFieldData {
     fn from(f: SgField) -> Self {
         let budgets = f.budgets();
-        let mut means = Vec::with_capacity(3 * f.points.len());
-        let mut lobes = Vec::new();
-        for p in &f.points {
-            means.extend_from_slice(&p.mean);
-            for (j, l) in p.lobes.iter().enumerate() {
-                lobes.extend_from_slice(&l.axis);
-                lobes.push(l.sharpness);
-                lobes.extend(active(budgets, j).map(|c| l.amplitude[c]));
+        let payload = match f.q8 {
+            Some(q) => Payload::Q8(q),
+            None => {
+                let mut means = Vec::with_capacity(3 * f.points.len());
+                let mut lobes = Vec::new();
+                for p in &f.points {
+                    means.extend_from_slice(&p.mean);
+                    for (j, l) in p.lobes.iter().enumerate() {
+                        lobes.extend_from_slice(&l.axis);
+                        lobes.push(l.sharpness);
+                        lobes.extend(active(budgets, j).map(|c| l.amplitude[c]));
+                    }
+                }
+                Payload::F32 { means, lobes }
             }
-        }
+        };
         Self {
             plan: f.plan,
             fit: f.fit,
             rule: f.rule,
             max_sharpness: f.max_sharpness,
             counts: f.counts,
-            means,
-            lobes,
+            payload,
         }
     }
+}
+
+/// The points of an f32 payload, for the lobe `counts` of the file.
+fn read_f32(
+    counts: &[u8],
+    means: &[f32],
+    lobes: &[f32],
+    budgets: [usize; 3],
+) -> Result<Vec<PointSg>> {
+    let bad = |what: String| Error::Layout(format!("sg: {what}"));
+    if means.len() != 3 * counts.len() {
+        return Err(bad(format!(
+            "{} means for {} points",
+            means.len(),
+            counts.len()
+        )));
+    }
+    let mut at = 0usize;
+    let mut points = Vec::with_capacity(counts.len());
+    for (p, (&count, mean)) in counts.iter().zip(means.chunks_exact(3)).enumerate() {
+        let mut out = Vec::with_capacity(count as usize);
+        for j in 0..count as usize {
+            let n = 4 + active(budgets, j).count();
+            let v = lobes
+                .get(at..at + n)
+                .ok_or_else(|| bad(format!("point {p}: lobe {j} is missing")))?;
+            at += n;
+            let mut amplitude = [0.0f32; 3];
+            for (c, &a) in active(budgets, j).zip(&v[4..]) {
+                amplitude[c] = a;
+            }
+            out.push(Lobe {
+                axis: [v[0], v[1], v[2]],
+                sharpness: v[3],
+                amplitude,
+            });
+        }
+        points.push(PointSg {
+            mean: [mean[0], mean[1], mean[2]],
+            lobes: out,
+        });
+    }
+    if at != lobes.len() {
+        return Err(bad(format!(
+            "{} lobe values stored, {at} used by the counts",
+            lobes.len()
+        )));
+    }
+    Ok(points)
 }
 
 impl TryFrom<SgFieldData> for SgField {
@@ -165,76 +229,40 @@ impl TryFrom<SgFieldData> for SgField {
         {
             return Err(bad(format!("stored sharpness cap {s_max} is out of range")));
         }
-        if d.means.len() != 3 * d.counts.len() {
+        if let Some((p, &count)) = d.counts.iter().enumerate().find(|(_, c)| **c as usize > k) {
             return Err(bad(format!(
-                "{} means for {} points",
-                d.means.len(),
-                d.counts.len()
+                "point {p}: {count} lobes, the plan allows {k}"
             )));
         }
-        let mut at = 0usize;
-        let mut points = Vec::with_capacity(d.counts.len());
-        for (p, (&count, mean)) in d.counts.iter().zip(d.means.chunks_exact(3)).enumerate() {
-            if count as usize > k {
-                return Err(bad(format!(
-                    "point {p}: {count} lobes, the plan allows {k}"
-                )));
-            }
-            if let Some(m) = mean.iter().find(|m| !m.is_finite()) {
+        let (points, q8) = match d.payload {
+            Payload::F32 { means, lobes } => (read_f32(&d.counts, &means, &lobes, budgets)?, None),
+            Payload::Q8(q) => (dequantize(&q, &d.counts, budgets, s_max)?, Some(q)),
+        };
+        for (p, point) in points.iter().enumerate() {
+            if let Some(m) = point.mean.iter().find(|m| !m.is_finite()) {
                 return Err(bad(format!("point {p}: mean {m} is not finite")));
             }
-            let mut lobes = Vec::with_capacity(count as usize);
-            for j in 0..count as usize {
-                let n = 4 + active(budgets, j).count();
-                let v = d
-                    .lobes
-                    .get(at..at + n)
-                    .ok_or_else(|| bad(format!("point {p}: lobe {j} is missing")))?;
-                at += n;
-                if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+            for (j, l) in point.lobes.iter().enumerate() {
+                let values = l.axis.iter().chain([&l.sharpness]).chain(&l.amplitude);
+                if let Some(x) = values.into_iter().find(|x| !x.is_finite()) {
                     return Err(bad(format!("point {p}, lobe {j}: {x} is not finite")));
                 }
-                let axis = [v[0], v[1], v[2]];
-                let len = Vec3::from_array(axis).length();
+                let len = Vec3::from_array(l.axis).length();
                 if (len - 1.0).abs() > AXIS_TOLERANCE {
                     return Err(bad(format!(
-                        "point {p}, lobe {j}: axis {axis:?} is not a unit vector (length {len})"
+                        "point {p}, lobe {j}: axis {:?} is not a unit vector (length {len})",
+                        l.axis
                     )));
                 }
-                let s = v[3];
+                let s = l.sharpness;
                 if !(f64::from(s) >= MIN_SHARPNESS * (1.0 - 1e-6) && s <= s_max * (1.0 + 1e-6)) {
                     return Err(bad(format!(
                         "point {p}, lobe {j}: sharpness {s} is outside [{MIN_SHARPNESS}, {s_max}]"
                     )));
                 }
-                let mut amplitude = [0.0f32; 3];
-                for (c, &a) in active(budgets, j).zip(&v[4..]) {
-                    amplitude[c] = a;
-                }
-                lobes.push(Lobe {
-                    axis,
-                    sharpness: s,
-                    amplitude,
-                });
             }
-            points.push(PointSg {
-                mean: [mean[0], mean[1], mean[2]],
-                lobes,
-            });
         }
-        if at != d.lobes.len() {
-            return Err(bad(format!(
-                "{} lobe values stored, {at} used by the counts",
-                d.lobes.len()
-            )));
-        }
-        Ok(Self::assemble(
-            d.plan,
-            d.fit,
-            d.rule,
-            d.max_sharpness,
-            points,
-        ))
+        Ok(Self::assemble(d.plan, d.fit, d.rule, s_max, points, q8))
     }
 }
 
@@ -247,6 +275,7 @@ impl SgField {
         rule: LobeRule,
         max_sharpness: f32,
         points: Vec<PointSg>,
+        q8: Option<Q8Data>,
     ) -> Self {
         let counts = points.iter().map(|p| p.lobes.len() as u8).collect();
         let nb = block_count(points.len());
@@ -301,6 +330,7 @@ impl SgField {
             max_sharpness,
             counts,
             points,
+            q8,
             block_means,
             block_start,
             block_lobes,
@@ -335,6 +365,10 @@ impl SgField {
     /// When `p` is out of range.
     pub fn point(&self, p: usize) -> &PointSg {
         &self.points[p]
+    }
+    /// Whether the stored form is the 8-bit one (`quantize=q8`).
+    pub fn is_quantized(&self) -> bool {
+        self.q8.is_some()
     }
     /// The number of lobes of every point.
     pub fn lobe_counts(&self) -> &[u8] {
@@ -436,8 +470,9 @@ impl Representation for SgField {
             LobeRule::Fixed => String::new(),
             LobeRule::Auto { margin } => format!(" lobes=auto:{margin}"),
         };
+        let q = if self.q8.is_some() { " q8" } else { "" };
         format!(
-            "sg K={} {} max_sharpness={}{rule}, plan {}",
+            "sg K={} {} max_sharpness={}{rule}{q}, plan {}",
             self.budgets().into_iter().max().unwrap_or(0),
             self.fit.name(),
             self.max_sharpness,
@@ -470,12 +505,14 @@ impl Representation for SgField {
             return None;
         }
         let points = (0..n).map(|i| self.points[i % base].clone()).collect();
+        // The f32 stored form: the same field in memory, tiled.
         Some(Box::new(Self::assemble(
             self.plan,
             self.fit,
             self.rule,
             self.max_sharpness,
             points,
+            None,
         )))
     }
 
@@ -498,11 +535,27 @@ mod tests {
             rule: LobeRule::Fixed,
             max_sharpness: 256.0,
             counts: vec![0, 2],
-            means: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
-            lobes: vec![
-                0.0, 0.0, 1.0, 10.0, 0.5, 0.4, 0.3, //
-                0.6, 0.0, 0.8, 100.0, 0.2, 0.1, 0.0,
-            ],
+            payload: Payload::F32 {
+                means: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+                lobes: vec![
+                    0.0, 0.0, 1.0, 10.0, 0.5, 0.4, 0.3, //
+                    0.6, 0.0, 0.8, 100.0, 0.2, 0.1, 0.0,
+                ],
+            },
+        }
+    }
+
+    fn lobes(d: &mut SgFieldData) -> &mut Vec<f32> {
+        match &mut d.payload {
+            Payload::F32 { lobes, .. } => lobes,
+            Payload::Q8(_) => panic!("an f32 payload"),
+        }
+    }
+
+    fn means(d: &mut SgFieldData) -> &mut Vec<f32> {
+        match &mut d.payload {
+            Payload::F32 { means, .. } => means,
+            Payload::Q8(_) => panic!("an f32 payload"),
         }
     }
 
@@ -517,16 +570,16 @@ mod tests {
     fn every_stored_value_is_validated_on_read() {
         let f = SgField::try_from(data()).unwrap();
         assert_eq!(f.lobe_counts(), &[0, 2]);
-        refused(|d| d.lobes[2] = 0.9, "not a unit vector");
-        refused(|d| d.lobes[10] = 300.0, "sharpness 300");
-        refused(|d| d.lobes[3] = 0.0, "sharpness 0");
-        refused(|d| d.lobes[4] = f32::NAN, "not finite");
-        refused(|d| d.means[0] = f32::INFINITY, "mean inf");
+        refused(|d| lobes(d)[2] = 0.9, "not a unit vector");
+        refused(|d| lobes(d)[10] = 300.0, "sharpness 300");
+        refused(|d| lobes(d)[3] = 0.0, "sharpness 0");
+        refused(|d| lobes(d)[4] = f32::NAN, "not finite");
+        refused(|d| means(d)[0] = f32::INFINITY, "mean inf");
         refused(|d| d.counts[1] = 3, "3 lobes, the plan allows 2");
         refused(|d| d.counts[0] = 1, "lobe 1 is missing");
-        refused(|d| d.lobes.push(0.0), "15 lobe values stored, 14 used");
+        refused(|d| lobes(d).push(0.0), "15 lobe values stored, 14 used");
         refused(
-            |d| d.means.pop().map(|_| ()).unwrap_or(()),
+            |d| means(d).pop().map(|_| ()).unwrap_or(()),
             "5 means for 2 points",
         );
         refused(|d| d.max_sharpness = f32::NAN, "sharpness cap");
@@ -541,7 +594,7 @@ mod tests {
         // A YIQ plan with lobes on Y only stores one amplitude per lobe.
         let mut d = data();
         d.plan = ChannelPlan::paper_yiq(2);
-        d.lobes = vec![0.0, 0.0, 1.0, 10.0, 0.5, 0.6, 0.0, 0.8, 100.0, 0.2];
+        *lobes(&mut d) = vec![0.0, 0.0, 1.0, 10.0, 0.5, 0.6, 0.0, 0.8, 100.0, 0.2];
         let f = SgField::try_from(d).unwrap();
         assert_eq!(f.point(1).lobes[1].amplitude, [0.2, 0.0, 0.0]);
     }

@@ -12,7 +12,7 @@ use plf_core::glam::Vec3;
 use plf_core::{Fitter, PointInput, Resampler, Result};
 
 use crate::field::{Lobe, PointSg, SgField, active};
-use crate::params::{MAX_LOBES, MIN_SHARPNESS, SgFit, ValidSgParams};
+use crate::params::{MAX_LOBES, MIN_SHARPNESS, Quantize, SgFit, ValidSgParams};
 
 /// Candidate axes of the global start: a Fibonacci set over the upper hemisphere.
 pub const CANDIDATE_AXES: usize = 256;
@@ -488,12 +488,21 @@ impl Fitter for SgFitter {
     }
 
     fn assemble(&self, fits: Vec<PointSg>) -> Result<SgField> {
+        let max = self.params.max_sharpness() as f32;
+        let (points, q8) = match self.params.quantize() {
+            Quantize::F32 => (fits, None),
+            Quantize::Q8 => {
+                let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max);
+                (points, Some(q))
+            }
+        };
         Ok(SgField::assemble(
             self.params.plan(),
             self.params.fit(),
             self.params.lobes(),
-            self.params.max_sharpness() as f32,
-            fits,
+            max,
+            points,
+            q8,
         ))
     }
 }

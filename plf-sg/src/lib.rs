@@ -18,13 +18,14 @@ mod backend;
 mod field;
 mod fit;
 mod params;
+mod quant;
 
 pub use backend::{BACKEND, parse as parse_spec};
 pub use field::{AXIS_TOLERANCE, KIND, Lobe, PointSg, SgField};
 pub use fit::{CANDIDATE_AXES, MIN_SUPPORT, RIDGE, SgFitter, SgScratch};
 pub use params::{
-    DEFAULT_MAX_SHARPNESS, LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit, SgParams,
-    ValidSgParams,
+    DEFAULT_MAX_SHARPNESS, LobeRule, MAX_LOBES, MIN_SHARPNESS, Quantize, SHARPNESS_LIMIT, SgFit,
+    SgParams, ValidSgParams,
 };
 
 use plf_core::Registration;

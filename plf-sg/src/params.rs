@@ -67,6 +67,18 @@ impl LobeRule {
     }
 }
 
+/// How the field's numbers are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Quantize {
+    /// Every number as f32 (the default).
+    F32,
+    /// Means and amplitudes as 8-bit steps of their per-channel ranges over the field, axes
+    /// octahedral on two 16-bit integers (below 1e-4 rad), sharpness as 8-bit steps of its
+    /// logarithm (within 1.4 %): 3 bytes per mean, 3 + one per amplitude per lobe.
+    Q8,
+}
+
 /// Unchecked parameters of the SG backend. Call [`SgParams::check`] to use them.
 ///
 /// ```
@@ -87,6 +99,8 @@ pub struct SgParams {
     pub max_sharpness: f64,
     /// When a lobe is kept.
     pub lobes: LobeRule,
+    /// How the numbers are stored.
+    pub quantize: Quantize,
 }
 
 impl SgParams {
@@ -98,6 +112,7 @@ impl SgParams {
             fit: SgFit::Refined,
             max_sharpness: DEFAULT_MAX_SHARPNESS,
             lobes: LobeRule::Fixed,
+            quantize: Quantize::F32,
         }
     }
 
@@ -166,5 +181,9 @@ impl ValidSgParams {
     /// The lobe rule.
     pub fn lobes(&self) -> LobeRule {
         self.0.lobes
+    }
+    /// How the numbers are stored.
+    pub fn quantize(&self) -> Quantize {
+        self.0.quantize
     }
 }

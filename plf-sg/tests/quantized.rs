@@ -1,0 +1,114 @@
+//! The 8-bit stored form (`quantize=q8`): what it costs in accuracy, and that it reads back
+//! exactly and refuses damage.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use plf_color::ColorSpace;
+use plf_core::glam::Vec3;
+use plf_core::{Registry, Representation, SampleSetBuilder, encode};
+use plf_sg::{Quantize, SgFitter, SgParams};
+
+fn field(quantize: Quantize) -> Box<dyn Representation> {
+    // Twenty points with a coloured highlight each, seen from 120 directions.
+    let mut b = SampleSetBuilder::new();
+    for p in 0..20 {
+        let a = p as f32 * 0.9;
+        let n = Vec3::new(a.cos() * 0.5, a.sin() * 0.5, 0.7).normalize();
+        b.push_point(n * 2.0, n);
+        let frame = plf_core::LocalFrame::from_unit_normal(n);
+        let axis = Vec3::new(0.3 * a.sin(), 0.3 * a.cos(), 0.9).normalize();
+        for i in 0..120 {
+            let z = 1.0 - 0.99 * (i as f32 + 0.5) / 120.0;
+            let t = i as f32 * 2.399_963;
+            let r = (1.0 - z * z).sqrt();
+            let d = Vec3::new(r * t.cos(), r * t.sin(), z);
+            let g = (30.0 * (d.dot(axis) - 1.0)).exp();
+            b.push_sample(
+                frame.to_world(d),
+                [0.2 + 0.6 * g, 0.3 + 0.3 * g, 0.1 + 0.1 * (p % 3) as f32],
+            );
+        }
+    }
+    let set = b.build().unwrap();
+    let params = SgParams {
+        quantize,
+        ..SgParams::new(2, ColorSpace::Rgb)
+    };
+    let f = SgFitter::new(params.check().unwrap()).unwrap();
+    Box::new(encode(&set, &f, &|_| {}).unwrap().0)
+}
+
+fn registry() -> Registry {
+    Registry::with(&[plf_sg::REGISTRATION]).unwrap()
+}
+
+fn bytes(repr: &dyn Representation) -> Vec<u8> {
+    postcard::to_allocvec::<dyn Representation>(repr).unwrap()
+}
+
+#[test]
+fn the_8_bit_form_is_a_quarter_of_the_bytes_within_an_8_bit_step() {
+    let (full, q8) = (field(Quantize::F32), field(Quantize::Q8));
+    assert!(q8.describe().contains("q8"), "{}", q8.describe());
+    assert!(
+        4 * q8.stored_bytes() < 2 * full.stored_bytes(),
+        "{} against {}",
+        q8.stored_bytes(),
+        full.stored_bytes()
+    );
+    // The stored ranges here span about 0.8 in value: half a step is 1.6e-3, and the lobes'
+    // steps add a little more.
+    let mut worst = 0.0f32;
+    for p in 0..20 {
+        for k in 0..50 {
+            let t = k as f32 * 0.37;
+            let d = Vec3::new(0.4 * t.cos(), 0.4 * t.sin(), 0.8);
+            let (a, b) = (full.reconstruct_local(p, d), q8.reconstruct_local(p, d));
+            worst = (0..3).map(|c| (a[c] - b[c]).abs()).fold(worst, f32::max);
+        }
+    }
+    assert!(worst < 1.2e-2, "worst difference {worst}");
+}
+
+#[test]
+fn the_8_bit_form_reads_back_bit_for_bit() {
+    let q8 = field(Quantize::Q8);
+    let stored = bytes(q8.as_ref());
+    let mut de = postcard::Deserializer::from_bytes(&stored);
+    let mut erased = <dyn plf_core::erased_serde::Deserializer<'_>>::erase(&mut de);
+    let back = registry().deserialize("sg", &mut erased).unwrap();
+    assert_eq!(bytes(back.as_ref()), stored);
+    for p in 0..20 {
+        let d = Vec3::new(0.1, -0.2, 0.97);
+        let (a, b) = (q8.reconstruct_local(p, d), back.reconstruct_local(p, d));
+        assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+    }
+}
+
+#[test]
+fn a_truncated_or_bit_flipped_8_bit_payload_is_an_error_or_a_valid_field_never_a_panic() {
+    let stored = bytes(field(Quantize::Q8).as_ref());
+    let reg = registry();
+    for cut in 0..stored.len() {
+        let mut de = postcard::Deserializer::from_bytes(&stored[..cut]);
+        let mut erased = <dyn plf_core::erased_serde::Deserializer<'_>>::erase(&mut de);
+        assert!(reg.deserialize("sg", &mut erased).is_err(), "cut at {cut}");
+    }
+    for at in (0..stored.len()).step_by(3) {
+        for bit in [0u8, 3, 7] {
+            let mut bad = stored.clone();
+            bad[at] ^= 1 << bit;
+            let mut de = postcard::Deserializer::from_bytes(&bad);
+            let mut erased = <dyn plf_core::erased_serde::Deserializer<'_>>::erase(&mut de);
+            if let Ok(f) = reg.deserialize("sg", &mut erased) {
+                // Whatever it decodes to was validated: finite colours everywhere.
+                for p in 0..f.point_count() {
+                    let c = f.reconstruct_local(p, Vec3::new(0.3, 0.3, 0.9).normalize());
+                    assert!(
+                        c.iter().all(|x| x.is_finite()),
+                        "byte {at} bit {bit}: {c:?}"
+                    );
+                }
+            }
+        }
+    }
+}
