@@ -492,7 +492,7 @@ impl Fitter for SgFitter {
         let (points, q8) = match self.params.quantize() {
             Quantize::F32 => (fits, None),
             Quantize::Q8 => {
-                let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max);
+                let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max)?;
                 (points, Some(q))
             }
         };

@@ -98,11 +98,14 @@ fn range(values: impl Iterator<Item = f32>) -> [f32; 2] {
 }
 
 /// Quantise a field's points; returns the stored form and the points as they read back.
+///
+/// # Errors
+/// As [`dequantize`], when a value is not finite (a fit never gives one).
 pub(crate) fn quantize(
     points: &[PointSg],
     budgets: [usize; 3],
     max: f32,
-) -> (Q8Data, Vec<PointSg>) {
+) -> Result<(Q8Data, Vec<PointSg>)> {
     let mean_range = [0, 1, 2].map(|c| range(points.iter().map(|p| p.mean[c])));
     let amp_range = [0, 1, 2].map(|c| {
         range(points.iter().flat_map(|p| {
@@ -132,8 +135,8 @@ pub(crate) fn quantize(
         }
     }
     let counts: Vec<u8> = points.iter().map(|p| p.lobes.len() as u8).collect();
-    let back = dequantize(&q, &counts, budgets, max).unwrap_or_default();
-    (q, back)
+    let back = dequantize(&q, &counts, budgets, max)?;
+    Ok((q, back))
 }
 
 /// The points a quantised payload holds, for the lobe `counts` of the file.
@@ -258,7 +261,7 @@ mod tests {
                 amplitude: [0.5, 0.4, 0.3],
             }],
         };
-        let (q, _) = quantize(&[point.clone(), point], [1; 3], 256.0);
+        let (q, _) = quantize(&[point.clone(), point], [1; 3], 256.0).unwrap();
         let ok = |q: &Q8Data| dequantize(q, &[1, 1], [1; 3], 256.0);
         assert!(ok(&q).is_ok());
         for edit in [
