@@ -5,9 +5,9 @@ use std::time::Instant;
 use crate::bench;
 use crate::error::{Context, Error, Result};
 
-/// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for every
-/// backend's bench configurations (SH l = 2, 3, 4, 8 and SVD 40x40 20 %, RGB, the paper's
-/// pipeline); one thread and all threads, median of repeated runs after a warm-up, beside this
+/// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for every listed
+/// backend's bench configurations (RGB, each with its backend's paper options, or its defaults
+/// where the paper has no such backend); one thread and all threads, median of repeated runs after a warm-up, beside this
 /// machine's streaming read bandwidth. With --scale: the sphere scene simulated and encoded
 /// (SH l = 2, in chunks of 65,536 points) at 100,000, 300,000 and 1,000,000 points, with time
 /// and peak memory of each (each size in its own process).
