@@ -262,7 +262,8 @@ pub struct Backend {
     pub parse: ParseFn,
     /// Its rows of the default matrix.
     pub matrix_rows: fn() -> Vec<MatrixRow>,
-    /// The specifications the bench times by default (with [`Backend::paper_options`]).
+    /// The configurations the bench times by default: a specification, optionally followed by
+    /// a space and options (`"sh:4:2560 quantize=q8"`), on top of [`Backend::paper_options`].
     pub bench_specs: &'static [&'static str],
     /// The paper's reconstruction time per point, ns (its section 5), for the bench's ratio.
     pub paper_ns_per_point: Option<f64>,

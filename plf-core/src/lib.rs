@@ -38,7 +38,9 @@ pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 pub use lanes::{LANES, ViewLanes, for_each_view_block};
 pub use points::{PointCloud, point_spacing};
-pub use registry::{DeserializeFn, Registration, Registry, deserialize_validated, is_valid_kind};
+pub use registry::{
+    DeserializeFn, Legacy, Registration, Registry, deserialize_validated, is_valid_kind,
+};
 pub use representation::{
     ChannelSummary, PAR_CHUNK, Reconstructor, Representation, Resampler, for_each_view, par_chunk,
     payload_bytes,

@@ -33,7 +33,12 @@ where
 /// # use plf_core::{Registration, Registry};
 /// # fn read(_: &mut dyn erased_serde::Deserializer<'_>)
 /// #     -> Result<Box<dyn plf_core::Representation>, erased_serde::Error> { unimplemented!() }
-/// const MINE: Registration = Registration { kind: "mine", description: "an example", deserialize: read };
+/// const MINE: Registration = Registration {
+///     kind: "mine",
+///     description: "an example",
+///     deserialize: read,
+///     legacy: &[],
+/// };
 /// let mut reg = Registry::new();
 /// reg.register(MINE).unwrap();
 /// assert!(reg.register(MINE).is_err()); // duplicate kind
@@ -45,8 +50,32 @@ pub struct Registration {
     pub kind: &'static str,
     /// One line for `--help` and reports.
     pub description: &'static str,
-    /// Reads this kind's representation.
+    /// Reads this kind's representation as the current file format stores it.
     pub deserialize: DeserializeFn,
+    /// Readers of the stored forms of older file format versions, oldest first: a file of
+    /// version v is read by the first entry whose `through_version` is at least v, and by
+    /// `deserialize` when there is none. Empty while the kind's stored form never changed.
+    pub legacy: &'static [Legacy],
+}
+
+/// How one backend's payload read in files up to a format version, kept so that old files
+/// still read after the stored form changed.
+#[derive(Clone, Copy)]
+pub struct Legacy {
+    /// The newest file format version that stored the payload this way.
+    pub through_version: u32,
+    /// Reads that payload.
+    pub deserialize: DeserializeFn,
+}
+
+impl Registration {
+    /// The deserializer of this kind's payload in a file of format version `version`.
+    pub fn deserializer(&self, version: u32) -> DeserializeFn {
+        self.legacy
+            .iter()
+            .find(|l| l.through_version >= version)
+            .map_or(self.deserialize, |l| l.deserialize)
+    }
 }
 
 impl std::fmt::Debug for Registration {
@@ -141,7 +170,7 @@ impl Registry {
         self.entries.iter().map(|e| e.kind)
     }
 
-    /// Read a representation of `kind` from a deserializer.
+    /// Read a representation of `kind` from a deserializer, in the current stored form.
     ///
     /// # Errors
     /// [`Error::UnknownKind`], or [`Error::Serialization`] with the deserializer's message. A
@@ -151,8 +180,22 @@ impl Registry {
         kind: &str,
         deserializer: &mut dyn erased_serde::Deserializer<'_>,
     ) -> Result<Box<dyn Representation>> {
+        self.deserialize_version(kind, u32::MAX, deserializer)
+    }
+
+    /// Read a representation of `kind` stored as files of format version `version` store it
+    /// ([`Registration::deserializer`]).
+    ///
+    /// # Errors
+    /// As [`Registry::deserialize`].
+    pub fn deserialize_version(
+        &self,
+        kind: &str,
+        version: u32,
+        deserializer: &mut dyn erased_serde::Deserializer<'_>,
+    ) -> Result<Box<dyn Representation>> {
         let reg = self.get(kind)?;
-        let repr = (reg.deserialize)(deserializer).map_err(|e| Error::Serialization {
+        let repr = (reg.deserializer(version))(deserializer).map_err(|e| Error::Serialization {
             kind: kind.to_owned(),
             message: e.to_string(),
         })?;

@@ -57,7 +57,7 @@ mod tests {
                 assert_eq!(e.kind(), b.kind(), "{}", row.spec);
             }
             for spec in b.bench_specs {
-                parse_spec(spec, &b.paper()).unwrap();
+                crate::bench::parse_bench_spec(spec).unwrap();
             }
             assert!(parse_spec(&format!("{}:", b.kind()), &b.paper()).is_err());
         }

@@ -141,6 +141,17 @@ pub fn default_specs() -> Vec<&'static str> {
         .collect()
 }
 
+/// A bench configuration, `SPEC` or `SPEC OPTIONS` (`sh:2:2560 quantize=q8`): the backend's
+/// paper options with `OPTIONS` on top.
+///
+/// # Errors
+/// As [`parse_spec`].
+pub fn parse_bench_spec(text: &str) -> plf_core::Result<Box<dyn plf_core::Encoder>> {
+    let (spec, options) = text.trim().split_once(' ').unwrap_or((text.trim(), ""));
+    let options = backend_of(BACKENDS, spec)?.paper().with(&options.parse()?);
+    parse_spec(spec, &options)
+}
+
 /// Run the reconstruction bench on fields of `n` points for each backend spec (`encode --backend`
 /// syntax, RGB, fitted with its backend's paper options); returns the rows and the streaming
 /// bandwidths (one thread, all threads) in GB/s.
@@ -151,7 +162,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64))> {
     // Every spec parses before anything is simulated or timed.
     let encoders = specs
         .iter()
-        .map(|s| parse_spec(s, &backend_of(BACKENDS, s)?.paper()))
+        .map(|s| parse_bench_spec(s))
         .collect::<plf_core::Result<Vec<_>>>()?;
     // Positions and normals (24 bytes), the point cloud's copy and the output colours: a
     // lower bound on any field's memory, checked before anything is allocated.

@@ -14,8 +14,9 @@ use crate::error::{IoError, Result};
 pub const MAGIC: [u8; 8] = *b"PLFIELD\x1a";
 /// The format version this build writes and the newest it reads. Version 2 added the colour
 /// encoding to the header; version 1 files (which have none) read as linear light, the only
-/// encoding version 1 ever wrote.
-pub const VERSION: u32 = 2;
+/// encoding version 1 ever wrote. Version 3 changed the `sh` payload (its coefficients may be
+/// quantised); version 1 and 2 `sh` payloads read through the backend's legacy reader.
+pub const VERSION: u32 = 3;
 /// Bytes of the fixed part before the header: magic, version, header length.
 pub const PREAMBLE_BYTES: usize = 8 + 4 + 4;
 /// Bytes per point: position and normal, 6 x f32.
@@ -335,7 +336,7 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
     let mut de = postcard::Deserializer::from_bytes(payload_bytes);
     let decoded = {
         let mut erased = <dyn erased_serde::Deserializer<'_>>::erase(&mut de);
-        (reg.deserialize)(&mut erased)
+        (reg.deserializer(head.version))(&mut erased)
     };
     // Where decoding stopped: the bytes the deserializer did not consume.
     let used = payload_bytes.len() - de.finalize().map_or(0, <[u8]>::len);

@@ -35,4 +35,5 @@ pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "spherical Gaussian lobes fitted to the samples",
     deserialize: plf_core::deserialize_validated::<field::SgFieldData, SgField>,
+    legacy: &[],
 };

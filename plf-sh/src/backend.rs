@@ -8,7 +8,7 @@ use plf_core::{
 };
 
 use crate::field::KIND;
-use crate::{BandWindow, ShFit, ShFitter, ShParams, ValidShParams};
+use crate::{BandWindow, ShFit, ShFitter, ShParams, ShQuantize, ValidShParams};
 
 /// The sphere directions of `sh:L` without `:N`.
 const DEFAULT_DIRECTIONS: usize = 2562;
@@ -20,7 +20,7 @@ const FITS: [&str; 4] = ["samples", "projection", "quadrature", "least-squares"]
 const WINDOWS: [&str; 3] = ["none", "hann", "lanczos"];
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 4] = [
+const OPTIONS: [OptionDoc; 5] = [
     OptionDoc {
         name: "fit",
         values: "samples|projection|quadrature|least-squares",
@@ -44,6 +44,12 @@ const OPTIONS: [OptionDoc; 4] = [
         values: "none|hann|lanczos",
         default: "none",
         help: "band window applied after the fit",
+    },
+    OptionDoc {
+        name: "quantize",
+        values: "f32|f16|q8|q6|q5|q4",
+        default: "f32",
+        help: "how the coefficients are stored and read: half floats, or codes of 8 to 4 bits above band 0 with a step per channel and band (band 0 on 16 bits); decoded in the batch kernel's lanes",
     },
 ];
 
@@ -109,6 +115,7 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidShParams> {
     };
     p.window = [BandWindow::None, BandWindow::Hann, BandWindow::Lanczos]
         [options.choice("window", &WINDOWS, 0, spec)?];
+    p.quantize = ShQuantize::ALL[options.choice("quantize", &ShQuantize::NAMES, 0, spec)?];
     p.check().map_err(|e| bad(spec, e.to_string()))
 }
 
@@ -149,8 +156,8 @@ fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {
 }
 
 /// The baselines (mean colour, ridge least squares of orders 2 to 4 on the samples), the paper's
-/// Figure 3 rows (sizes in KB from the paper), every fit at orders 2 to 8, and YIQ with the
-/// paper's plan and with chroma budgets.
+/// Figure 3 rows (sizes in KB from the paper), every fit at orders 2 to 8, YIQ with the
+/// paper's plan and with chroma budgets, and the compact forms of the default fit.
 fn matrix_rows() -> Vec<MatrixRow> {
     let mut rows = Vec::new();
     for l in [0, 2, 3, 4] {
@@ -200,6 +207,12 @@ fn matrix_rows() -> Vec<MatrixRow> {
             &format!("plan=Y:{l},I:2,Q:2"),
         ));
     }
+    // The compact forms of the default fit (the best SH rows on the development capture).
+    for form in ["f16", "q8", "q6", "q5", "q4"] {
+        rows.push(MatrixRow::new("sh:4:2560", &format!("quantize={form}")));
+    }
+    rows.push(MatrixRow::new("sh:2:2560", "quantize=q8"));
+    rows.push(MatrixRow::new("sh:4:2560", "plan=Y:4,I:2,Q:2,quantize=q8"));
     rows
 }
 
@@ -211,6 +224,16 @@ pub const BACKEND: Backend = Backend {
     paper_options: "fit=projection",
     parse: parse_boxed,
     matrix_rows,
-    bench_specs: &["sh:2:2560", "sh:3:2560", "sh:4:2560", "sh:8:2560"],
+    bench_specs: &[
+        "sh:2:2560",
+        "sh:2:2560 quantize=q8",
+        "sh:2:2560 quantize=q4",
+        "sh:3:2560",
+        "sh:4:2560",
+        "sh:4:2560 quantize=f16",
+        "sh:4:2560 quantize=q8",
+        "sh:4:2560 quantize=q4",
+        "sh:8:2560",
+    ],
     paper_ns_per_point: Some(24_000.0),
 };

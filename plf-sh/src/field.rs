@@ -2,34 +2,40 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, block_count, mat3_lanes};
+use plf_core::lanes::mat3_lanes;
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
 use crate::basis::{Real, ShBasis, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
+use crate::quant::{
+    Ac, Lanes, ShQuantize, Store, StoredCoeffs, byte_lanes, code_lanes, f16_lanes, nibble_lanes,
+    u16_lanes,
+};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sh";
 
-/// Basis values kept on the stack in a single-point call; higher orders use one heap buffer per
-/// call.
-const STACK_BASIS: usize = 1024;
+/// Basis values (and their band sums) kept on the stack in a single-point call; higher orders
+/// use one heap buffer per call.
+const STACK_BASIS: usize = 2048;
 
-/// Lane basis values kept on the stack in a batch call (order 16); higher orders use one heap
-/// buffer per call.
-const STACK_LANE_BASIS: usize = 289;
+/// Lane basis values (and their band sums) kept on the stack in a batch call (order 16); higher
+/// orders use one heap buffer per call.
+const STACK_LANE_BASIS: usize = 2 * 289;
 
 /// A whole field of SH coefficients: per point, channel after channel (in the plan's colour
-/// space), (L_c + 1)^2 `f32` coefficients in index order l^2 + l + m.
+/// space), (L_c + 1)^2 coefficients in index order l^2 + l + m, as `f32` or in one of the
+/// compact forms of [`ShQuantize`].
 ///
 /// In memory the points are grouped in blocks of [`LANES`] and the coefficients interleaved
 /// within a block (coefficient j of the block's eight points side by side), so that a batch
-/// reads one contiguous run per block and evaluates eight points per vector instruction; the
-/// stored form (and [`ShField::coefficients`]) is point after point. Reconstruction evaluates
-/// the basis once per point up to the largest channel order and shares it between the channels.
+/// reads one contiguous run per block and evaluates eight points per vector instruction; a
+/// compact field keeps its codes there and decodes them in the lanes. The stored form (and
+/// [`ShField::coefficients`]) is point after point. Reconstruction evaluates the basis once per
+/// point up to the largest channel order and shares it between the channels.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ShFieldData", into = "ShFieldData")]
 pub struct ShField {
@@ -38,21 +44,31 @@ pub struct ShField {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    /// Coefficient j of block b at `blocks[b * stride + j]`, one lane per point; the last block
-    /// is padded with zeros.
-    blocks: Vec<f32x8>,
+    /// The coefficients in lane blocks; the last block is padded with zeros.
+    store: Store,
     points: usize,
     // Derived.
     counts: [usize; 3],
-    stride: usize,
     max_order: usize,
     basis: ShBasis<f32>,
     lane_basis: ShBasis<f32x8>,
     rgb: [[f32; 3]; 3],
 }
 
+/// The stored form (format version 3 on).
 #[derive(Serialize, Deserialize)]
 pub(crate) struct ShFieldData {
+    plan: ChannelPlan,
+    fit: ShFit,
+    window: BandWindow,
+    layout: SphereLayout,
+    level: u32,
+    coeffs: StoredCoeffs,
+}
+
+/// The stored form of format versions 1 and 2: f32 coefficients only.
+#[derive(Serialize, Deserialize)]
+pub(crate) struct ShFieldDataV2 {
     plan: ChannelPlan,
     fit: ShFit,
     window: BandWindow,
@@ -69,7 +85,7 @@ impl From<ShField> for ShFieldData {
             window: f.window,
             layout: f.layout,
             level: f.level,
-            coeffs: f.coefficients(),
+            coeffs: f.store.stored(f.points),
         }
     }
 }
@@ -77,12 +93,20 @@ impl From<ShField> for ShFieldData {
 impl TryFrom<ShFieldData> for ShField {
     type Error = Error;
     fn try_from(d: ShFieldData) -> Result<Self> {
+        ShField::from_stored(d.plan, d.fit, d.window, d.layout, d.level, d.coeffs)
+    }
+}
+
+impl TryFrom<ShFieldDataV2> for ShField {
+    type Error = Error;
+    fn try_from(d: ShFieldDataV2) -> Result<Self> {
         ShField::from_parts(d.plan, d.fit, d.window, d.layout, d.level, d.coeffs)
     }
 }
 
 impl ShField {
-    /// Assemble and validate a field from its stored data.
+    /// Assemble and validate a field of `f32` coefficients (point after point) from its stored
+    /// data.
     ///
     /// # Errors
     /// [`Error::Layout`] when an order exceeds [`MAX_FIELD_ORDER`], the level exceeds the
@@ -95,6 +119,17 @@ impl ShField {
         layout: SphereLayout,
         level: u32,
         coeffs: Vec<f32>,
+    ) -> Result<Self> {
+        Self::from_stored(plan, fit, window, layout, level, StoredCoeffs::F32(coeffs))
+    }
+
+    fn from_stored(
+        plan: ChannelPlan,
+        fit: ShFit,
+        window: BandWindow,
+        layout: SphereLayout,
+        level: u32,
+        coeffs: StoredCoeffs,
     ) -> Result<Self> {
         let orders = plan.budgets();
         let weights = match fit {
@@ -123,43 +158,60 @@ impl ShField {
             )));
         }
         let counts = orders.map(|o| sh_count(o as usize));
-        let stride: usize = counts.iter().sum();
-        if !coeffs.len().is_multiple_of(stride) {
-            return Err(Error::Layout(format!(
-                "sh: {} coefficients is not a whole number of points of {stride}",
-                coeffs.len()
-            )));
-        }
-        if let Some(i) = coeffs.iter().position(|c| !c.is_finite()) {
-            return Err(Error::Layout(format!(
-                "sh: coefficient {i} (point {}) is not finite",
-                i / stride
-            )));
-        }
+        let (store, points) = Store::from_stored(counts, coeffs)?;
+        Ok(Self::with_store(
+            plan, fit, window, layout, level, store, points,
+        ))
+    }
+
+    fn with_store(
+        plan: ChannelPlan,
+        fit: ShFit,
+        window: BandWindow,
+        layout: SphereLayout,
+        level: u32,
+        store: Store,
+        points: usize,
+    ) -> Self {
+        let orders = plan.budgets();
         let max_order = orders.into_iter().max().unwrap_or(0) as usize;
-        let points = coeffs.len() / stride;
-        let mut blocks = vec![f32x8::ZERO; block_count(points) * stride];
-        for (p, point) in coeffs.chunks_exact(stride).enumerate() {
-            let (b, lane) = (p / LANES, p % LANES);
-            for (slot, &c) in blocks[b * stride..(b + 1) * stride].iter_mut().zip(point) {
-                slot.as_mut_array()[lane] = c;
-            }
-        }
-        Ok(Self {
+        Self {
             plan,
             fit,
             window,
             layout,
             level,
-            blocks,
+            store,
             points,
-            counts,
-            stride,
+            counts: orders.map(|o| sh_count(o as usize)),
             max_order,
             basis: ShBasis::new(max_order),
             lane_basis: ShBasis::new(max_order),
             rgb: plan.space().to_rgb_matrix(),
-        })
+        }
+    }
+
+    /// This field with its coefficients in the compact form `form` (rounded as
+    /// [`ShQuantize`] says; `F32` keeps them as they are).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when f16 cannot hold a coefficient (naming the point).
+    pub fn quantized(&self, form: ShQuantize) -> Result<Self> {
+        let store = Store::quantize(form, self.counts, &self.coefficients())?;
+        Ok(Self::with_store(
+            self.plan,
+            self.fit,
+            self.window,
+            self.layout,
+            self.level,
+            store,
+            self.points,
+        ))
+    }
+
+    /// The form the coefficients are held and stored in.
+    pub fn quantize(&self) -> ShQuantize {
+        self.store.form
     }
 
     /// The channel plan (colour space and order per channel).
@@ -190,30 +242,28 @@ impl ShField {
     pub fn directions(&self) -> usize {
         SphereSampling::count(self.layout, self.level)
     }
-    /// All coefficients, point after point (`stride()` each), copied out of the lane blocks.
+    /// All coefficients as the field reads them (decoded from a compact form), point after
+    /// point (`stride()` each), copied out of the lane blocks.
     pub fn coefficients(&self) -> Vec<f32> {
-        let mut out = Vec::with_capacity(self.points * self.stride);
-        for p in 0..self.points {
-            out.extend((0..self.stride).map(|j| self.coefficient(p, j)));
-        }
-        out
+        self.store.values(self.points)
     }
 
-    /// Coefficient `j` (over all channels, `0 .. stride()`) of point `p`.
+    /// Coefficient `j` (over all channels, `0 .. stride()`) of point `p`, as the field reads
+    /// it.
     ///
     /// # Panics
     /// When `p` or `j` is out of range.
     #[inline]
     pub fn coefficient(&self, p: usize, j: usize) -> f32 {
         assert!(
-            p < self.points && j < self.stride,
+            p < self.points && j < self.stride(),
             "sh: coefficient {j} of point {p} is out of range"
         );
-        self.blocks[(p / LANES) * self.stride + j].as_array()[p % LANES]
+        self.store.value(p, j)
     }
     /// Coefficients per point over all channels.
     pub fn stride(&self) -> usize {
-        self.stride
+        self.store.stride()
     }
     /// The coefficients of point `p`, channel `c` (plan space), copied out of the lane blocks.
     ///
@@ -226,19 +276,34 @@ impl ShField {
             .collect()
     }
 
-    /// The scalar reference path: one point, one direction.
+    /// The scalar reference path: one point, one direction, by the operations of the lanes.
     #[inline]
     fn eval_with(&self, p: usize, local: Vec3, buf: &mut [f32]) -> [f32; 3] {
         let n = sh_count(self.max_order);
-        let basis = &mut buf[..n];
+        let (basis, sums) = buf[..2 * n].split_at_mut(n);
         self.basis.eval(local.to_array(), basis);
-        let (b, lane) = (p / LANES, p % LANES);
-        let block = &self.blocks[b * self.stride..(b + 1) * self.stride];
         let mut colour = [0.0f32; 3];
         let mut at = 0;
-        for (c, &count) in self.counts.iter().enumerate() {
-            colour[c] = channel_dot(&block[at..at + count], basis, |v| v.as_array()[lane]);
-            at += count;
+        let form = self.store.form;
+        if matches!(form, ShQuantize::F32 | ShQuantize::F16) {
+            for (c, &count) in self.counts.iter().enumerate() {
+                colour[c] = channel_dot(count, basis, |k| self.store.value(p, at + k));
+                at += count;
+            }
+        } else {
+            band_sums(self.max_order, basis, sums);
+            let zero = [form.zero(0) as f32, form.zero(1) as f32];
+            let mut slot = 0;
+            for (c, &count) in self.counts.iter().enumerate() {
+                let order = self.plan.budgets()[c] as usize;
+                let steps = &self.store.steps()[slot..];
+                let dc = self.store.code(p, at) as f32;
+                colour[c] = coded_dot(order, basis, sums, steps, zero, dc, |i| {
+                    self.store.code(p, at + 1 + i) as f32
+                });
+                at += count;
+                slot += order + 1;
+            }
         }
         plf_color::apply3(&self.rgb, colour)
     }
@@ -247,20 +312,56 @@ impl ShField {
     #[inline]
     fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8, buf: &mut [f32x8]) -> [f32x8; 3] {
         let n = sh_count(self.max_order);
-        let basis = &mut buf[..n];
+        let (basis, sums) = buf[..2 * n].split_at_mut(n);
         self.lane_basis.eval([x, y, z], basis);
-        let block = &self.blocks[b * self.stride..(b + 1) * self.stride];
+        let st = self.stride();
         let mut colour = [f32x8::ZERO; 3];
         let mut at = 0;
-        for (c, &count) in self.counts.iter().enumerate() {
-            colour[c] = channel_dot(&block[at..at + count], basis, |v| v);
-            at += count;
+        match &self.store.lanes {
+            Lanes::F32(v) => {
+                for (c, &count) in self.counts.iter().enumerate() {
+                    let v = &v[b * st + at..];
+                    colour[c] = channel_dot(count, basis, |k| v[k]);
+                    at += count;
+                }
+            }
+            Lanes::F16(v) => {
+                for (c, &count) in self.counts.iter().enumerate() {
+                    let v = &v[b * st + at..];
+                    colour[c] = channel_dot(count, basis, |k| f16_lanes(v[k]));
+                    at += count;
+                }
+            }
+            Lanes::Q { dc, ac } => {
+                band_sums(self.max_order, basis, sums);
+                let form = self.store.form;
+                let zero = [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat);
+                let mut slot = 0;
+                for (c, &count) in self.counts.iter().enumerate() {
+                    let order = self.plan.budgets()[c] as usize;
+                    let steps = &self.store.step_lanes[slot..];
+                    let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
+                    // Where the channel's codes above band 0 start.
+                    let from = b * (st - 3) + at - c;
+                    colour[c] = match ac {
+                        Ac::Bytes(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
+                            code_lanes(byte_lanes(a[from + i]))
+                        }),
+                        Ac::Nibbles(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
+                            code_lanes(nibble_lanes(a[from + i]))
+                        }),
+                    };
+                    at += count;
+                    slot += order + 1;
+                }
+            }
         }
         mat3_lanes(&self.rgb, colour)
     }
 
     fn with_buffer<R>(&self, f: impl FnOnce(&mut [f32]) -> R) -> R {
-        let n = sh_count(self.max_order);
+        // The basis values and their band sums.
+        let n = 2 * sh_count(self.max_order);
         if n <= STACK_BASIS {
             let mut stack = [0.0f32; STACK_BASIS];
             f(&mut stack)
@@ -271,7 +372,7 @@ impl ShField {
     }
 
     fn with_lane_buffer<R>(&self, f: impl FnOnce(&mut [f32x8]) -> R) -> R {
-        let n = sh_count(self.max_order);
+        let n = 2 * sh_count(self.max_order);
         if n <= STACK_LANE_BASIS {
             let mut stack = [f32x8::ZERO; STACK_LANE_BASIS];
             f(&mut stack)
@@ -282,23 +383,61 @@ impl ShField {
     }
 }
 
-/// One channel's dot product of lane-block coefficients with basis values (`T` is `f32` for the
-/// scalar path, taking one lane of each coefficient, or `f32x8` for a whole block), summed
-/// over two independent accumulators (even and odd j) so the additions are not one dependent
-/// chain. The scalar and the lane path add in the same order, so they agree bit for bit.
-#[inline]
-fn channel_dot<T: Real>(coeffs: &[f32x8], basis: &[T], pick: impl Fn(f32x8) -> T) -> T {
-    let n = coeffs.len().min(basis.len());
-    let (coeffs, basis) = (&coeffs[..n], &basis[..n]);
+/// One channel's dot product of its `count` coefficients (`coef(k)`, `T` is `f32` for the
+/// scalar path, one lane of each coefficient, or `f32x8` for a whole block) with basis values,
+/// summed over two independent accumulators (even and odd k) so the additions are not one
+/// dependent chain. The scalar and the lane path add in the same order, so they agree bit for
+/// bit.
+#[inline(always)]
+fn channel_dot<T: Real>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
+    let n = count.min(basis.len());
     let (mut even, mut odd) = (T::ZERO, T::ZERO);
-    for (c, y) in coeffs.chunks_exact(2).zip(basis.chunks_exact(2)) {
-        even = even + pick(c[0]) * y[0];
-        odd = odd + pick(c[1]) * y[1];
+    for k in (0..n - n % 2).step_by(2) {
+        even = even + coef(k) * basis[k];
+        odd = odd + coef(k + 1) * basis[k + 1];
     }
     if n % 2 == 1 {
-        even = even + pick(coeffs[n - 1]) * basis[n - 1];
+        even = even + coef(n - 1) * basis[n - 1];
     }
     even + odd
+}
+
+/// Per band l <= `order`, the sum of the band's basis values (in index order), into `sums[l]`.
+#[inline(always)]
+fn band_sums<T: Real>(order: usize, basis: &[T], sums: &mut [T]) {
+    for (l, sum) in sums.iter_mut().enumerate().take(order + 1) {
+        let mut s = T::ZERO;
+        for &y in &basis[l * l..(l + 1) * (l + 1)] {
+            s = s + y;
+        }
+        *sum = s;
+    }
+}
+
+/// One channel of order `order` stored as codes (as floats: `dc` for band 0, `ac(i)` for the
+/// i-th coefficient above it) with per-band steps `steps[l]` and zero codes `zero` (band 0,
+/// bands above): the sum over bands of step_l (sum_m q Y - z sum_m Y), which is sum (q - z)
+/// step Y with one multiply by the step per band instead of per coefficient. The scalar and the
+/// lane path run the same operations, so they agree bit for bit.
+#[inline(always)]
+fn coded_dot<T: Real>(
+    order: usize,
+    basis: &[T],
+    sums: &[T],
+    steps: &[T],
+    zero: [T; 2],
+    dc: T,
+    ac: impl Fn(usize) -> T,
+) -> T {
+    let mut acc = steps[0] * (dc * basis[0] - zero[0] * sums[0]);
+    for (l, (&sum, &step)) in sums.iter().zip(steps).enumerate().take(order + 1).skip(1) {
+        let mut band = T::ZERO;
+        for (k, &y) in basis.iter().enumerate().take((l + 1) * (l + 1)).skip(l * l) {
+            band = band + ac(k - 1) * y;
+        }
+        acc = acc + step * (band - zero[1] * sum);
+    }
+    acc
 }
 
 impl Reconstructor for ShField {
@@ -347,8 +486,12 @@ impl Representation for ShField {
             BandWindow::None => String::new(),
             w => format!(" window={w:?}").to_lowercase(),
         };
+        let form = match self.quantize() {
+            ShQuantize::F32 => String::new(),
+            q => format!(" {}", q.name()),
+        };
         format!(
-            "sh L={} {fit}{window}, {} directions ({:?} level {}), plan {}",
+            "sh L={} {fit}{window}{form}, {} directions ({:?} level {}), plan {}",
             self.max_order,
             self.directions(),
             self.layout,
@@ -381,34 +524,28 @@ impl Representation for ShField {
         if base == 0 {
             return None;
         }
-        let st = self.stride();
-        let all = self.coefficients();
-        let mut coeffs = Vec::with_capacity(n * st);
-        for i in 0..n {
-            let p = i % base;
-            coeffs.extend_from_slice(&all[p * st..(p + 1) * st]);
-        }
-        let field = ShField::from_parts(
-            self.plan(),
-            self.fit(),
-            self.window(),
-            self.layout(),
-            self.level(),
-            coeffs,
-        )
-        .ok()?;
-        Some(Box::new(field))
+        // The same form: a compact field tiles its codes.
+        Some(Box::new(Self::with_store(
+            self.plan,
+            self.fit,
+            self.window,
+            self.layout,
+            self.level,
+            self.store.tiled(base, n),
+            n,
+        )))
     }
 
     fn bytes_read_per_point(&self) -> Option<f64> {
-        // Every coefficient of the point, f32.
-        Some(4.0 * self.stride() as f64)
+        // Every coefficient of the point, in its form.
+        Some(self.store.bytes_per_point())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use plf_core::lanes::{LANES, block_count};
 
     fn field(orders: [u32; 3], points: usize) -> ShField {
         let plan = ChannelPlan::new(plf_color::ColorSpace::Yiq, orders);
@@ -447,11 +584,15 @@ mod tests {
     #[test]
     fn lane_kernel_equals_the_scalar_path_bit_for_bit() {
         // Mixed orders (recurrence and closed forms), a partial last block, every lane.
-        for orders in [[0, 0, 0], [2, 2, 2], [4, 2, 1], [5, 3, 0], [17, 8, 2]] {
-            let f = field(orders, 21);
+        let cases = [[0, 0, 0], [2, 2, 2], [4, 2, 1], [5, 3, 0], [17, 8, 2]];
+        for (orders, form) in cases
+            .into_iter()
+            .flat_map(|o| ShQuantize::ALL.map(|q| (o, q)))
+        {
+            let f = field(orders, 21).quantized(form).unwrap();
             let basis = ShBasis::<f32>::new(f.max_order());
-            let mut buf = vec![0.0f32; basis.len()];
-            let mut lane_buf = vec![f32x8::ZERO; basis.len()];
+            let mut buf = vec![0.0f32; 2 * basis.len()];
+            let mut lane_buf = vec![f32x8::ZERO; 2 * basis.len()];
             for b in 0..block_count(21) {
                 let dir = |k: usize| {
                     let t = (b * LANES + k) as f32 * 0.37;
@@ -471,7 +612,7 @@ mod tests {
                     assert_eq!(
                         got.map(f32::to_bits),
                         want.map(f32::to_bits),
-                        "orders {orders:?}, point {}",
+                        "orders {orders:?}, {form:?}, point {}",
                         b * LANES + k
                     );
                 }

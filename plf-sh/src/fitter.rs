@@ -9,6 +9,7 @@ use plf_core::{Error, Fitter, PointInput, Resampler, Result};
 use crate::basis::{ShBasis, sh_count};
 use crate::field::ShField;
 use crate::params::{ShFit, ValidShParams};
+use crate::quant::ShQuantize;
 use crate::sphere::SphereSampling;
 
 /// Sphere directions (local frame) and their tangent-plane targets.
@@ -464,13 +465,17 @@ impl Fitter for ShFitter {
         for f in fits {
             coeffs.extend_from_slice(&f.coeffs);
         }
-        ShField::from_parts(
+        let field = ShField::from_parts(
             self.params.plan(),
             self.params.fit(),
             self.params.window(),
             self.params.layout(),
             self.params.level(),
             coeffs,
-        )
+        )?;
+        match self.params.quantize() {
+            ShQuantize::F32 => Ok(field),
+            form => field.quantized(form),
+        }
     }
 }

@@ -19,6 +19,7 @@ mod basis;
 mod field;
 mod fitter;
 mod params;
+mod quant;
 mod rotate;
 mod sphere;
 pub mod splat;
@@ -32,6 +33,7 @@ pub use basis::{Real, ShBasis, eval_basis, eval_basis_batch, sh_count, sh_index}
 pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
 pub use params::{BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
+pub use quant::ShQuantize;
 pub use rotate::ShRotation;
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};
 
@@ -42,4 +44,8 @@ pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "real spherical harmonics of any order (paper section 3.2)",
     deserialize: plf_core::deserialize_validated::<field::ShFieldData, ShField>,
+    legacy: &[plf_core::Legacy {
+        through_version: 2,
+        deserialize: plf_core::deserialize_validated::<field::ShFieldDataV2, ShField>,
+    }],
 };

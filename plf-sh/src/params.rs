@@ -5,6 +5,7 @@ use plf_core::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::basis::sh_count;
+use crate::quant::ShQuantize;
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 
 /// Highest SH order a field may store (u16 in the file; 65,536 coefficients per channel).
@@ -127,6 +128,8 @@ pub struct ShParams {
     pub fit: ShFit,
     /// The band window.
     pub window: BandWindow,
+    /// The form the coefficients are stored and read in (rounded after the fit).
+    pub quantize: ShQuantize,
 }
 
 impl ShParams {
@@ -138,6 +141,7 @@ impl ShParams {
             directions,
             fit: ShFit::Projection,
             window: BandWindow::None,
+            quantize: ShQuantize::F32,
         }
     }
 
@@ -266,6 +270,10 @@ impl ValidShParams {
     /// The band window.
     pub fn window(&self) -> BandWindow {
         self.params.window
+    }
+    /// The form the coefficients are stored in.
+    pub fn quantize(&self) -> ShQuantize {
+        self.params.quantize
     }
     /// The sphere layout chosen.
     pub fn layout(&self) -> SphereLayout {

@@ -39,4 +39,5 @@ pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "truncated SVD of a tangent-plane grid (paper section 3.1)",
     deserialize: plf_core::deserialize_validated::<field::SvdFieldData, SvdField>,
+    legacy: &[],
 };

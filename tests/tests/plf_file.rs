@@ -9,7 +9,7 @@ use plf_core::glam::Vec3;
 use plf_core::{Fitter, Registry, encode};
 use plf_io::plf::{Field, MAGIC, PlfError, from_bytes, header_from_bytes, to_bytes};
 use plf_io::{IoError, read_field, write_atomically, write_field};
-use plf_sh::{ShFit, ShFitter, ShParams};
+use plf_sh::{ShField, ShFit, ShFitter, ShParams, ShQuantize};
 use plf_svd::{Lookup, SvdFitter, SvdParams};
 use plf_tests::sphere_samples;
 
@@ -273,18 +273,35 @@ fn a_failed_write_leaves_the_earlier_file_intact() {
 }
 
 /// The bytes of `f` as format version 1 wrote them: no colour encoding in the header.
+/// `f` (an SH field) as a version 1 file wrote it: no colour encoding in the header, and the
+/// payload of versions 1 and 2 (f32 coefficients, with no stored-form tag).
 fn as_version_1(f: &Field) -> Vec<u8> {
-    let v2 = to_bytes(f, "x.plf".as_ref()).unwrap();
-    let hlen = u32::from_le_bytes(v2[12..16].try_into().unwrap()) as usize;
+    let now = to_bytes(f, "x.plf".as_ref()).unwrap();
+    let hlen = u32::from_le_bytes(now[12..16].try_into().unwrap()) as usize;
     let enc = f.encoding.to_string();
     // The encoding is the header's last field: a u32 length and its bytes.
     let cut = 4 + enc.len();
+    let any: &dyn std::any::Any = f.representation.as_ref();
+    let sh = any.downcast_ref::<ShField>().expect("an SH field");
+    let payload = postcard::to_allocvec(&(
+        sh.plan(),
+        sh.fit(),
+        sh.window(),
+        sh.layout(),
+        sh.level(),
+        sh.coefficients(),
+    ))
+    .unwrap();
+    let points = 16 + hlen;
+    let n = f.points.len();
     let mut out = Vec::new();
-    out.extend_from_slice(&v2[..8]);
+    out.extend_from_slice(&now[..8]);
     out.extend_from_slice(&1u32.to_le_bytes());
     out.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
-    out.extend_from_slice(&v2[16..16 + hlen - cut]);
-    out.extend_from_slice(&v2[16 + hlen..v2.len() - 4]);
+    out.extend_from_slice(&now[16..16 + hlen - cut]);
+    out.extend_from_slice(&now[points..points + 24 * n]);
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     out
@@ -310,6 +327,89 @@ fn version_1_files_still_read_and_mean_linear_light() {
         (now.version, now.encoding),
         (plf_io::plf::VERSION, ColorEncoding::Display)
     );
+    // The old payload is not today's: read as the current version it is refused.
+    let mut relabelled = old.clone();
+    relabelled[8..12].copy_from_slice(&plf_io::plf::VERSION.to_le_bytes());
+    let end = relabelled.len() - 4;
+    let crc = crc32fast::hash(&relabelled[..end]);
+    relabelled[end..].copy_from_slice(&crc.to_le_bytes());
+    assert!(from_bytes(&relabelled, &registry()).is_err());
+}
+
+/// The SH field of `params` with its coefficients in `form`, as a file field.
+fn sh_field(order: u32, form: ShQuantize) -> Field {
+    let mut p = ShParams::paper(order, 320, ColorSpace::Rgb);
+    p.quantize = form;
+    field_of(&ShFitter::new(p.check().unwrap()).unwrap())
+}
+
+#[test]
+fn compact_sh_fields_round_trip_to_the_bit_and_cost_what_they_store() {
+    let full = sh_field(3, ShQuantize::F32);
+    let full_bytes = to_bytes(&full, "x.plf".as_ref()).unwrap().len();
+    let mut last = full_bytes;
+    for form in ShQuantize::ALL.into_iter().skip(1) {
+        let f = sh_field(3, form);
+        let bytes = to_bytes(&f, "x.plf".as_ref()).unwrap();
+        let back = from_bytes(&bytes, &registry()).unwrap();
+        assert_eq!(colours(&back), colours(&f), "{form:?}");
+        assert_eq!(back.representation.describe(), f.representation.describe());
+        assert!(
+            bytes.len() < last,
+            "{form:?}: {} bytes, not fewer than the previous form's {last}",
+            bytes.len()
+        );
+        last = bytes.len();
+        // Within half a step of the f32 field's colours (three channels' worth of steps,
+        // summed over the basis): a loose bound that still catches a wrong decoding.
+        let err = colours(&f)
+            .iter()
+            .zip(colours(&full))
+            .map(|(&a, b)| (f32::from_bits(a) - f32::from_bits(b)).abs())
+            .fold(0.0f32, f32::max);
+        let bound = match form {
+            ShQuantize::F16 => 2e-3,
+            ShQuantize::Q8 => 0.05,
+            ShQuantize::Q6 => 0.2,
+            _ => 0.5,
+        };
+        assert!(err < bound, "{form:?}: colour error {err} >= {bound}");
+    }
+}
+
+#[test]
+fn damaged_compact_sh_payloads_are_refused_by_name() {
+    let f = sh_field(2, ShQuantize::Q4);
+    let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
+    let at = 16 + hlen + 24 * f.points.len() + 8;
+    let reseal = |mut b: Vec<u8>| {
+        let end = b.len() - 4;
+        let crc = crc32fast::hash(&b[..end]);
+        b[end..].copy_from_slice(&crc.to_le_bytes());
+        b
+    };
+    // Every truncation of the payload, resealed: an error, never a panic.
+    for cut in (at..good.len() - 4).step_by(7) {
+        let mut b = good[..cut].to_vec();
+        let len = (cut - at) as u64;
+        b[at - 8..at].copy_from_slice(&len.to_le_bytes());
+        b.extend_from_slice(&[0; 4]);
+        assert!(from_bytes(&reseal(b), &registry()).is_err(), "cut at {cut}");
+    }
+    // Every byte flipped, resealed: an error or a field that reads (no panic, no NaN).
+    for i in at..good.len() - 4 {
+        let mut b = good.clone();
+        b[i] ^= 0x5a;
+        if let Ok(back) = from_bytes(&reseal(b), &registry()) {
+            assert!(
+                colours(&back)
+                    .iter()
+                    .all(|&c| f32::from_bits(c).is_finite()),
+                "byte {i}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -327,4 +427,28 @@ fn an_unknown_colour_encoding_is_refused_by_name() {
     let e = from_bytes(&b, &registry()).unwrap_err();
     assert!(matches!(e, PlfError::Header(_)), "{e}");
     assert!(e.to_string().contains("dispxay"), "{e}");
+}
+
+#[test]
+fn the_fuzz_seeds_are_valid_payloads_of_the_backend_they_pick() {
+    // A seed that no longer decodes (a stored form changed under it) would leave the fuzzer
+    // starting from garbage: each must read as today's payload of its backend.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/read_payload");
+    let backends = plf_eval::backends::BACKENDS;
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let data = std::fs::read(&path).unwrap();
+        let (&pick, payload) = data.split_first().unwrap();
+        let kind = backends[usize::from(pick) % backends.len()].kind();
+        let mut de = postcard::Deserializer::from_bytes(payload);
+        let mut erased = <dyn plf_core::erased_serde::Deserializer<'_>>::erase(&mut de);
+        let repr = registry()
+            .deserialize(kind, &mut erased)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(de.finalize().unwrap().is_empty(), "{}", path.display());
+        assert!(repr.point_count() > 0, "{}", path.display());
+        seen += 1;
+    }
+    assert!(seen >= 6, "{seen} seeds in {}", dir.display());
 }

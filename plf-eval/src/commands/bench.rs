@@ -25,8 +25,10 @@ pub struct Args {
     /// Internal: one size of the scale bench, in this process.
     #[arg(long, hide = true)]
     pub scale_one: Option<usize>,
-    /// Backends to time instead of the defaults (repeatable), in `encode --backend` syntax:
-    /// `sh:L:N`, `svd:MxN:T%`, `svd:MxN:k=K`.
+    /// Backends to time instead of the defaults (repeatable), in `encode --backend` syntax
+    /// (`sh:L:N`, `svd:MxN:T%`, `svd:MxN:k=K`, `sg:K`), optionally followed by a space and
+    /// options as `-O` takes them, on top of the backend's paper options: `"sh:4:2560
+    /// quantize=q8"`.
     #[arg(long = "spec", value_name = "SPEC")]
     pub specs: Vec<String>,
 }

@@ -383,7 +383,12 @@ fn stored_bytes_grow_linearly_with_the_point_count() {
     let b = fit(&sphere_samples(20, 60, |_, _| [0.5; 3]), ColorSpace::Rgb).stored_bytes();
     let c = fit(&sphere_samples(30, 60, |_, _| [0.5; 3]), ColorSpace::Rgb).stored_bytes();
     assert!(a > 0 && b > a);
-    assert_eq!(c - b, b - a, "a constant field costs the same per point");
+    // The same per point, up to the byte a varint length gains when it passes 2^7 or 2^14
+    // (a payload has a few such lengths).
+    assert!(
+        (c - b).abs_diff(b - a) <= 4,
+        "a constant field costs the same per point: {a}, {b}, {c} bytes for 10, 20, 30 points"
+    );
 }
 
 /// The fitter type is the backend's own; the suite only needs it to be a [`Fitter`].

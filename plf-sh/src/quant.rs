@@ -1,0 +1,858 @@
+//! Compact forms of an SH field's coefficients (`quantize=f32|f16|q8|q6|q5|q4`): how they are
+//! rounded, stored, held in memory as lane blocks and decoded in the lanes.
+//!
+//! - `f16`: every coefficient as an IEEE binary16, rounded to nearest (ties to even); a
+//!   magnitude below 2^-14 (the smallest normal f16) becomes 0, so the kernel never meets a
+//!   subnormal, and a magnitude the format cannot hold (above 65504) is an encode error.
+//! - `qB` (B = 8, 6, 5, 4): per channel and band l, a step s = (max over the field of |c| in
+//!   that band) / z with z = 2^(B-1) - 1 (z = 32767 for the band l = 0, which is stored on 16 bits
+//!   whatever B is: it is the mean colour, three numbers a point); a coefficient c is stored as
+//!   the code q = round(c / s) + z (round half away from zero) clamped to 0..=2z, and reads as
+//!   (q - z) s in `f32`, so 0 reads as exactly 0 and the error is at most s / 2.
+//!
+//! In memory the codes stay codes: the batch kernel reads them from lane blocks (16-bit lanes
+//! for f16 and the band-0 codes, 8-bit lanes for q8 to q5, 4-bit lanes for q4) and decodes them
+//! with the lanes' own arithmetic, the single-point path with the same IEEE operations on one
+//! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
+
+use plf_core::lanes::{LANES, block_count};
+use plf_core::wide::{bytemuck::cast, f32x8, i16x8, i32x8, u8x16, u16x8, u64x2};
+use plf_core::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// How an SH field stores its coefficients.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum ShQuantize {
+    /// 32-bit floats (the fit as it is).
+    #[default]
+    F32,
+    /// IEEE half floats.
+    F16,
+    /// 8-bit codes per coefficient above band 0, with per-band steps.
+    Q8,
+    /// 6-bit codes.
+    Q6,
+    /// 5-bit codes.
+    Q5,
+    /// 4-bit codes.
+    Q4,
+}
+
+impl ShQuantize {
+    /// Every form, in the order of [`ShQuantize::NAMES`].
+    pub const ALL: [ShQuantize; 6] = [
+        ShQuantize::F32,
+        ShQuantize::F16,
+        ShQuantize::Q8,
+        ShQuantize::Q6,
+        ShQuantize::Q5,
+        ShQuantize::Q4,
+    ];
+    /// The option values, as `quantize=` takes them.
+    pub const NAMES: [&'static str; 6] = ["f32", "f16", "q8", "q6", "q5", "q4"];
+
+    /// The option value of this form.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// Bits per coefficient above band 0.
+    pub fn bits(self) -> u32 {
+        [32, 16, 8, 6, 5, 4][self as usize]
+    }
+
+    /// The code form of `bits` bits (8, 6, 5 or 4).
+    fn of_bits(bits: u8) -> Option<Self> {
+        match bits {
+            8 => Some(Self::Q8),
+            6 => Some(Self::Q6),
+            5 => Some(Self::Q5),
+            4 => Some(Self::Q4),
+            _ => None,
+        }
+    }
+
+    /// The zero code z of a band: codes run 0..=2z and read as (q - z) step.
+    pub(crate) fn zero(self, band: usize) -> u32 {
+        if band == 0 {
+            32767
+        } else {
+            (1 << (self.bits() - 1)) - 1
+        }
+    }
+}
+
+/// The stored coefficients, after the field's parameters (`docs/FORMAT.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) enum StoredCoeffs {
+    /// Point after point, channel after channel, (L_c + 1)^2 each.
+    F32(Vec<f32>),
+    /// The same order, two little-endian bytes per coefficient.
+    F16(Vec<u8>),
+    /// Codes of `bits` bits.
+    Q {
+        /// 8, 6, 5 or 4.
+        bits: u8,
+        /// Per channel, per band l = 0..=L_c, the step.
+        steps: Vec<f32>,
+        /// Per point, per channel, the band-0 code as two little-endian bytes.
+        dc: Vec<u8>,
+        /// Per point, per channel, the codes of the coefficients above band 0, `bits` each,
+        /// packed from the lowest bit of the first byte up; the last byte's unused bits are 0.
+        ac: Vec<u8>,
+    },
+}
+
+/// The coefficients of the points in lane blocks.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Lanes {
+    F32(Vec<f32x8>),
+    F16(Vec<[u16; LANES]>),
+    /// Band-0 codes (three per block, one per channel) and the codes above band 0 (`stride - 3`
+    /// per block), in bytes or in nibbles (lane 2i in the low half of byte i).
+    Q {
+        dc: Vec<[u16; LANES]>,
+        ac: Ac,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Ac {
+    Bytes(Vec<[u8; LANES]>),
+    Nibbles(Vec<[u8; LANES / 2]>),
+}
+
+/// The coefficients of a field: the codes in lane blocks with what decodes them.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Store {
+    pub(crate) form: ShQuantize,
+    pub(crate) lanes: Lanes,
+    /// Per channel, per band, the step (code forms only).
+    steps: Vec<f32>,
+    /// Per channel and band, the step as lanes (code forms only).
+    pub(crate) step_lanes: Vec<f32x8>,
+    /// Per coefficient index j, the index of its band's step.
+    slots: Vec<usize>,
+    /// Per coefficient index j, its band l.
+    bands: Vec<usize>,
+    /// Coefficients per point of each channel.
+    counts: [usize; 3],
+    /// Coefficients per point.
+    stride: usize,
+}
+
+/// The band of every coefficient index of a point whose channels have `counts` coefficients.
+fn bands_of(counts: [usize; 3]) -> Vec<usize> {
+    counts
+        .iter()
+        .flat_map(|&n| (0..n).map(|i| (i as f64).sqrt() as usize))
+        .collect()
+}
+
+/// The index of a band's step in the per-channel, per-band step list.
+fn band_slots(counts: [usize; 3]) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut first = 0;
+    for &n in &counts {
+        let order = (n as f64).sqrt() as usize - 1;
+        out.extend((0..n).map(|i| first + (i as f64).sqrt() as usize));
+        first += order + 1;
+    }
+    out
+}
+
+/// f16 bits as f32 for normal numbers and zeros (the only ones a field holds): the magnitude
+/// bits moved into an f32's place and scaled by 2^112 (exact), the sign put back.
+#[inline(always)]
+pub(crate) fn f16_lanes(h: [u16; LANES]) -> f32x8 {
+    let h = i32x8::new(h.map(i32::from));
+    let magnitude = cast::<_, f32x8>((h & i32x8::splat(0x7fff)) << 13) * f32x8::splat(F16_SCALE);
+    let sign = (h & i32x8::splat(0x8000)) << 16;
+    cast(cast::<_, i32x8>(magnitude) | sign)
+}
+
+/// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
+const F16_SCALE: f32 = 5.192_297e33;
+
+/// One lane of [`f16_lanes`], by the same operations.
+#[inline]
+fn f16_scalar(h: u16) -> f32 {
+    let h = u32::from(h);
+    let magnitude = f32::from_bits((h & 0x7fff) << 13) * F16_SCALE;
+    f32::from_bits(magnitude.to_bits() | ((h & 0x8000) << 16))
+}
+
+/// Eight codes (as lane integers) as floats.
+#[inline(always)]
+pub(crate) fn code_lanes(q: i32x8) -> f32x8 {
+    f32x8::from_i32x8(q)
+}
+
+/// Eight byte codes as lane integers (zero-extended in the vector unit).
+#[inline(always)]
+pub(crate) fn byte_lanes(q: [u8; LANES]) -> i32x8 {
+    let v = u64x2::new([u64::from_le_bytes(q), 0]);
+    i32x8::from_i16x8(i16x8::from_u8x16_low(cast::<_, u8x16>(v)))
+}
+
+/// Eight 16-bit codes as lane integers.
+#[inline(always)]
+pub(crate) fn u16_lanes(q: [u16; LANES]) -> i32x8 {
+    i32x8::from_u16x8(u16x8::new(q))
+}
+
+/// Nibble lanes (lane 2i in the low half of byte i, lane 2i + 1 in its high half) as lane
+/// integers.
+#[inline(always)]
+pub(crate) fn nibble_lanes(n: [u8; LANES / 2]) -> i32x8 {
+    let b = cast::<_, u8x16>(u64x2::new([u64::from(u32::from_le_bytes(n)), 0]));
+    // Every byte twice (lanes 2i and 2i + 1 both hold byte i), then the low nibble in the even
+    // lanes and the high nibble in the odd ones.
+    let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
+    let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
+    ((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even)
+}
+
+impl Store {
+    /// f32 coefficients, point after point (`stride` each), in lane blocks.
+    pub(crate) fn from_f32(counts: [usize; 3], coeffs: &[f32]) -> Self {
+        let stride: usize = counts.iter().sum();
+        let points = coeffs.len() / stride;
+        let mut blocks = vec![f32x8::ZERO; block_count(points) * stride];
+        for (p, point) in coeffs.chunks_exact(stride).enumerate() {
+            let (b, lane) = (p / LANES, p % LANES);
+            for (slot, &c) in blocks[b * stride..(b + 1) * stride].iter_mut().zip(point) {
+                slot.as_mut_array()[lane] = c;
+            }
+        }
+        Self {
+            form: ShQuantize::F32,
+            lanes: Lanes::F32(blocks),
+            steps: Vec::new(),
+            step_lanes: Vec::new(),
+            slots: band_slots(counts),
+            bands: bands_of(counts),
+            counts,
+            stride,
+        }
+    }
+
+    /// Codes of `form`, point after point (`stride` each: f16 bits, or codes), in lane blocks.
+    fn from_codes(form: ShQuantize, counts: [usize; 3], steps: Vec<f32>, codes: &[u32]) -> Self {
+        let stride: usize = counts.iter().sum();
+        let points = codes.len() / stride;
+        let blocks = block_count(points);
+        let bands = bands_of(counts);
+        let slots = band_slots(counts);
+        let step_lanes = steps.iter().map(|&s| f32x8::splat(s)).collect();
+        let lanes = match form {
+            ShQuantize::F32 => unreachable!("f32 coefficients are not codes"),
+            ShQuantize::F16 => {
+                let mut v = vec![[0u16; LANES]; blocks * stride];
+                for (i, &q) in codes.iter().enumerate() {
+                    let (p, j) = (i / stride, i % stride);
+                    v[(p / LANES) * stride + j][p % LANES] = q as u16;
+                }
+                Lanes::F16(v)
+            }
+            _ => {
+                let ac_stride = stride - 3;
+                let z = form.zero(1) as u8;
+                // Padding lanes hold the zero code: they read as 0.
+                let mut dc = vec![[32767u16; LANES]; blocks * 3];
+                let mut bytes = vec![[z; LANES]; blocks * ac_stride];
+                for (i, &q) in codes.iter().enumerate() {
+                    let (p, j) = (i / stride, i % stride);
+                    let (b, lane) = (p / LANES, p % LANES);
+                    let c = channel_of(counts, j);
+                    if bands[j] == 0 {
+                        dc[b * 3 + c][lane] = q as u16;
+                    } else {
+                        bytes[b * ac_stride + j - c - 1][lane] = q as u8;
+                    }
+                }
+                let ac = if form == ShQuantize::Q4 {
+                    Ac::Nibbles(
+                        bytes
+                            .iter()
+                            .map(|l| std::array::from_fn(|i| l[2 * i] | (l[2 * i + 1] << 4)))
+                            .collect(),
+                    )
+                } else {
+                    Ac::Bytes(bytes)
+                };
+                Lanes::Q { dc, ac }
+            }
+        };
+        Self {
+            form,
+            lanes,
+            steps,
+            step_lanes,
+            slots,
+            bands,
+            counts,
+            stride,
+        }
+    }
+
+    /// Quantise f32 coefficients (point after point) to `form`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when f16 cannot hold a coefficient (naming the point).
+    pub(crate) fn quantize(form: ShQuantize, counts: [usize; 3], coeffs: &[f32]) -> Result<Self> {
+        let stride: usize = counts.iter().sum();
+        match form {
+            ShQuantize::F32 => Ok(Self::from_f32(counts, coeffs)),
+            ShQuantize::F16 => {
+                let codes = coeffs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &c)| {
+                        to_f16(c).ok_or_else(|| Error::InvalidParameter {
+                            name: "quantize",
+                            reason: format!(
+                                "sh: coefficient {} of point {} is {c}, beyond f16's range \
+                                 (65504): use q8 or f32",
+                                i % stride,
+                                i / stride
+                            ),
+                        })
+                    })
+                    .collect::<Result<Vec<u32>>>()?;
+                Ok(Self::from_codes(form, counts, Vec::new(), &codes))
+            }
+            _ => {
+                let bands = bands_of(counts);
+                let slots = band_slots(counts);
+                let mut scale = vec![0.0f32; slots.last().map_or(0, |s| s + 1)];
+                for point in coeffs.chunks_exact(stride) {
+                    for (j, &c) in point.iter().enumerate() {
+                        scale[slots[j]] = scale[slots[j]].max(c.abs());
+                    }
+                }
+                // The band of a step slot: slots run over the bands of each channel in turn.
+                let slot_band: Vec<usize> = counts
+                    .iter()
+                    .flat_map(|&n| 0..(n as f64).sqrt() as usize)
+                    .collect();
+                let steps: Vec<f32> = scale
+                    .iter()
+                    .zip(&slot_band)
+                    .map(|(&s, &l)| s / form.zero(l) as f32)
+                    .collect();
+                let codes: Vec<u32> = coeffs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &c)| {
+                        let j = i % stride;
+                        let z = form.zero(bands[j]);
+                        let step = steps[slots[j]];
+                        if step > 0.0 {
+                            ((c / step).round() + z as f32).clamp(0.0, (2 * z) as f32) as u32
+                        } else {
+                            z
+                        }
+                    })
+                    .collect();
+                Ok(Self::from_codes(form, counts, steps, &codes))
+            }
+        }
+    }
+
+    /// Per channel and band, the step (code forms; empty otherwise).
+    pub(crate) fn steps(&self) -> &[f32] {
+        &self.steps
+    }
+
+    /// Coefficients per point.
+    pub(crate) fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// Code (or f32 or f16 bits) of coefficient `j` of point `p`.
+    pub(crate) fn code(&self, p: usize, j: usize) -> u32 {
+        let (b, lane) = (p / LANES, p % LANES);
+        let st = self.stride;
+        match &self.lanes {
+            Lanes::F32(v) => v[b * st + j].as_array()[lane].to_bits(),
+            Lanes::F16(v) => u32::from(v[b * st + j][lane]),
+            Lanes::Q { dc, ac } => {
+                let c = channel_of(self.counts, j);
+                if self.bands[j] == 0 {
+                    u32::from(dc[b * 3 + c][lane])
+                } else {
+                    let at = b * (st - 3) + j - c - 1;
+                    match ac {
+                        Ac::Bytes(a) => u32::from(a[at][lane]),
+                        Ac::Nibbles(n) => u32::from((n[at][lane / 2] >> (4 * (lane % 2))) & 15),
+                    }
+                }
+            }
+        }
+    }
+
+    /// Coefficient `j` of point `p` as the kernel reads it.
+    pub(crate) fn value(&self, p: usize, j: usize) -> f32 {
+        let q = self.code(p, j);
+        match self.form {
+            ShQuantize::F32 => f32::from_bits(q),
+            ShQuantize::F16 => f16_scalar(q as u16),
+            form => (q as f32 - form.zero(self.bands[j]) as f32) * self.steps[self.slots[j]],
+        }
+    }
+
+    /// The codes of every point, point after point.
+    fn codes(&self, points: usize) -> Vec<u32> {
+        (0..points * self.stride)
+            .map(|i| self.code(i / self.stride, i % self.stride))
+            .collect()
+    }
+
+    /// The coefficients read back as f32, point after point.
+    pub(crate) fn values(&self, points: usize) -> Vec<f32> {
+        (0..points * self.stride)
+            .map(|i| self.value(i / self.stride, i % self.stride))
+            .collect()
+    }
+
+    /// The same codes for `n` points: point i is point i mod `points` of this store.
+    pub(crate) fn tiled(&self, points: usize, n: usize) -> Self {
+        let codes = self.codes(points);
+        let st = self.stride;
+        let tiled: Vec<u32> = (0..n)
+            .flat_map(|i| {
+                codes[(i % points) * st..(i % points + 1) * st]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        let counts = self.counts;
+        match self.form {
+            ShQuantize::F32 => {
+                let values: Vec<f32> = tiled.into_iter().map(f32::from_bits).collect();
+                Self::from_f32(counts, &values)
+            }
+            form => Self::from_codes(form, counts, self.steps.clone(), &tiled),
+        }
+    }
+
+    /// Bytes the kernel reads per point.
+    pub(crate) fn bytes_per_point(&self) -> f64 {
+        let st = self.stride as f64;
+        match self.form {
+            ShQuantize::F32 => 4.0 * st,
+            ShQuantize::F16 => 2.0 * st,
+            ShQuantize::Q4 => 6.0 + 0.5 * (st - 3.0),
+            _ => 6.0 + (st - 3.0),
+        }
+    }
+
+    /// The stored form.
+    pub(crate) fn stored(&self, points: usize) -> StoredCoeffs {
+        match self.form {
+            ShQuantize::F32 => StoredCoeffs::F32(self.values(points)),
+            ShQuantize::F16 => StoredCoeffs::F16(
+                self.codes(points)
+                    .into_iter()
+                    .flat_map(|q| (q as u16).to_le_bytes())
+                    .collect(),
+            ),
+            form => {
+                let codes = self.codes(points);
+                let mut dc = Vec::with_capacity(points * 6);
+                let mut ac = BitWriter::default();
+                for (i, &q) in codes.iter().enumerate() {
+                    if self.bands[i % self.stride] == 0 {
+                        dc.extend_from_slice(&(q as u16).to_le_bytes());
+                    } else {
+                        ac.push(q, form.bits());
+                    }
+                }
+                StoredCoeffs::Q {
+                    bits: form.bits() as u8,
+                    steps: self.steps.clone(),
+                    dc,
+                    ac: ac.finish(),
+                }
+            }
+        }
+    }
+
+    /// Validate a stored form for channels of `counts` coefficients; returns the store and the
+    /// point count.
+    ///
+    /// # Errors
+    /// [`Error::Layout`] naming what is wrong: a length that is not a whole number of points or
+    /// disagrees with the others, a value that is not finite (or an f16 that is subnormal,
+    /// infinite or NaN), a step that is not finite and >= 0, a code above its band's largest,
+    /// an unknown code width, or padding bits that are not 0.
+    pub(crate) fn from_stored(counts: [usize; 3], stored: StoredCoeffs) -> Result<(Self, usize)> {
+        let stride: usize = counts.iter().sum();
+        let layout = |m: String| Error::Layout(format!("sh: {m}"));
+        let whole = |len: usize, per: usize, what: &str| {
+            if len.is_multiple_of(per) {
+                Ok(len / per)
+            } else {
+                Err(layout(format!(
+                    "{len} {what} is not a whole number of points of {per}"
+                )))
+            }
+        };
+        match stored {
+            StoredCoeffs::F32(coeffs) => {
+                let points = whole(coeffs.len(), stride, "coefficients")?;
+                if let Some(i) = coeffs.iter().position(|c| !c.is_finite()) {
+                    return Err(layout(format!(
+                        "coefficient {i} (point {}) is not finite",
+                        i / stride
+                    )));
+                }
+                Ok((Self::from_f32(counts, &coeffs), points))
+            }
+            StoredCoeffs::F16(bytes) => {
+                let points = whole(bytes.len(), 2 * stride, "f16 coefficient bytes")?;
+                let codes: Vec<u32> = bytes
+                    .chunks_exact(2)
+                    .map(|b| u32::from(u16::from_le_bytes([b[0], b[1]])))
+                    .collect();
+                if let Some(i) = codes.iter().position(|&h| {
+                    let e = (h >> 10) & 31;
+                    e == 31 || (e == 0 && h & 0x3ff != 0)
+                }) {
+                    return Err(layout(format!(
+                        "f16 coefficient {i} (point {}) is 0x{:04x}: infinite, NaN or \
+                         subnormal, which a field never stores",
+                        i / stride,
+                        codes[i]
+                    )));
+                }
+                Ok((
+                    Self::from_codes(ShQuantize::F16, counts, Vec::new(), &codes),
+                    points,
+                ))
+            }
+            StoredCoeffs::Q {
+                bits,
+                steps,
+                dc,
+                ac,
+            } => {
+                let form = ShQuantize::of_bits(bits)
+                    .ok_or_else(|| layout(format!("code width {bits} is not 8, 6, 5 or 4")))?;
+                let slots = band_slots(counts);
+                let want = slots.last().map_or(0, |s| s + 1);
+                if steps.len() != want {
+                    return Err(layout(format!(
+                        "{} steps for {want} bands of the plan",
+                        steps.len()
+                    )));
+                }
+                if let Some((i, s)) = steps
+                    .iter()
+                    .enumerate()
+                    .find(|(_, s)| !(s.is_finite() && **s >= 0.0))
+                {
+                    return Err(layout(format!("step {i} is {s}, not a finite value >= 0")));
+                }
+                let points = whole(dc.len(), 6, "band-0 code bytes")?;
+                let ac_count = points * (stride - 3);
+                let ac_bytes = (ac_count * bits as usize).div_ceil(8);
+                if ac.len() != ac_bytes {
+                    return Err(layout(format!(
+                        "{} code bytes for {points} points of {} codes of {bits} bits \
+                         ({ac_bytes} bytes)",
+                        ac.len(),
+                        stride - 3
+                    )));
+                }
+                let bands = bands_of(counts);
+                let mut reader = BitReader::new(&ac);
+                let mut codes = Vec::with_capacity(points * stride);
+                let mut dcs = dc.chunks_exact(2);
+                for i in 0..points * stride {
+                    let j = i % stride;
+                    let q = if bands[j] == 0 {
+                        let b = dcs.next().unwrap_or(&[0, 0]);
+                        u32::from(u16::from_le_bytes([b[0], b[1]]))
+                    } else {
+                        reader.take(u32::from(bits))
+                    };
+                    let top = 2 * form.zero(bands[j]);
+                    if q > top {
+                        return Err(layout(format!(
+                            "code {q} of coefficient {j} of point {} is above its band's \
+                             largest, {top}",
+                            i / stride
+                        )));
+                    }
+                    codes.push(q);
+                }
+                if reader.rest() != 0 {
+                    return Err(layout("the code bytes' padding bits are not 0".to_owned()));
+                }
+                Ok((Self::from_codes(form, counts, steps, &codes), points))
+            }
+        }
+    }
+}
+
+/// The channel of coefficient index `j`.
+fn channel_of(counts: [usize; 3], j: usize) -> usize {
+    if j < counts[0] {
+        0
+    } else if j < counts[0] + counts[1] {
+        1
+    } else {
+        2
+    }
+}
+
+/// The f16 bits of `c` (nearest, ties to even), 0 for magnitudes below 2^-14, `None` beyond the
+/// format's range.
+fn to_f16(c: f32) -> Option<u32> {
+    let h = half::f16::from_f32(c);
+    if h.is_infinite() || h.is_nan() {
+        None
+    } else if c.abs() < f32::from(half::f16::MIN_POSITIVE) {
+        Some(0)
+    } else {
+        Some(u32::from(h.to_bits()))
+    }
+}
+
+/// Codes of a few bits each into bytes, lowest bit first.
+#[derive(Default)]
+struct BitWriter {
+    bytes: Vec<u8>,
+    acc: u32,
+    filled: u32,
+}
+
+impl BitWriter {
+    fn push(&mut self, q: u32, bits: u32) {
+        self.acc |= q << self.filled;
+        self.filled += bits;
+        while self.filled >= 8 {
+            self.bytes.push(self.acc as u8);
+            self.acc >>= 8;
+            self.filled -= 8;
+        }
+    }
+
+    fn finish(mut self) -> Vec<u8> {
+        if self.filled > 0 {
+            self.bytes.push(self.acc as u8);
+        }
+        self.bytes
+    }
+}
+
+/// The reverse of [`BitWriter`]; reads zeros past the end (lengths are checked before).
+struct BitReader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    acc: u32,
+    filled: u32,
+}
+
+impl<'a> BitReader<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        Self {
+            bytes,
+            at: 0,
+            acc: 0,
+            filled: 0,
+        }
+    }
+
+    fn take(&mut self, bits: u32) -> u32 {
+        while self.filled < bits {
+            let b = self.bytes.get(self.at).copied().unwrap_or(0);
+            self.acc |= u32::from(b) << self.filled;
+            self.at += 1;
+            self.filled += 8;
+        }
+        let q = self.acc & ((1 << bits) - 1);
+        self.acc >>= bits;
+        self.filled -= bits;
+        q
+    }
+
+    /// The bits left in the last byte read.
+    fn rest(&self) -> u32 {
+        self.acc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Coefficients of `points` points with channels of `counts`.
+    fn coeffs(counts: [usize; 3], points: usize, seed: u32) -> Vec<f32> {
+        let stride: usize = counts.iter().sum();
+        (0..points * stride)
+            .map(|i| {
+                let h = (i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed);
+                (h % 20_001) as f32 / 10_000.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// An edit of the code form's bits, steps, band-0 codes and codes above band 0.
+    type Edit<'a> = &'a dyn Fn(&mut u8, &mut Vec<f32>, &mut Vec<u8>, &mut Vec<u8>);
+
+    fn refused(stored: StoredCoeffs, needle: &str) {
+        let e = Store::from_stored([4, 4, 1], stored)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{e} does not say {needle:?}");
+    }
+
+    #[test]
+    fn damaged_stored_codes_are_refused_by_name() {
+        let counts = [4, 4, 1];
+        // 3 points of 6 codes above band 0, 5 bits: 90 bits, so the last byte has padding.
+        let q = Store::quantize(ShQuantize::Q5, counts, &coeffs(counts, 3, 1)).unwrap();
+        let StoredCoeffs::Q {
+            bits,
+            steps,
+            dc,
+            ac,
+        } = q.stored(3)
+        else {
+            panic!("a code form")
+        };
+        let with = |edit: Edit<'_>| {
+            let (mut b, mut s, mut d, mut a) = (bits, steps.clone(), dc.clone(), ac.clone());
+            edit(&mut b, &mut s, &mut d, &mut a);
+            StoredCoeffs::Q {
+                bits: b,
+                steps: s,
+                dc: d,
+                ac: a,
+            }
+        };
+        assert!(Store::from_stored(counts, with(&|_, _, _, _| {})).is_ok());
+        refused(with(&|b, _, _, _| *b = 7), "code width 7");
+        refused(with(&|_, s, _, _| s[1] = f32::NAN), "step 1 is NaN");
+        refused(with(&|_, s, _, _| s[0] = -1.0), "step 0 is -1");
+        refused(with(&|_, s, _, _| s.pop().map_or((), drop)), "steps for");
+        refused(with(&|_, _, d, _| d.push(0)), "band-0 code bytes");
+        refused(with(&|_, _, _, a| a.push(0)), "code bytes for 3 points");
+        refused(
+            with(&|_, _, _, a| *a.last_mut().unwrap() |= 0x80),
+            "padding bits",
+        );
+        // 31 is above q5's largest code, 30.
+        refused(with(&|_, _, _, a| a[0] |= 0x1f), "above its band's largest");
+        refused(
+            with(&|_, _, d, _| d[..2].copy_from_slice(&u16::MAX.to_le_bytes())),
+            "above its band's largest",
+        );
+        // Half floats that are infinite, NaN or subnormal.
+        for bad in [0x7c00u16, 0x7e00, 0x0001] {
+            let mut b = vec![0u8; 2 * 9];
+            b[..2].copy_from_slice(&bad.to_le_bytes());
+            refused(StoredCoeffs::F16(b), "f16 coefficient 0 (point 0)");
+        }
+        refused(StoredCoeffs::F16(vec![0; 3]), "not a whole number");
+        refused(StoredCoeffs::F32(vec![f32::INFINITY; 9]), "not finite");
+    }
+
+    #[test]
+    fn f16_refuses_what_it_cannot_hold_and_flushes_what_it_need_not() {
+        let e = Store::quantize(ShQuantize::F16, [1, 1, 1], &[0.5, 1e6, 0.0]).unwrap_err();
+        assert!(e.to_string().contains("point 0"), "{e}");
+        let s = Store::quantize(ShQuantize::F16, [1, 1, 1], &[1e-6, -1e-6, 1.0]).unwrap();
+        assert_eq!(s.values(1), vec![0.0, 0.0, 1.0]);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Every code form reads back within half a step of each coefficient (plus rounding),
+        /// round trips through its stored form to the same codes, and tiles to the same codes.
+        #[test]
+        fn codes_read_within_half_a_step_and_round_trip(
+            orders in proptest::array::uniform3(0usize..5),
+            points in 1usize..20,
+            seed in any::<u32>(),
+            form in 1usize..6,
+        ) {
+            let form = ShQuantize::ALL[form];
+            let counts = orders.map(|o| (o + 1) * (o + 1));
+            let c = coeffs(counts, points, seed);
+            let q = Store::quantize(form, counts, &c).unwrap();
+            let back = q.values(points);
+            let stride: usize = counts.iter().sum();
+            for (i, (&v, &b)) in c.iter().zip(&back).enumerate() {
+                let j = i % stride;
+                let half_step = match form {
+                    // Half an f16 unit in the last place, or the flush below 2^-14.
+                    ShQuantize::F16 => (v.abs() * 2f32.powi(-11)).max(2f32.powi(-14)),
+                    _ => q.steps[q.slots[j]] / 2.0,
+                };
+                prop_assert!(
+                    (v - b).abs() <= half_step * (1.0 + 1e-5) + 4.0 * f32::EPSILON * v.abs(),
+                    "{form:?} coefficient {j} of point {}: {v} read as {b}",
+                    i / stride
+                );
+            }
+            let (again, n) = Store::from_stored(counts, q.stored(points)).unwrap();
+            prop_assert_eq!(n, points);
+            prop_assert_eq!(again.codes(points), q.codes(points));
+            let tiled = q.tiled(points, 2 * points + 3);
+            let codes = tiled.codes(2 * points + 3);
+            prop_assert_eq!(&codes[..points * stride], &q.codes(points)[..]);
+            prop_assert_eq!(&codes[points * stride..2 * points * stride], &q.codes(points)[..]);
+        }
+    }
+
+    #[test]
+    fn the_lane_f16_decoding_is_exact_for_every_value_a_field_stores() {
+        for h in 0..=u16::MAX {
+            let e = (h >> 10) & 31;
+            if e == 31 || (e == 0 && h & 0x3ff != 0) {
+                continue;
+            }
+            let want = half::f16::from_bits(h).to_f32();
+            let lanes = f16_lanes([h; LANES]);
+            assert_eq!(lanes.as_array()[3].to_bits(), want.to_bits(), "0x{h:04x}");
+            assert_eq!(f16_scalar(h).to_bits(), want.to_bits(), "0x{h:04x}");
+        }
+    }
+
+    #[test]
+    fn bits_pack_and_unpack_at_every_width() {
+        for bits in [4u32, 5, 6, 8] {
+            let codes: Vec<u32> = (0..37).map(|i| (i * 7 + 3) % (1 << bits)).collect();
+            let mut w = BitWriter::default();
+            for &q in &codes {
+                w.push(q, bits);
+            }
+            let bytes = w.finish();
+            assert_eq!(bytes.len(), (37 * bits as usize).div_ceil(8));
+            let mut r = BitReader::new(&bytes);
+            let back: Vec<u32> = (0..37).map(|_| r.take(bits)).collect();
+            assert_eq!(back, codes, "{bits} bits");
+            assert_eq!(r.rest(), 0);
+        }
+    }
+
+    #[test]
+    fn bands_and_counts_agree() {
+        let counts = [9, 4, 1];
+        assert_eq!(
+            bands_of(counts),
+            vec![0, 1, 1, 1, 2, 2, 2, 2, 2, 0, 1, 1, 1, 0]
+        );
+        let channels: Vec<usize> = (0..14).map(|j| channel_of(counts, j)).collect();
+        assert_eq!(channels, [vec![0; 9], vec![1; 4], vec![2]].concat());
+        assert_eq!(
+            band_slots(counts),
+            vec![0, 1, 1, 1, 2, 2, 2, 2, 2, 3, 4, 4, 4, 5]
+        );
+    }
+}
