@@ -24,6 +24,7 @@ mod error;
 pub mod frame;
 mod interpolant;
 pub mod lanes;
+pub mod octahedral;
 mod points;
 mod registry;
 mod representation;

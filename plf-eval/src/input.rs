@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use plf_color::ColorEncoding;
 use plf_core::{EncodeReport, Encoder, SampleSet, SampleSetBuilder};
 use plf_io::capture::{CAPTURE_ENCODING, CaptureOptions, Dataset, Sampling};
-use plf_io::plf::Field;
+use plf_io::plf::{Compression, Field, PointForm, WriteOptions};
 
 use crate::error::{Context, Error, Result};
 use crate::matrix::Evaluation;
@@ -55,6 +55,57 @@ impl From<EncodingArg> for ColorEncoding {
         match a {
             EncodingArg::Display => Self::Display,
             EncodingArg::Linear => Self::Linear,
+        }
+    }
+}
+
+/// How a command lays out the `.plf` files it writes (or, for `matrix`, measures): the form of
+/// the points and the compression of what follows the header (`docs/FORMAT.md`).
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct LayoutArgs {
+    /// How the points are stored: `f32` (exact, 24 bytes a point) or `compact` (positions on
+    /// 3 x 16 bits of the bounding box, normals octahedral on 2 x 16 bits: 10 bytes a point;
+    /// positions within half a step, extent / 131070 per axis, normals within 1e-4 rad). A
+    /// compact file's field is evaluated on the points it reads back as.
+    #[arg(long = "points", value_enum, default_value = "f32")]
+    pub points: PointsArg,
+    /// Lossless compression of everything after the header: `none`, or `zstd` (one Zstandard
+    /// frame, level 19).
+    #[arg(long = "compress", value_enum, default_value = "none")]
+    pub compress: CompressArg,
+}
+
+/// `--points`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum PointsArg {
+    /// Positions and normals as f32 (exact).
+    #[default]
+    F32,
+    /// Positions on 16 bits of the bounding box, normals octahedral on 2 x 16 bits.
+    Compact,
+}
+
+/// `--compress`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum CompressArg {
+    /// Stored as it is.
+    #[default]
+    None,
+    /// One Zstandard frame.
+    Zstd,
+}
+
+impl From<LayoutArgs> for WriteOptions {
+    fn from(a: LayoutArgs) -> Self {
+        WriteOptions {
+            points: match a.points {
+                PointsArg::F32 => PointForm::F32,
+                PointsArg::Compact => PointForm::Compact,
+            },
+            compression: match a.compress {
+                CompressArg::None => Compression::None,
+                CompressArg::Zstd => Compression::Zstd,
+            },
         }
     }
 }

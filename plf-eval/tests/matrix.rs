@@ -142,7 +142,8 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         .into_iter()
         .find(|r| r.label() == "svd:20x20:10% rgb paper")
         .unwrap();
-    let a = run_row(&paper, &eval, &eyes).unwrap();
+    let layout = plf_io::plf::WriteOptions::default();
+    let a = run_row(&paper, &eval, &eyes, &layout, eval.samples.points()).unwrap();
     let file = plf_io::plf::to_bytes(
         &plf_io::plf::Field {
             points: eval.samples.points().clone(),
@@ -168,11 +169,31 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         heldout: sim2.heldout,
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
     };
-    let r = run_row(&RowSpec::new("sh:2:320", ""), &e2, &eyes).unwrap();
+    let r = run_row(
+        &RowSpec::new("sh:2:320", ""),
+        &e2,
+        &eyes,
+        &layout,
+        e2.samples.points(),
+    )
+    .unwrap();
     assert!(
         r.result.psnr_heldout_db > 120.0,
         "{}",
         r.result.psnr_heldout_db
+    );
+    // Compact, compressed files: smaller, and the row scored on the points they read back.
+    let compact = plf_io::plf::WriteOptions {
+        points: plf_io::plf::PointForm::Compact,
+        compression: plf_io::plf::Compression::Zstd,
+    };
+    let cloud = compact.points.apply(e2.samples.points()).unwrap();
+    let c = run_row(&RowSpec::new("sh:2:320", ""), &e2, &eyes, &compact, &cloud).unwrap();
+    assert!(c.result.file_bytes < r.result.file_bytes);
+    assert!(
+        c.result.psnr_heldout_db > 60.0,
+        "{}",
+        c.result.psnr_heldout_db
     );
 }
 

@@ -38,6 +38,113 @@ pub struct Field {
     pub encoding: ColorEncoding,
 }
 
+/// How a file stores its points (`docs/FORMAT.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum PointForm {
+    /// Positions and normals as 3 x f32 each (24 bytes a point): exact.
+    #[default]
+    F32,
+    /// Positions as 3 x u16 steps of the points' bounding box (the error at most half a step,
+    /// the box's extent / 131070 per axis) and normals in the octahedral encoding on 2 x u16
+    /// (below 1e-4 rad; [`plf_core::octahedral`]): 10 bytes a point.
+    Compact,
+}
+
+impl PointForm {
+    /// Every form, in the order of [`PointForm::NAMES`].
+    pub const ALL: [PointForm; 2] = [PointForm::F32, PointForm::Compact];
+    /// The names files and command lines use.
+    pub const NAMES: [&'static str; 2] = ["f32", "compact"];
+
+    /// The name of this form.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// The points as a file of this form reads them back, bit for bit.
+    ///
+    /// # Errors
+    /// [`plf_core::Error`] when a decoded point is invalid (a compact form of positions so far
+    /// apart that a step overflows `f32`).
+    pub fn apply(self, cloud: &PointCloud) -> plf_core::Result<PointCloud> {
+        match self {
+            PointForm::F32 => Ok(cloud.clone()),
+            PointForm::Compact => {
+                let mut bytes = Vec::new();
+                write_points(&mut bytes, cloud, self);
+                let (positions, normals) = compact_points(&bytes, cloud.len())
+                    .map_err(|e| plf_core::Error::Layout(e.to_string()))?;
+                PointCloud::new(positions, normals)
+            }
+        }
+    }
+}
+
+/// The value of `all` whose name in `names` is `s`, or an error naming `what` and the choices.
+fn by_name<T: Copy>(
+    s: &str,
+    names: &[&str],
+    all: &[T],
+    what: &str,
+) -> std::result::Result<T, String> {
+    names
+        .iter()
+        .position(|n| *n == s)
+        .map(|i| all[i])
+        .ok_or_else(|| format!("{what} {s:?} is not one of `{}`", names.join("`, `")))
+}
+
+impl std::str::FromStr for PointForm {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        by_name(s, &Self::NAMES, &Self::ALL, "point form")
+    }
+}
+
+/// How a file compresses what follows its header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Compression {
+    /// Stored as it is.
+    #[default]
+    None,
+    /// One Zstandard frame (lossless).
+    Zstd,
+}
+
+impl Compression {
+    /// Every compression, in the order of [`Compression::NAMES`].
+    pub const ALL: [Compression; 2] = [Compression::None, Compression::Zstd];
+    /// The names files and command lines use.
+    pub const NAMES: [&'static str; 2] = ["none", "zstd"];
+
+    /// The name of this compression.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        by_name(s, &Self::NAMES, &Self::ALL, "compression")
+    }
+}
+
+/// How [`to_bytes_with`] lays a file out. The default is exact points and no compression,
+/// what [`to_bytes`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WriteOptions {
+    /// The points' form.
+    pub points: PointForm,
+    /// The compression of what follows the header.
+    pub compression: Compression,
+}
+
+impl WriteOptions {
+    /// The Zstandard level [`Compression::Zstd`] writes with (readers need no level).
+    pub const ZSTD_LEVEL: i32 = 19;
+}
+
 /// Why a `.plf` file was refused. Each has its own variant so a caller can act on it.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
@@ -97,11 +204,102 @@ fn put_str(out: &mut Vec<u8>, s: &str) {
     out.extend_from_slice(s.as_bytes());
 }
 
-/// Serialise a field to bytes (the whole file).
+/// Serialise a field to bytes (the whole file), with exact points and no compression.
 ///
 /// # Errors
 /// [`IoError::Format`] when the representation fails to serialise.
 pub fn to_bytes(field: &Field, path: &Path) -> Result<Vec<u8>> {
+    to_bytes_with(field, path, &WriteOptions::default())
+}
+
+/// The points section of a file in `form` (`docs/FORMAT.md`).
+fn write_points(out: &mut Vec<u8>, cloud: &PointCloud, form: PointForm) {
+    match form {
+        PointForm::F32 => {
+            for v in cloud.positions().iter().chain(cloud.normals()) {
+                for c in v.to_array() {
+                    out.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+        }
+        PointForm::Compact => {
+            // Per axis the smallest coordinate and a step of 1/65535 of the extent.
+            let (lo, hi) = cloud
+                .positions()
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(*p), hi.max(*p))
+                });
+            let lo = if cloud.is_empty() { Vec3::ZERO } else { lo };
+            let step: [f32; 3] = std::array::from_fn(|k| {
+                ((f64::from(hi[k]) - f64::from(lo[k])).max(0.0) / 65535.0) as f32
+            });
+            for c in lo.to_array().into_iter().chain(step) {
+                out.extend_from_slice(&c.to_le_bytes());
+            }
+            for p in cloud.positions() {
+                for k in 0..3 {
+                    let q = if step[k] > 0.0 {
+                        ((f64::from(p[k]) - f64::from(lo[k])) / f64::from(step[k]))
+                            .round()
+                            .clamp(0.0, 65535.0) as u16
+                    } else {
+                        0
+                    };
+                    out.extend_from_slice(&q.to_le_bytes());
+                }
+            }
+            for n in cloud.normals() {
+                for q in plf_core::octahedral::encode(n.to_array()) {
+                    out.extend_from_slice(&q.to_le_bytes());
+                }
+            }
+        }
+    }
+}
+
+/// Bytes of the points section of `n` points in `form`, `None` when it overflows.
+fn points_bytes(n: u64, form: PointForm) -> Option<u64> {
+    match form {
+        PointForm::F32 => n.checked_mul(POINT_BYTES as u64),
+        PointForm::Compact => n.checked_mul(10)?.checked_add(24),
+    }
+}
+
+/// Decode a compact points section of `n` points (its length checked by the caller): the
+/// positions min + q step (f32) and the octahedral normals.
+fn compact_points(bytes: &[u8], n: usize) -> std::result::Result<(Vec<Vec3>, Vec<Vec3>), PlfError> {
+    let f = |i: usize| f32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    let u = |i: usize| u16::from_le_bytes([bytes[i], bytes[i + 1]]);
+    let lo = Vec3::new(f(0), f(4), f(8));
+    let step = Vec3::new(f(12), f(16), f(20));
+    if !(lo.is_finite() && step.is_finite() && step.min_element() >= 0.0) {
+        return Err(PlfError::Points(format!(
+            "compact positions: origin {lo} and step {step} must be finite, the step >= 0"
+        )));
+    }
+    let positions = (0..n)
+        .map(|i| {
+            let at = 24 + 6 * i;
+            let q = Vec3::new(f32::from(u(at)), f32::from(u(at + 2)), f32::from(u(at + 4)));
+            lo + q * step
+        })
+        .collect();
+    let normals = (0..n)
+        .map(|i| {
+            let at = 24 + 6 * n + 4 * i;
+            Vec3::from(plf_core::octahedral::decode([u(at), u(at + 2)]))
+        })
+        .collect();
+    Ok((positions, normals))
+}
+
+/// Serialise a field to bytes (the whole file) with the points in `options.points` and what
+/// follows the header compressed as `options.compression`.
+///
+/// # Errors
+/// [`IoError::Format`] when the representation fails to serialise or the compression fails.
+pub fn to_bytes_with(field: &Field, path: &Path, options: &WriteOptions) -> Result<Vec<u8>> {
     let payload = postcard::to_allocvec::<dyn Representation>(field.representation.as_ref())
         .map_err(|e| IoError::format(path, format!("serialising the payload: {e}")))?;
     let mut header = Vec::new();
@@ -113,25 +311,26 @@ pub fn to_bytes(field: &Field, path: &Path) -> Result<Vec<u8>> {
     put_str(&mut header, &field.representation.describe());
     put_str(&mut header, &field.source);
     put_str(&mut header, field.encoding.name());
-    let mut out = Vec::with_capacity(
-        PREAMBLE_BYTES + header.len() + POINT_BYTES * n as usize + payload.len() + 12,
-    );
+    put_str(&mut header, options.points.name());
+    put_str(&mut header, options.compression.name());
+    let mut body = Vec::with_capacity(POINT_BYTES * n as usize + payload.len() + 8);
+    write_points(&mut body, &field.points, options.points);
+    body.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    body.extend_from_slice(&payload);
+    let mut out = Vec::with_capacity(PREAMBLE_BYTES + header.len() + body.len() + 12);
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.extend_from_slice(&(header.len() as u32).to_le_bytes());
     out.extend_from_slice(&header);
-    for v in field
-        .points
-        .positions()
-        .iter()
-        .chain(field.points.normals())
-    {
-        for c in v.to_array() {
-            out.extend_from_slice(&c.to_le_bytes());
+    match options.compression {
+        Compression::None => out.extend_from_slice(&body),
+        Compression::Zstd => {
+            let frame = zstd::bulk::compress(&body, WriteOptions::ZSTD_LEVEL)
+                .map_err(|e| IoError::format(path, format!("compressing: {e}")))?;
+            out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+            out.extend_from_slice(&frame);
         }
     }
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&payload);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     Ok(out)
@@ -142,7 +341,15 @@ pub fn to_bytes(field: &Field, path: &Path) -> Result<Vec<u8>> {
 /// # Errors
 /// [`IoError`] naming the file.
 pub fn write_field(path: &Path, field: &Field) -> Result<()> {
-    let bytes = to_bytes(field, path)?;
+    write_field_with(path, field, &WriteOptions::default())
+}
+
+/// Write a field to `path` atomically, laid out as `options` says ([`to_bytes_with`]).
+///
+/// # Errors
+/// [`IoError`] naming the file.
+pub fn write_field_with(path: &Path, field: &Field, options: &WriteOptions) -> Result<()> {
+    let bytes = to_bytes_with(field, path, options)?;
     write_atomically(path, |w: &mut dyn Write| {
         w.write_all(&bytes).map_err(|e| IoError::io(path, e))
     })
@@ -204,17 +411,29 @@ pub struct PlfHeader {
     pub source: String,
     /// The colour encoding of the values (version 1: linear).
     pub encoding: ColorEncoding,
+    /// How the points are stored (before version 3: f32).
+    pub point_form: PointForm,
+    /// How what follows the header is compressed (before version 3: not).
+    pub compression: Compression,
     /// Bytes of the payload.
     pub payload_bytes: u64,
     /// Bytes of the whole file.
     pub file_bytes: u64,
 }
 
-/// Check a whole file's structure and checksum; returns the header and where the points and
-/// payload lie. Allocates nothing proportional to any length read from the file.
-fn check(
-    bytes: &[u8],
-) -> std::result::Result<(PlfHeader, usize, std::ops::Range<usize>), PlfError> {
+/// A checked file: its header, and the bytes after it (the file itself, or the decompressed
+/// body) with where the points and the payload lie in them.
+struct Checked<'a> {
+    head: PlfHeader,
+    body: std::borrow::Cow<'a, [u8]>,
+    points_at: usize,
+    payload: std::ops::Range<usize>,
+}
+
+/// Check a whole file's structure and checksum (and decompress it). Allocates nothing
+/// proportional to any length read from the file, except a compressed body, whose stated
+/// length is checked against the memory limit first.
+fn check(bytes: &[u8]) -> std::result::Result<Checked<'_>, PlfError> {
     let mut c = Cursor { bytes, at: 0 };
     let magic = c.take(8, "magic").map_err(|_| PlfError::BadMagic)?;
     if magic != MAGIC {
@@ -259,28 +478,99 @@ fn check(
     } else {
         ColorEncoding::Linear
     };
+    let (point_form, compression) = if version >= 3 {
+        let p = h.string("point form")?;
+        let z = h.string("compression")?;
+        (
+            p.parse::<PointForm>().map_err(PlfError::Header)?,
+            z.parse::<Compression>().map_err(PlfError::Header)?,
+        )
+    } else {
+        (PointForm::F32, Compression::None)
+    };
     if h.at != header.len() {
         return Err(PlfError::Header(format!(
             "{} unexpected bytes after the header's fields",
             header.len() - h.at
         )));
     }
-    let points_at = c.at;
-    let need = points
-        .checked_mul(POINT_BYTES as u64)
+    let need = points_bytes(points, point_form)
         .ok_or_else(|| PlfError::Header(format!("point count {points} is absurd")))?;
-    c.take(need, "points")?;
-    let plen = c.u64("payload length")?;
-    let payload_at = c.at;
-    c.take(plen, "payload")?;
-    let stored = c.u32("checksum")?;
-    let rest = (bytes.len() - c.at) as u64;
-    if rest > 0 {
-        return Err(PlfError::TrailingBytes(rest));
-    }
-    let computed = crc32fast::hash(&bytes[..bytes.len() - 4]);
-    if stored != computed {
-        return Err(PlfError::Checksum { stored, computed });
+    // The checksum covers every stored byte: check it first when the body must be
+    // decompressed, after the lengths otherwise (a truncation is then named by its field).
+    let crc = |bytes: &[u8]| -> std::result::Result<(), PlfError> {
+        let end = bytes.len() - 4;
+        let stored =
+            u32::from_le_bytes([bytes[end], bytes[end + 1], bytes[end + 2], bytes[end + 3]]);
+        let computed = crc32fast::hash(&bytes[..end]);
+        if stored == computed {
+            Ok(())
+        } else {
+            Err(PlfError::Checksum { stored, computed })
+        }
+    };
+    let body = match compression {
+        Compression::None => std::borrow::Cow::Borrowed(bytes),
+        Compression::Zstd => {
+            let len = c.u64("decompressed length")?;
+            let have = (bytes.len() - c.at) as u64;
+            if have < 4 {
+                return Err(PlfError::Truncated {
+                    what: "checksum",
+                    need: 4,
+                    at: c.at as u64,
+                    have,
+                });
+            }
+            crc(bytes)?;
+            let limit = crate::files::max_binary_bytes();
+            if len > limit {
+                return Err(PlfError::Header(format!(
+                    "a decompressed length of {len} bytes exceeds this machine's limit of {limit}"
+                )));
+            }
+            let frame = &bytes[c.at..bytes.len() - 4];
+            let body = zstd::bulk::decompress(frame, len as usize).map_err(|e| {
+                PlfError::Payload(format!("the compressed body does not decompress: {e}"))
+            })?;
+            if body.len() as u64 != len {
+                return Err(PlfError::Payload(format!(
+                    "the compressed body decompresses to {} bytes, not the {len} stated",
+                    body.len()
+                )));
+            }
+            std::borrow::Cow::Owned(body)
+        }
+    };
+    // Offsets in the file, or in the decompressed body.
+    let mut b = Cursor {
+        bytes: &body,
+        at: if compression == Compression::None {
+            c.at
+        } else {
+            0
+        },
+    };
+    let points_at = b.at;
+    b.take(need, "points")?;
+    let plen = b.u64("payload length")?;
+    let payload_at = b.at;
+    b.take(plen, "payload")?;
+    match compression {
+        Compression::None => {
+            b.u32("checksum")?;
+            let rest = (bytes.len() - b.at) as u64;
+            if rest > 0 {
+                return Err(PlfError::TrailingBytes(rest));
+            }
+            crc(bytes)?;
+        }
+        Compression::Zstd => {
+            let rest = (body.len() - b.at) as u64;
+            if rest > 0 {
+                return Err(PlfError::TrailingBytes(rest));
+            }
+        }
     }
     let head = PlfHeader {
         version,
@@ -289,10 +579,17 @@ fn check(
         parameters,
         source,
         encoding,
+        point_form,
+        compression,
         payload_bytes: plen,
         file_bytes: bytes.len() as u64,
     };
-    Ok((head, points_at, payload_at..payload_at + plen as usize))
+    Ok(Checked {
+        head,
+        body,
+        points_at,
+        payload: payload_at..payload_at + plen as usize,
+    })
 }
 
 /// Read only the header of a `.plf` file in memory (structure and checksum verified).
@@ -300,7 +597,7 @@ fn check(
 /// # Errors
 /// A [`PlfError`] saying what is wrong.
 pub fn header_from_bytes(bytes: &[u8]) -> std::result::Result<PlfHeader, PlfError> {
-    check(bytes).map(|(h, _, _)| h)
+    check(bytes).map(|c| c.head)
 }
 
 /// Decode a whole `.plf` file in memory with the backends of `registry`.
@@ -309,7 +606,17 @@ pub fn header_from_bytes(bytes: &[u8]) -> std::result::Result<PlfHeader, PlfErro
 /// A [`PlfError`]: each damage has its own variant; never a panic, and no allocation larger
 /// than the input.
 pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Field, PlfError> {
-    let (head, points_at, payload) = check(bytes)?;
+    let Checked {
+        head,
+        body,
+        points_at,
+        payload,
+    } = check(bytes)?;
+    let bytes: &[u8] = &body;
+    let where_ = match head.compression {
+        Compression::None => "file offset",
+        Compression::Zstd => "decompressed body offset",
+    };
     let reg = registry.get(&head.kind).map_err(|_| {
         PlfError::UnknownKind(
             head.kind.clone(),
@@ -328,8 +635,10 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
             })
             .collect()
     };
-    let positions = floats(points_at, n);
-    let normals = floats(points_at + 12 * n, n);
+    let (positions, normals) = match head.point_form {
+        PointForm::F32 => (floats(points_at, n), floats(points_at + 12 * n, n)),
+        PointForm::Compact => compact_points(&bytes[points_at..], n)?,
+    };
     let points =
         PointCloud::new(positions, normals).map_err(|e| PlfError::Points(e.to_string()))?;
     let payload_bytes = &bytes[payload.clone()];
@@ -351,7 +660,7 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
             m => m,
         };
         PlfError::Payload(format!(
-            "does not decode as `{}` (stopped at payload byte {used} of {}, file offset {}): {e}",
+            "does not decode as `{}` (stopped at payload byte {used} of {}, {where_} {}): {e}",
             head.kind,
             payload_bytes.len(),
             payload.start + used
@@ -359,7 +668,7 @@ pub fn from_bytes(bytes: &[u8], registry: &Registry) -> std::result::Result<Fiel
     })?;
     if used != payload_bytes.len() {
         return Err(PlfError::Payload(format!(
-            "{} unexpected bytes after the `{}` data (payload byte {used} of {}, file offset {})",
+            "{} unexpected bytes after the `{}` data (payload byte {used} of {}, {where_} {})",
             payload_bytes.len() - used,
             head.kind,
             payload_bytes.len(),

@@ -8,6 +8,7 @@
 //! 0..=255 with step = (hi - lo) / 255 (q = 0 when hi = lo), and read as lo + q step (f32).
 //! The error is at most step / 2: for display values in [0, 1], half an 8-bit step.
 
+use plf_core::octahedral::{decode as decode_axis, encode as encode_axis};
 use plf_core::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -47,32 +48,6 @@ fn q8(v: f32, r: [f32; 2]) -> u8 {
 
 fn dq8(q: u8, r: [f32; 2]) -> f32 {
     r[0] + f32::from(q) * step(r)
-}
-
-fn sign(x: f64) -> f64 {
-    if x < 0.0 { -1.0 } else { 1.0 }
-}
-
-/// A unit vector on two 16-bit integers (octahedral: the vector over its L1 norm, the lower
-/// half folded over the diagonals). The angular error is below 1e-4 rad.
-fn encode_axis(a: [f32; 3]) -> [u16; 2] {
-    let [x, y, z] = a.map(f64::from);
-    let l1 = (x.abs() + y.abs() + z.abs()).max(f64::MIN_POSITIVE);
-    let (mut u, mut v) = (x / l1, y / l1);
-    if z < 0.0 {
-        (u, v) = ((1.0 - v.abs()) * sign(u), (1.0 - u.abs()) * sign(v));
-    }
-    [u, v].map(|t| ((t * 0.5 + 0.5) * 65535.0).round().clamp(0.0, 65535.0) as u16)
-}
-
-fn decode_axis(q: [u16; 2]) -> [f32; 3] {
-    let [mut u, mut v] = q.map(|t| f64::from(t) / 65535.0 * 2.0 - 1.0);
-    let z = 1.0 - u.abs() - v.abs();
-    if z < 0.0 {
-        (u, v) = ((1.0 - v.abs()) * sign(u), (1.0 - u.abs()) * sign(v));
-    }
-    let l = (u * u + v * v + z * z).sqrt();
-    [u / l, v / l, z / l].map(|c| c as f32)
 }
 
 fn encode_sharpness(s: f32, max: f32) -> u8 {
@@ -209,47 +184,6 @@ pub(crate) fn dequantize(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_octahedral_axis_is_unit_and_within_1e4_rad_everywhere() {
-        let mut worst = 0.0f64;
-        for i in 0..20_000 {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / 20_000.0;
-            let a = i as f64 * 2.399_963;
-            let r = (1.0 - z * z).sqrt();
-            let d = [r * a.cos(), r * a.sin(), z].map(|c| c as f32);
-            let back = decode_axis(encode_axis(d));
-            let len = back
-                .iter()
-                .map(|c| f64::from(*c).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            assert!((len - 1.0).abs() < 1e-6);
-            // The angle as 2 asin(|a - b| / 2), accurate for small angles (acos of the dot
-            // product is not).
-            let chord: f64 = d
-                .iter()
-                .zip(back)
-                .map(|(a, b)| (f64::from(*a) - f64::from(b)).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            worst = worst.max(2.0 * (chord / 2.0).asin());
-        }
-        assert!(worst < 1e-4, "worst angular error {worst:e} rad");
-        // The poles and the equator's corners.
-        for d in [
-            [0.0, 0.0, 1.0],
-            [0.0, 0.0, -1.0],
-            [1.0, 0.0, 0.0],
-            [0.0, -1.0, 0.0f32],
-        ] {
-            let back = decode_axis(encode_axis(d));
-            assert!(
-                d.iter().zip(back).all(|(a, b)| (a - b).abs() < 1e-4),
-                "{d:?} {back:?}"
-            );
-        }
-    }
 
     #[test]
     fn a_range_of_nan_or_reversed_and_lengths_that_disagree_are_refused() {

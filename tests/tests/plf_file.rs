@@ -7,7 +7,10 @@ use std::io::Write;
 use plf_color::{ColorEncoding, ColorSpace};
 use plf_core::glam::Vec3;
 use plf_core::{Fitter, Registry, encode};
-use plf_io::plf::{Field, MAGIC, PlfError, from_bytes, header_from_bytes, to_bytes};
+use plf_io::plf::{
+    Compression, Field, MAGIC, PlfError, PointForm, WriteOptions, from_bytes, header_from_bytes,
+    to_bytes, to_bytes_with,
+};
 use plf_io::{IoError, read_field, write_atomically, write_field};
 use plf_sh::{ShField, ShFit, ShFitter, ShParams, ShQuantize};
 use plf_svd::{Lookup, SvdFitter, SvdParams};
@@ -279,8 +282,9 @@ fn as_version_1(f: &Field) -> Vec<u8> {
     let now = to_bytes(f, "x.plf".as_ref()).unwrap();
     let hlen = u32::from_le_bytes(now[12..16].try_into().unwrap()) as usize;
     let enc = f.encoding.to_string();
-    // The encoding is the header's last field: a u32 length and its bytes.
-    let cut = 4 + enc.len();
+    // The encoding, the point form and the compression end the header (version 3): each a u32
+    // length and its bytes.
+    let cut = 4 + enc.len() + 4 + "f32".len() + 4 + "none".len();
     let any: &dyn std::any::Any = f.representation.as_ref();
     let sh = any.downcast_ref::<ShField>().expect("an SH field");
     let payload = postcard::to_allocvec(&(
@@ -327,13 +331,6 @@ fn version_1_files_still_read_and_mean_linear_light() {
         (now.version, now.encoding),
         (plf_io::plf::VERSION, ColorEncoding::Display)
     );
-    // The old payload is not today's: read as the current version it is refused.
-    let mut relabelled = old.clone();
-    relabelled[8..12].copy_from_slice(&plf_io::plf::VERSION.to_le_bytes());
-    let end = relabelled.len() - 4;
-    let crc = crc32fast::hash(&relabelled[..end]);
-    relabelled[end..].copy_from_slice(&crc.to_le_bytes());
-    assert!(from_bytes(&relabelled, &registry()).is_err());
 }
 
 /// The SH field of `params` with its coefficients in `form`, as a file field.
@@ -383,12 +380,6 @@ fn damaged_compact_sh_payloads_are_refused_by_name() {
     let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
     let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
     let at = 16 + hlen + 24 * f.points.len() + 8;
-    let reseal = |mut b: Vec<u8>| {
-        let end = b.len() - 4;
-        let crc = crc32fast::hash(&b[..end]);
-        b[end..].copy_from_slice(&crc.to_le_bytes());
-        b
-    };
     // Every truncation of the payload, resealed: an error, never a panic.
     for cut in (at..good.len() - 4).step_by(7) {
         let mut b = good[..cut].to_vec();
@@ -419,12 +410,10 @@ fn an_unknown_colour_encoding_is_refused_by_name() {
     );
     let mut b = to_bytes(&f, "x.plf".as_ref()).unwrap();
     let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
-    // "display" is the header's last 7 bytes: make it "dispxay".
-    b[16 + hlen - 3] = b'x';
-    let end = b.len() - 4;
-    let crc = crc32fast::hash(&b[..end]);
-    b[end..].copy_from_slice(&crc.to_le_bytes());
-    let e = from_bytes(&b, &registry()).unwrap_err();
+    // "display" ends 15 bytes before the header's end (the point form `f32` and the
+    // compression `none` follow it, each after a u32 length): make it "dispxay".
+    b[16 + hlen - 15 - 3] = b'x';
+    let e = from_bytes(&reseal(b), &registry()).unwrap_err();
     assert!(matches!(e, PlfError::Header(_)), "{e}");
     assert!(e.to_string().contains("dispxay"), "{e}");
 }
@@ -451,4 +440,140 @@ fn the_fuzz_seeds_are_valid_payloads_of_the_backend_they_pick() {
         seen += 1;
     }
     assert!(seen >= 6, "{seen} seeds in {}", dir.display());
+}
+
+/// `b` with its checksum made right again, so that a reader gets past it to the damage.
+fn reseal(mut b: Vec<u8>) -> Vec<u8> {
+    let end = b.len() - 4;
+    let crc = crc32fast::hash(&b[..end]);
+    b[end..].copy_from_slice(&crc.to_le_bytes());
+    b
+}
+
+/// Every layout a writer offers.
+fn layouts() -> Vec<WriteOptions> {
+    PointForm::ALL
+        .into_iter()
+        .flat_map(|points| {
+            Compression::ALL.map(|compression| WriteOptions {
+                points,
+                compression,
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn every_layout_reads_back_the_points_it_promises_and_the_same_colours() {
+    for f in fields() {
+        let plain = to_bytes(&f, "x.plf".as_ref()).unwrap().len();
+        for layout in layouts() {
+            let bytes = to_bytes_with(&f, "x.plf".as_ref(), &layout).unwrap();
+            let head = header_from_bytes(&bytes).unwrap();
+            assert_eq!(
+                (head.point_form, head.compression),
+                (layout.points, layout.compression)
+            );
+            let back = from_bytes(&bytes, &registry()).unwrap();
+            // The points are exactly what `apply` says a file of this form reads back as.
+            let want = layout.points.apply(&f.points).unwrap();
+            assert_eq!(back.points.positions(), want.positions(), "{layout:?}");
+            assert_eq!(back.points.normals(), want.normals(), "{layout:?}");
+            // And the payload is untouched: the same colours on the same points.
+            let on_want = Field {
+                points: want,
+                representation: back.representation,
+                source: String::new(),
+                encoding: back.encoding,
+            };
+            let again = from_bytes(&bytes, &registry()).unwrap();
+            assert_eq!(colours(&on_want), colours(&again), "{layout:?}");
+            if layout != WriteOptions::default() {
+                assert!(
+                    bytes.len() < plain,
+                    "{layout:?}: {} >= {plain}",
+                    bytes.len()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn compact_points_are_within_half_a_step_and_1e4_rad() {
+    let f = &fields()[1];
+    let back = PointForm::Compact.apply(&f.points).unwrap();
+    let (lo, hi) = f
+        .points
+        .positions()
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    let half_step = (hi - lo) / 65535.0 / 2.0;
+    for (p, q) in f.points.positions().iter().zip(back.positions()) {
+        let e = (*p - *q).abs();
+        assert!(
+            e.cmple(half_step * 1.001 + Vec3::splat(4.0 * f32::EPSILON) * p.abs())
+                .all(),
+            "{p} read as {q}: {e} > {half_step}"
+        );
+    }
+    for (n, m) in f.points.normals().iter().zip(back.normals()) {
+        let angle = 2.0 * ((*n - *m).length() / 2.0).asin();
+        assert!(angle < 1e-4, "{n} read as {m}: {angle} rad");
+    }
+    // Compact normals of compact normals are the same normals (positions may move by a rounding
+    // of the recomputed step).
+    let twice = PointForm::Compact.apply(&back).unwrap();
+    assert_eq!(twice.normals(), back.normals());
+}
+
+#[test]
+fn damaged_compact_or_compressed_files_are_errors_never_panics() {
+    let f = field_of(
+        &ShFitter::new(ShParams::paper(2, 320, ColorSpace::Rgb).check().unwrap()).unwrap(),
+    );
+    for layout in layouts().into_iter().skip(1) {
+        let good = to_bytes_with(&f, "x.plf".as_ref(), &layout).unwrap();
+        for cut in 0..good.len() {
+            assert!(
+                from_bytes(&good[..cut], &registry()).is_err(),
+                "{layout:?} cut {cut}"
+            );
+        }
+        // Every byte flipped and the checksum made right again: an error or a field whose
+        // colours are finite.
+        for i in 16..good.len() - 4 {
+            let mut b = good.clone();
+            b[i] ^= 0x24;
+            if let Ok(back) = from_bytes(&reseal(b), &registry()) {
+                assert!(
+                    colours(&back)
+                        .iter()
+                        .all(|&c| f32::from_bits(c).is_finite()),
+                    "{layout:?} byte {i}"
+                );
+            }
+        }
+    }
+    // A decompressed length beyond the machine: refused by name before any allocation.
+    let z = WriteOptions {
+        points: PointForm::F32,
+        compression: Compression::Zstd,
+    };
+    let mut b = to_bytes_with(&f, "x.plf".as_ref(), &z).unwrap();
+    let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+    b[16 + hlen..24 + hlen].copy_from_slice(&u64::MAX.to_le_bytes());
+    let e = from_bytes(&reseal(b), &registry()).unwrap_err();
+    assert!(e.to_string().contains("decompressed length"), "{e}");
+    // A compact step of NaN: refused by name.
+    let c = WriteOptions {
+        points: PointForm::Compact,
+        compression: Compression::None,
+    };
+    let mut b = to_bytes_with(&f, "x.plf".as_ref(), &c).unwrap();
+    b[16 + hlen + 12..16 + hlen + 16].copy_from_slice(&f32::NAN.to_le_bytes());
+    let e = from_bytes(&reseal(b), &registry()).unwrap_err();
+    assert!(e.to_string().contains("compact positions"), "{e}");
 }

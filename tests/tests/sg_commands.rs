@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use plf_eval::commands::{encode, export, inspect, matrix, render, score, simulate};
-use plf_eval::input::{DatasetArgs, EncodingArg};
+use plf_eval::input::{CompressArg, DatasetArgs, EncodingArg, LayoutArgs, PointsArg};
 
 fn scenes() -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes")).to_path_buf()
@@ -47,8 +47,22 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         chunk_points: 128,
         quiet: true,
         dataset_args: DatasetArgs::default(),
+        // The file's layout is the container's business, whatever the backend: the compact
+        // one here, read by every command below.
+        layout: LayoutArgs {
+            points: PointsArg::Compact,
+            compress: CompressArg::Zstd,
+        },
     })
     .unwrap();
+    let head = plf_io::plf::read_header(&field).unwrap();
+    assert_eq!(
+        (head.point_form, head.compression),
+        (
+            plf_io::plf::PointForm::Compact,
+            plf_io::plf::Compression::Zstd
+        )
+    );
     let f = plf_io::read_field(&field, &plf_eval::backends::registry()).unwrap();
     assert_eq!(f.representation.kind(), "sg");
     assert_eq!(f.points.len(), 300);
@@ -107,11 +121,19 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         quiet: true,
         color_space: EncodingArg::Display,
         dataset_args: DatasetArgs::default(),
+        layout: LayoutArgs {
+            points: PointsArg::Compact,
+            compress: CompressArg::Zstd,
+        },
     })
     .unwrap();
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("matrix/matrix.json")).unwrap())
             .unwrap();
+    assert_eq!(
+        (&v["point_form"], &v["compression"]),
+        (&"compact".into(), &"zstd".into())
+    );
     let rows = v["rows"].as_array().unwrap();
     assert!(
         rows.iter()

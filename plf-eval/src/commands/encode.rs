@@ -9,7 +9,7 @@ use plf_io::files::check_output_file;
 
 use crate::backends::{parse_spec, spec_help};
 use crate::error::{Context, Result};
-use crate::input::{DatasetArgs, EncodingArg, Input};
+use crate::input::{DatasetArgs, EncodingArg, Input, LayoutArgs};
 
 /// The options of a specification from the command line: each `-O key=value,...` in order, then
 /// `--color` and `--plan` on top.
@@ -74,6 +74,9 @@ pub struct Args {
     /// How a dataset folder is read.
     #[command(flatten)]
     pub dataset_args: DatasetArgs,
+    /// How the file is laid out.
+    #[command(flatten)]
+    pub layout: LayoutArgs,
 }
 
 /// Run it.
@@ -89,7 +92,7 @@ pub fn run(a: Args) -> Result<()> {
     let chunk = usize::try_from(a.chunk_points).unwrap_or(usize::MAX);
     let (field, report) = input.encode(encoder.as_ref(), chunk, a.quiet, a.color_space.into())?;
     let secs = t.elapsed().as_secs_f64();
-    plf_io::write_field(&a.output, &field)?;
+    plf_io::plf::write_field_with(&a.output, &field, &a.layout.into())?;
     let bytes = std::fs::metadata(&a.output)
         .io_at(a.output.display())?
         .len();

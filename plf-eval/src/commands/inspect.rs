@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use plf_color::ColorEncoding;
 use plf_io::files::{escape_control, escape_json_for_terminal};
+use plf_io::plf::{Compression, PointForm};
 
 use crate::backends::registry;
 use crate::error::{Context, Result};
@@ -54,6 +55,8 @@ pub fn run(a: Args) -> Result<()> {
             "parameters": head.parameters,
             "source": head.source,
             "color_space": head.encoding.name(),
+            "point_form": head.point_form.name(),
+            "compression": head.compression.name(),
             "points": head.points,
             "file_bytes": head.file_bytes,
             "file_kib": head.file_bytes as f64 / 1024.0,
@@ -83,7 +86,18 @@ pub fn run(a: Args) -> Result<()> {
             ColorEncoding::Linear => "linear light, sRGB-encoded for display",
         }
     );
-    println!("  points:     {}", head.points);
+    println!(
+        "  points:     {} ({}, {})",
+        head.points,
+        match head.point_form {
+            PointForm::F32 => "positions and normals as f32",
+            PointForm::Compact => "compact: 16-bit positions, octahedral normals",
+        },
+        match head.compression {
+            Compression::None => "not compressed",
+            Compression::Zstd => "zstd-compressed",
+        }
+    );
     println!(
         "  size:       {} bytes = {:.1} KiB, {:.1} bytes per point (payload {} bytes)",
         head.file_bytes,

@@ -6,10 +6,11 @@ use image::RgbaImage;
 use plf_color::ColorEncoding;
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
+use plf_io::plf::WriteOptions;
 
 use crate::backends::BACKENDS;
 use crate::error::{Context, Result};
-use crate::input::{DatasetArgs, EncodingArg, Input};
+use crate::input::{DatasetArgs, EncodingArg, Input, LayoutArgs};
 use crate::matrix::{
     FittedRow, MatrixFile, RowSpec, baseline_rows, default_rows, mark_pareto, run_row, to_csv,
     to_markdown,
@@ -45,6 +46,9 @@ pub struct Args {
     /// How a dataset folder is read.
     #[command(flatten)]
     pub dataset_args: DatasetArgs,
+    /// The layout every row's file is sized in (and whose points every row is scored on).
+    #[command(flatten)]
+    pub layout: LayoutArgs,
 }
 
 /// Run it.
@@ -81,7 +85,12 @@ pub fn run(a: Args) -> Result<()> {
     let t0 = std::time::Instant::now();
     let encoding: ColorEncoding = a.color_space.into();
     let (eval, scene) = input.evaluation("test", a.quiet, encoding)?;
-    let cloud = eval.samples.points().clone();
+    let layout: WriteOptions = a.layout.into();
+    // Every row is sized as this layout writes it and scored on the points it reads back.
+    let cloud = layout
+        .points
+        .apply(eval.samples.points())
+        .input_at("the points")?;
     let eyes: Vec<Vec3> = match &scene {
         Some(s) => s.test_cameras.iter().take(4).map(|c| c.position).collect(),
         None => vec![Vec3::new(4.0, 1.0, 2.0), Vec3::new(-3.0, 3.0, 1.0)],
@@ -90,7 +99,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut fitted = Vec::with_capacity(rows.len());
     for r in &rows {
         bar.set_message(r.label());
-        fitted.push(run_row(r, &eval, &eyes)?);
+        fitted.push(run_row(r, &eval, &eyes, &layout, &cloud)?);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -100,6 +109,8 @@ pub fn run(a: Args) -> Result<()> {
     let json = serde_json::json!({
         "input": eval.name,
         "color_space": eval.encoding.name(),
+        "point_form": layout.points.name(),
+        "compression": layout.compression.name(),
         "points": cloud.len(),
         "samples": eval.samples.sample_count(),
         "heldout_directions": eval.heldout.directions.len(),

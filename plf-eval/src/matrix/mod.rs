@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use plf_color::ColorEncoding;
 use plf_core::glam::Vec3;
-use plf_core::{EncodeReport, Encoder, Representation, SpecOptions};
-use plf_io::plf::{Field, to_bytes};
+use plf_core::{EncodeReport, Encoder, PointCloud, Representation, SpecOptions};
+use plf_io::plf::{Field, WriteOptions, to_bytes_with};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -220,8 +220,11 @@ impl Accuracy {
     }
 }
 
-fn accuracy(repr: &dyn Representation, sim: &Evaluation) -> plf_core::Result<Accuracy> {
-    let cloud = sim.samples.points();
+fn accuracy(
+    repr: &dyn Representation,
+    cloud: &PointCloud,
+    sim: &Evaluation,
+) -> plf_core::Result<Accuracy> {
     let nv = sim.heldout.view_count();
     let e = sim.encoding;
     /// One point's held-out and training sums, and its held-out pairs by view.
@@ -281,11 +284,18 @@ pub struct FittedRow {
     pub report: EncodeReport,
 }
 
-/// Run one row.
+/// Run one row: encode, size the file as `layout` writes it, and time and score the field on
+/// `cloud`, the points as that file reads them back.
 ///
 /// # Errors
 /// An error naming the row when its specification is invalid or the encode fails.
-pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<FittedRow> {
+pub fn run_row(
+    spec: &RowSpec,
+    sim: &Evaluation,
+    eyes: &[Vec3],
+    layout: &WriteOptions,
+    cloud: &PointCloud,
+) -> Result<FittedRow> {
     let scene_name = sim.name.as_str();
     let label = spec.label();
     let encoder = spec.encoder().usage_at(format!("row `{label}`"))?;
@@ -293,14 +303,13 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
     let t = Instant::now();
     let (repr, report) = encoder.encode(&sim.samples, &|_| {}).input_at(&failed)?;
     let encode_s = t.elapsed().as_secs_f64();
-    let cloud = sim.samples.points();
     let field = Field {
         points: cloud.clone(),
         representation: repr,
         source: format!("scene {scene_name}"),
         encoding: sim.encoding,
     };
-    let file_bytes = to_bytes(&field, "matrix.plf".as_ref())?.len() as u64;
+    let file_bytes = to_bytes_with(&field, "matrix.plf".as_ref(), layout)?.len() as u64;
     let repr = field.representation;
     let n = cloud.len().max(1);
     // Ranks where the backend reports them (SVD), over points and channels.
@@ -318,7 +327,7 @@ pub fn run_row(spec: &RowSpec, sim: &Evaluation, eyes: &[Vec3]) -> Result<Fitted
     let resampling_count = repr.resampling_count().unwrap_or(0);
     let one = time_batch(repr.as_ref(), cloud, eyes, false).input_at(&failed)?;
     let all = time_batch(repr.as_ref(), cloud, eyes, true).input_at(&failed)?;
-    let acc = accuracy(repr.as_ref(), sim).input_at(&failed)?;
+    let acc = accuracy(repr.as_ref(), cloud, sim).input_at(&failed)?;
     let (h, tr) = (&acc.heldout, &acc.train);
     let is_paper = !spec.baseline && encoder.is_paper();
     let paper = spec.paper_kb.filter(|_| scene_name == "sphere" && is_paper);
