@@ -8,7 +8,7 @@ use plf_core::{
 };
 
 use crate::field::KIND;
-use crate::{BandWindow, ShFit, ShFitter, ShParams, ShQuantize, ValidShParams};
+use crate::{BandWindow, ShBudget, ShFit, ShFitter, ShParams, ShQuantize, ValidShParams};
 
 /// The sphere directions of `sh:L` without `:N`.
 const DEFAULT_DIRECTIONS: usize = 2562;
@@ -20,7 +20,7 @@ const FITS: [&str; 4] = ["samples", "projection", "quadrature", "least-squares"]
 const WINDOWS: [&str; 3] = ["none", "hann", "lanczos"];
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 5] = [
+const OPTIONS: [OptionDoc; 6] = [
     OptionDoc {
         name: "fit",
         values: "samples|projection|quadrature|least-squares",
@@ -50,6 +50,12 @@ const OPTIONS: [OptionDoc; 5] = [
         values: "f32|f16|q8|q6|q5|q4",
         default: "f32",
         help: "how the coefficients are stored and read: half floats, or codes of 8 to 4 bits above band 0 with a step per channel and band (band 0 on 16 bits); decoded in the batch kernel's lanes",
+    },
+    OptionDoc {
+        name: "budget",
+        values: "full|auto:D (D in dB, e.g. auto:0.5dB)",
+        default: "full",
+        help: "auto: each point keeps the lowest order whose error on its own samples is within D dB of the full order's (a view-independent point keeps its mean colour only); inspect shows the orders' histogram",
     },
 ];
 
@@ -116,6 +122,9 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidShParams> {
     p.window = [BandWindow::None, BandWindow::Hann, BandWindow::Lanczos]
         [options.choice("window", &WINDOWS, 0, spec)?];
     p.quantize = ShQuantize::ALL[options.choice("quantize", &ShQuantize::NAMES, 0, spec)?];
+    if let Some(b) = options.get("budget") {
+        p.budget = ShBudget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
+    }
     p.check().map_err(|e| bad(spec, e.to_string()))
 }
 
@@ -212,6 +221,14 @@ fn matrix_rows() -> Vec<MatrixRow> {
         rows.push(MatrixRow::new("sh:4:2560", &format!("quantize={form}")));
     }
     rows.push(MatrixRow::new("sh:2:2560", "quantize=q8"));
+    // Adaptive budgets: each point at the lowest order within the loss of the full order.
+    for db in ["0.1", "0.5"] {
+        rows.push(MatrixRow::new("sh:4:2560", &format!("budget=auto:{db}dB")));
+        rows.push(MatrixRow::new(
+            "sh:4:2560",
+            &format!("budget=auto:{db}dB,quantize=q8"),
+        ));
+    }
     rows.push(MatrixRow::new("sh:4:2560", "plan=Y:4,I:2,Q:2,quantize=q8"));
     rows
 }

@@ -2,18 +2,33 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::mat3_lanes;
+use plf_core::lanes::{LANES, block_count, mat3_lanes};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
 use crate::basis::{Real, ShBasis, sh_count};
-use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
+use crate::params::{BandWindow, MAX_FIELD_ORDER, ShBudget, ShFit};
 use crate::quant::{
     Ac, Lanes, ShQuantize, Store, StoredCoeffs, byte_lanes, code_lanes, f16_lanes, nibble_lanes,
     u16_lanes,
 };
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
+
+/// Figure names of the per-point order histogram, by order (orders above the last are summed
+/// into [`ORDER_HISTOGRAM_REST`]).
+const ORDER_HISTOGRAM: [&str; 9] = [
+    "points_at_order_0",
+    "points_at_order_1",
+    "points_at_order_2",
+    "points_at_order_3",
+    "points_at_order_4",
+    "points_at_order_5",
+    "points_at_order_6",
+    "points_at_order_7",
+    "points_at_order_8",
+];
+const ORDER_HISTOGRAM_REST: &str = "points_above_order_8";
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sh";
@@ -44,15 +59,33 @@ pub struct ShField {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    /// The coefficients in lane blocks; the last block is padded with zeros.
+    budget: ShBudget,
+    /// The coefficients in lane blocks; the last block is padded with zeros, and so are the
+    /// bands above a point's order.
     store: Store,
     points: usize,
+    /// Each point's order under an adaptive budget (empty: every point has the plan's).
+    orders: Vec<u8>,
     // Derived.
     counts: [usize; 3],
     max_order: usize,
-    basis: ShBasis<f32>,
-    lane_basis: ShBasis<f32x8>,
+    /// The largest order of each block's points: the kernel evaluates no band above it.
+    block_orders: Vec<u8>,
+    /// The basis of every order up to the largest.
+    bases: Vec<ShBasis<f32>>,
+    lane_bases: Vec<ShBasis<f32x8>>,
     rgb: [[f32; 3]; 3],
+}
+
+/// What a field is besides its coefficients.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Meta {
+    plan: ChannelPlan,
+    fit: ShFit,
+    window: BandWindow,
+    layout: SphereLayout,
+    level: u32,
+    budget: ShBudget,
 }
 
 /// The stored form (format version 3 on).
@@ -63,6 +96,8 @@ pub(crate) struct ShFieldData {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
+    budget: ShBudget,
+    orders: Vec<u8>,
     coeffs: StoredCoeffs,
 }
 
@@ -85,7 +120,9 @@ impl From<ShField> for ShFieldData {
             window: f.window,
             layout: f.layout,
             level: f.level,
-            coeffs: f.store.stored(f.points),
+            budget: f.budget,
+            coeffs: f.store.stored(f.points, &f.orders),
+            orders: f.orders,
         }
     }
 }
@@ -93,7 +130,15 @@ impl From<ShField> for ShFieldData {
 impl TryFrom<ShFieldData> for ShField {
     type Error = Error;
     fn try_from(d: ShFieldData) -> Result<Self> {
-        ShField::from_stored(d.plan, d.fit, d.window, d.layout, d.level, d.coeffs)
+        let meta = Meta {
+            plan: d.plan,
+            fit: d.fit,
+            window: d.window,
+            layout: d.layout,
+            level: d.level,
+            budget: d.budget,
+        };
+        ShField::from_stored(meta, d.coeffs, d.orders)
     }
 }
 
@@ -120,17 +165,21 @@ impl ShField {
         level: u32,
         coeffs: Vec<f32>,
     ) -> Result<Self> {
-        Self::from_stored(plan, fit, window, layout, level, StoredCoeffs::F32(coeffs))
+        let meta = Meta {
+            plan,
+            fit,
+            window,
+            layout,
+            level,
+            budget: ShBudget::Full,
+        };
+        Self::from_stored(meta, StoredCoeffs::F32(coeffs), Vec::new())
     }
 
-    fn from_stored(
-        plan: ChannelPlan,
-        fit: ShFit,
-        window: BandWindow,
-        layout: SphereLayout,
-        level: u32,
-        coeffs: StoredCoeffs,
-    ) -> Result<Self> {
+    fn from_stored(meta: Meta, coeffs: StoredCoeffs, point_orders: Vec<u8>) -> Result<Self> {
+        let Meta {
+            plan, fit, level, ..
+        } = meta;
         let orders = plan.budgets();
         let weights = match fit {
             ShFit::LeastSquares { damping } => vec![("least-squares damping", damping)],
@@ -157,38 +206,85 @@ impl ShField {
                 "sh: sphere level {level} exceeds {MAX_LEVEL}"
             )));
         }
+        meta.budget
+            .check()
+            .map_err(|e| Error::Layout(format!("sh: stored {e}")))?;
+        let max_order = orders.into_iter().max().unwrap_or(0);
+        if let Some(p) = point_orders.iter().position(|&o| u32::from(o) > max_order) {
+            return Err(Error::Layout(format!(
+                "sh: point {p} has order {}, above the plan's largest, {max_order}",
+                point_orders[p]
+            )));
+        }
+        if !point_orders.is_empty() && meta.budget == ShBudget::Full {
+            return Err(Error::Layout(
+                "sh: per-point orders are stored, but the budget is `full`".to_owned(),
+            ));
+        }
         let counts = orders.map(|o| sh_count(o as usize));
-        let (store, points) = Store::from_stored(counts, coeffs)?;
-        Ok(Self::with_store(
-            plan, fit, window, layout, level, store, points,
-        ))
+        let (store, points) = Store::from_stored(counts, coeffs, &point_orders)?;
+        Ok(Self::with_store(meta, store, points, point_orders))
     }
 
-    fn with_store(
-        plan: ChannelPlan,
-        fit: ShFit,
-        window: BandWindow,
-        layout: SphereLayout,
-        level: u32,
-        store: Store,
-        points: usize,
-    ) -> Self {
-        let orders = plan.budgets();
-        let max_order = orders.into_iter().max().unwrap_or(0) as usize;
+    fn with_store(meta: Meta, store: Store, points: usize, orders: Vec<u8>) -> Self {
+        let budgets = meta.plan.budgets();
+        let max_order = budgets.into_iter().max().unwrap_or(0) as usize;
+        let block_orders = if orders.is_empty() {
+            vec![max_order as u8; block_count(points)]
+        } else {
+            orders
+                .chunks(LANES)
+                .map(|b| b.iter().copied().max().unwrap_or(0))
+                .collect()
+        };
         Self {
-            plan,
-            fit,
-            window,
-            layout,
-            level,
+            plan: meta.plan,
+            fit: meta.fit,
+            window: meta.window,
+            layout: meta.layout,
+            level: meta.level,
+            budget: meta.budget,
             store,
             points,
-            counts: orders.map(|o| sh_count(o as usize)),
+            orders,
+            counts: budgets.map(|o| sh_count(o as usize)),
             max_order,
-            basis: ShBasis::new(max_order),
-            lane_basis: ShBasis::new(max_order),
-            rgb: plan.space().to_rgb_matrix(),
+            block_orders,
+            bases: (0..=max_order).map(ShBasis::new).collect(),
+            lane_bases: (0..=max_order).map(ShBasis::new).collect(),
+            rgb: meta.plan.space().to_rgb_matrix(),
         }
+    }
+
+    fn meta(&self) -> Meta {
+        Meta {
+            plan: self.plan,
+            fit: self.fit,
+            window: self.window,
+            layout: self.layout,
+            level: self.level,
+            budget: self.budget,
+        }
+    }
+
+    /// This field with point `p` truncated to order `orders[p]` (every band above it zero,
+    /// and not stored), under the adaptive budget `budget`.
+    ///
+    /// # Errors
+    /// [`Error::Layout`] when `orders` does not have one order per point, each at most the
+    /// plan's largest.
+    pub fn with_orders(&self, budget: ShBudget, orders: Vec<u8>) -> Result<Self> {
+        if orders.len() != self.points {
+            return Err(Error::Layout(format!(
+                "sh: {} orders for {} points",
+                orders.len(),
+                self.points
+            )));
+        }
+        let mut meta = self.meta();
+        meta.budget = budget;
+        let stored = self.store.stored(self.points, &orders);
+        Self::from_stored(meta, stored, orders)
     }
 
     /// This field with its coefficients in the compact form `form` (rounded as
@@ -199,14 +295,27 @@ impl ShField {
     pub fn quantized(&self, form: ShQuantize) -> Result<Self> {
         let store = Store::quantize(form, self.counts, &self.coefficients())?;
         Ok(Self::with_store(
-            self.plan,
-            self.fit,
-            self.window,
-            self.layout,
-            self.level,
+            self.meta(),
             store,
             self.points,
+            self.orders.clone(),
         ))
+    }
+
+    /// The adaptive budget the field was fitted under.
+    pub fn budget(&self) -> ShBudget {
+        self.budget
+    }
+
+    /// The order of point `p` (the plan's largest unless the budget is adaptive).
+    ///
+    /// # Panics
+    /// When `p` is out of range.
+    pub fn point_order(&self, p: usize) -> usize {
+        assert!(p < self.points, "sh: point {p} is out of range");
+        self.orders
+            .get(p)
+            .map_or(self.max_order, |&o| usize::from(o))
     }
 
     /// The form the coefficients are held and stored in.
@@ -279,30 +388,33 @@ impl ShField {
     /// The scalar reference path: one point, one direction, by the operations of the lanes.
     #[inline]
     fn eval_with(&self, p: usize, local: Vec3, buf: &mut [f32]) -> [f32; 3] {
-        let n = sh_count(self.max_order);
+        // The order of the point's block, as the batch kernel evaluates it.
+        let top = usize::from(self.block_orders[p / LANES]);
+        let n = sh_count(top);
         let (basis, sums) = buf[..2 * n].split_at_mut(n);
-        self.basis.eval(local.to_array(), basis);
+        self.bases[top].eval(local.to_array(), basis);
         let mut colour = [0.0f32; 3];
         let mut at = 0;
         let form = self.store.form;
         if matches!(form, ShQuantize::F32 | ShQuantize::F16) {
             for (c, &count) in self.counts.iter().enumerate() {
-                colour[c] = channel_dot(count, basis, |k| self.store.value(p, at + k));
+                colour[c] = channel_dot(count.min(n), basis, |k| self.store.value(p, at + k));
                 at += count;
             }
         } else {
-            band_sums(self.max_order, basis, sums);
+            band_sums(top, basis, sums);
             let zero = [form.zero(0) as f32, form.zero(1) as f32];
             let mut slot = 0;
             for (c, &count) in self.counts.iter().enumerate() {
-                let order = self.plan.budgets()[c] as usize;
+                let full = self.plan.budgets()[c] as usize;
+                let order = full.min(top);
                 let steps = &self.store.steps()[slot..];
                 let dc = self.store.code(p, at) as f32;
                 colour[c] = coded_dot(order, basis, sums, steps, zero, dc, |i| {
                     self.store.code(p, at + 1 + i) as f32
                 });
                 at += count;
-                slot += order + 1;
+                slot += full + 1;
             }
         }
         plf_color::apply3(&self.rgb, colour)
@@ -311,9 +423,11 @@ impl ShField {
     /// The batch kernel: the eight points of block `b` toward their local view directions.
     #[inline]
     fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8, buf: &mut [f32x8]) -> [f32x8; 3] {
-        let n = sh_count(self.max_order);
+        // No band above the block's largest order: its points hold zeros there.
+        let top = usize::from(self.block_orders[b]);
+        let n = sh_count(top);
         let (basis, sums) = buf[..2 * n].split_at_mut(n);
-        self.lane_basis.eval([x, y, z], basis);
+        self.lane_bases[top].eval([x, y, z], basis);
         let st = self.stride();
         let mut colour = [f32x8::ZERO; 3];
         let mut at = 0;
@@ -321,24 +435,25 @@ impl ShField {
             Lanes::F32(v) => {
                 for (c, &count) in self.counts.iter().enumerate() {
                     let v = &v[b * st + at..];
-                    colour[c] = channel_dot(count, basis, |k| v[k]);
+                    colour[c] = channel_dot(count.min(n), basis, |k| v[k]);
                     at += count;
                 }
             }
             Lanes::F16(v) => {
                 for (c, &count) in self.counts.iter().enumerate() {
                     let v = &v[b * st + at..];
-                    colour[c] = channel_dot(count, basis, |k| f16_lanes(v[k]));
+                    colour[c] = channel_dot(count.min(n), basis, |k| f16_lanes(v[k]));
                     at += count;
                 }
             }
             Lanes::Q { dc, ac } => {
-                band_sums(self.max_order, basis, sums);
+                band_sums(top, basis, sums);
                 let form = self.store.form;
                 let zero = [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat);
                 let mut slot = 0;
                 for (c, &count) in self.counts.iter().enumerate() {
-                    let order = self.plan.budgets()[c] as usize;
+                    let full = self.plan.budgets()[c] as usize;
+                    let order = full.min(top);
                     let steps = &self.store.step_lanes[slot..];
                     let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
                     // Where the channel's codes above band 0 start.
@@ -352,7 +467,7 @@ impl ShField {
                         }),
                     };
                     at += count;
-                    slot += order + 1;
+                    slot += full + 1;
                 }
             }
         }
@@ -490,6 +605,10 @@ impl Representation for ShField {
             ShQuantize::F32 => String::new(),
             q => format!(" {}", q.name()),
         };
+        let form = match self.budget {
+            ShBudget::Full => form,
+            b => format!("{form} budget={}", b.name()),
+        };
         format!(
             "sh L={} {fit}{window}{form}, {} directions ({:?} level {}), plan {}",
             self.max_order,
@@ -502,15 +621,40 @@ impl Representation for ShField {
 
     fn channel_summary(&self) -> Vec<plf_core::ChannelSummary> {
         let names = self.plan().space().channel_names();
+        let n = self.points.max(1) as f64;
         names
             .iter()
             .zip(self.plan().budgets())
-            .map(|(&channel, order)| plf_core::ChannelSummary {
-                channel,
-                figures: vec![
+            .map(|(&channel, order)| {
+                let mut figures = vec![
                     ("order", f64::from(order)),
                     ("coefficients", f64::from((order + 1).pow(2))),
-                ],
+                ];
+                if !self.orders.is_empty() {
+                    // The channel's order at each point, and how many points have each.
+                    let top = order as usize;
+                    let mut hist = vec![0usize; top + 1];
+                    for &o in &self.orders {
+                        hist[usize::from(o).min(top)] += 1;
+                    }
+                    let mean = |f: &dyn Fn(usize) -> usize| {
+                        hist.iter()
+                            .enumerate()
+                            .map(|(o, &h)| f(o) * h)
+                            .sum::<usize>() as f64
+                            / n
+                    };
+                    figures.push(("mean_order", mean(&|o| o)));
+                    figures.push(("mean_coefficients", mean(&|o| sh_count(o))));
+                    for (name, &h) in ORDER_HISTOGRAM.iter().zip(&hist) {
+                        figures.push((name, h as f64));
+                    }
+                    if hist.len() > ORDER_HISTOGRAM.len() {
+                        let rest: usize = hist[ORDER_HISTOGRAM.len()..].iter().sum();
+                        figures.push((ORDER_HISTOGRAM_REST, rest as f64));
+                    }
+                }
+                plf_core::ChannelSummary { channel, figures }
             })
             .collect()
     }
@@ -524,15 +668,17 @@ impl Representation for ShField {
         if base == 0 {
             return None;
         }
-        // The same form: a compact field tiles its codes.
+        // The same form: a compact field tiles its codes, an adaptive one its orders.
+        let orders = if self.orders.is_empty() {
+            Vec::new()
+        } else {
+            (0..n).map(|i| self.orders[i % base]).collect()
+        };
         Some(Box::new(Self::with_store(
-            self.plan,
-            self.fit,
-            self.window,
-            self.layout,
-            self.level,
+            self.meta(),
             self.store.tiled(base, n),
             n,
+            orders,
         )))
     }
 
@@ -545,7 +691,6 @@ impl Representation for ShField {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use plf_core::lanes::{LANES, block_count};
 
     fn field(orders: [u32; 3], points: usize) -> ShField {
         let plan = ChannelPlan::new(plf_color::ColorSpace::Yiq, orders);
@@ -584,12 +729,23 @@ mod tests {
     #[test]
     fn lane_kernel_equals_the_scalar_path_bit_for_bit() {
         // Mixed orders (recurrence and closed forms), a partial last block, every lane.
+        // Each with every point at the plan's orders and with per-point orders (an adaptive
+        // budget: blocks evaluated to their largest point's order).
         let cases = [[0, 0, 0], [2, 2, 2], [4, 2, 1], [5, 3, 0], [17, 8, 2]];
-        for (orders, form) in cases
-            .into_iter()
-            .flat_map(|o| ShQuantize::ALL.map(|q| (o, q)))
-        {
-            let f = field(orders, 21).quantized(form).unwrap();
+        for (orders, form, adaptive) in cases.into_iter().flat_map(|o| {
+            ShQuantize::ALL
+                .into_iter()
+                .flat_map(move |q| [(o, q, false), (o, q, true)])
+        }) {
+            let mut f = field(orders, 21);
+            if adaptive {
+                let top = orders.into_iter().max().unwrap_or(0) + 1;
+                let per_point = (0..21).map(|p| ((p * 5 + 1) % top) as u8).collect();
+                f = f
+                    .with_orders(ShBudget::Auto { db: 0.5 }, per_point)
+                    .unwrap();
+            }
+            let f = f.quantized(form).unwrap();
             let basis = ShBasis::<f32>::new(f.max_order());
             let mut buf = vec![0.0f32; 2 * basis.len()];
             let mut lane_buf = vec![f32x8::ZERO; 2 * basis.len()];

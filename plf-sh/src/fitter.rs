@@ -8,7 +8,7 @@ use plf_core::{Error, Fitter, PointInput, Resampler, Result};
 
 use crate::basis::{ShBasis, sh_count};
 use crate::field::ShField;
-use crate::params::{ShFit, ValidShParams};
+use crate::params::{ShBudget, ShFit, ValidShParams};
 use crate::quant::ShQuantize;
 use crate::sphere::SphereSampling;
 
@@ -318,10 +318,11 @@ pub struct ShScratch {
     values: Vec<[f64; 3]>,
 }
 
-/// One point's coefficients, channel after channel.
+/// One point's coefficients, channel after channel, and its order under an adaptive budget.
 #[derive(Debug)]
 pub struct PointSh {
     coeffs: Vec<f32>,
+    order: Option<u8>,
 }
 
 impl ShFitter {
@@ -362,7 +363,10 @@ impl ShFitter {
         ];
         if n == 0 && sf.prior == 0.0 {
             // No sample and no prior: zero everywhere (as an empty interpolant).
-            return Ok(PointSh { coeffs });
+            return Ok(PointSh {
+                coeffs,
+                order: None,
+            });
         }
         // The samples and `prior` samples' worth of the resampled sphere, as one mean: the
         // prior decides where samples are few and fades where they are many.
@@ -417,7 +421,10 @@ impl ShFitter {
                 reason: format!("the sample fit gave a non-finite coefficient (index {i})"),
             });
         }
-        Ok(PointSh { coeffs })
+        Ok(PointSh {
+            coeffs,
+            order: None,
+        })
     }
 }
 
@@ -440,6 +447,47 @@ impl Fitter for ShFitter {
         input: &PointInput<'_>,
         s: &mut ShScratch,
     ) -> Result<PointSh> {
+        let mut fit = self.fit_coefficients(point, input, s)?;
+        if let ShBudget::Auto { db } = self.params.budget() {
+            fit.order = Some(self.adaptive_order(&fit.coeffs, input, db));
+        }
+        Ok(fit)
+    }
+
+    fn assemble(&self, fits: Vec<PointSh>) -> Result<ShField> {
+        let stride: usize = self.params.orders().iter().map(|&o| sh_count(o)).sum();
+        let mut coeffs = Vec::with_capacity(stride * fits.len());
+        let mut orders = Vec::new();
+        for f in fits {
+            coeffs.extend_from_slice(&f.coeffs);
+            orders.extend(f.order);
+        }
+        let mut field = ShField::from_parts(
+            self.params.plan(),
+            self.params.fit(),
+            self.params.window(),
+            self.params.layout(),
+            self.params.level(),
+            coeffs,
+        )?;
+        if self.params.budget() != ShBudget::Full {
+            field = field.with_orders(self.params.budget(), orders)?;
+        }
+        match self.params.quantize() {
+            ShQuantize::F32 => Ok(field),
+            form => field.quantized(form),
+        }
+    }
+}
+
+impl ShFitter {
+    /// The point's coefficients at the plan's orders, by the configured fit.
+    fn fit_coefficients(
+        &self,
+        point: usize,
+        input: &PointInput<'_>,
+        s: &mut ShScratch,
+    ) -> Result<PointSh> {
         if let Some(sf) = &self.sample_fit {
             return self.fit_samples(point, sf, input, s);
         }
@@ -456,26 +504,46 @@ impl Fitter for ShFitter {
                 coeffs.push(acc as f32);
             }
         }
-        Ok(PointSh { coeffs })
+        Ok(PointSh {
+            coeffs,
+            order: None,
+        })
     }
 
-    fn assemble(&self, fits: Vec<PointSh>) -> Result<ShField> {
-        let stride: usize = self.params.orders().iter().map(|&o| sh_count(o)).sum();
-        let mut coeffs = Vec::with_capacity(stride * fits.len());
-        for f in fits {
-            coeffs.extend_from_slice(&f.coeffs);
+    /// The lowest order o whose error on the point's own samples (every channel, bands above o
+    /// dropped) is within `db` decibels of the error at the plan's orders ([`ShBudget`]).
+    fn adaptive_order(&self, coeffs: &[f32], input: &PointInput<'_>, db: f64) -> u8 {
+        let space = self.params.plan().space();
+        let orders = self.params.orders();
+        let top = orders.into_iter().max().unwrap_or(0);
+        let basis = ShBasis::<f64>::new(top);
+        let mut y = vec![0.0; sh_count(top)];
+        let starts = [
+            0,
+            sh_count(orders[0]),
+            sh_count(orders[0]) + sh_count(orders[1]),
+        ];
+        let mut err = vec![0.0f64; top + 1];
+        let mut partial = vec![0.0f64; top + 1];
+        for (d, v) in input.local.iter().zip(input.values) {
+            basis.eval([f64::from(d.x), f64::from(d.y), f64::from(d.z)], &mut y);
+            let v = space.from_rgb(*v);
+            for c in 0..3 {
+                // The channel's value with the bands up to l, for every l up to its order.
+                let mut acc = 0.0;
+                for (l, slot) in partial.iter_mut().enumerate().take(orders[c] + 1) {
+                    for (i, &yi) in y.iter().enumerate().take((l + 1) * (l + 1)).skip(l * l) {
+                        acc += f64::from(coeffs[starts[c] + i]) * yi;
+                    }
+                    *slot = acc;
+                }
+                for (o, e) in err.iter_mut().enumerate() {
+                    let r = v[c] - partial[o.min(orders[c])];
+                    *e += r * r;
+                }
+            }
         }
-        let field = ShField::from_parts(
-            self.params.plan(),
-            self.params.fit(),
-            self.params.window(),
-            self.params.layout(),
-            self.params.level(),
-            coeffs,
-        )?;
-        match self.params.quantize() {
-            ShQuantize::F32 => Ok(field),
-            form => field.quantized(form),
-        }
+        let allowed = err[top] * 10f64.powf(db / 10.0);
+        err.iter().position(|&e| e <= allowed).unwrap_or(top) as u8
     }
 }

@@ -448,22 +448,30 @@ impl Store {
         }
     }
 
-    /// The stored form.
-    pub(crate) fn stored(&self, points: usize) -> StoredCoeffs {
+    /// The stored form: of each point only the bands up to its order (`orders[p]`; every band
+    /// when `orders` is empty).
+    pub(crate) fn stored(&self, points: usize, orders: &[u8]) -> StoredCoeffs {
+        let kept: Vec<(usize, u32)> = self
+            .codes(points)
+            .into_iter()
+            .enumerate()
+            .filter(|&(i, _)| keeps(orders, &self.bands, self.stride, i))
+            .map(|(i, q)| (i % self.stride, q))
+            .collect();
         match self.form {
-            ShQuantize::F32 => StoredCoeffs::F32(self.values(points)),
+            ShQuantize::F32 => {
+                StoredCoeffs::F32(kept.iter().map(|&(_, q)| f32::from_bits(q)).collect())
+            }
             ShQuantize::F16 => StoredCoeffs::F16(
-                self.codes(points)
-                    .into_iter()
-                    .flat_map(|q| (q as u16).to_le_bytes())
+                kept.iter()
+                    .flat_map(|&(_, q)| (q as u16).to_le_bytes())
                     .collect(),
             ),
             form => {
-                let codes = self.codes(points);
                 let mut dc = Vec::with_capacity(points * 6);
                 let mut ac = BitWriter::default();
-                for (i, &q) in codes.iter().enumerate() {
-                    if self.bands[i % self.stride] == 0 {
+                for &(j, q) in &kept {
+                    if self.bands[j] == 0 {
                         dc.extend_from_slice(&(q as u16).to_le_bytes());
                     } else {
                         ac.push(q, form.bits());
@@ -479,19 +487,38 @@ impl Store {
         }
     }
 
-    /// Validate a stored form for channels of `counts` coefficients; returns the store and the
-    /// point count.
+    /// Validate a stored form for channels of `counts` coefficients, each point holding the
+    /// bands up to its order (`orders[p]`, or every band when `orders` is empty); returns the
+    /// store (the bands a point does not hold read as 0) and the point count.
     ///
     /// # Errors
     /// [`Error::Layout`] naming what is wrong: a length that is not a whole number of points or
-    /// disagrees with the others, a value that is not finite (or an f16 that is subnormal,
-    /// infinite or NaN), a step that is not finite and >= 0, a code above its band's largest,
-    /// an unknown code width, or padding bits that are not 0.
-    pub(crate) fn from_stored(counts: [usize; 3], stored: StoredCoeffs) -> Result<(Self, usize)> {
+    /// disagrees with the others or with the orders, a value that is not finite (or an f16
+    /// that is subnormal, infinite or NaN), a step that is not finite and >= 0, a code above
+    /// its band's largest, an unknown code width, or padding bits that are not 0.
+    pub(crate) fn from_stored(
+        counts: [usize; 3],
+        stored: StoredCoeffs,
+        orders: &[u8],
+    ) -> Result<(Self, usize)> {
         let stride: usize = counts.iter().sum();
+        let bands = bands_of(counts);
         let layout = |m: String| Error::Layout(format!("sh: {m}"));
-        let whole = |len: usize, per: usize, what: &str| {
-            if len.is_multiple_of(per) {
+        // Coefficients a point of order o holds.
+        let held = |o: usize| -> usize { bands.iter().filter(|&&l| l <= o).count() };
+        let held_ac = |o: usize| held(o) - 3;
+        // The point count: the orders' when given, else what the lengths say.
+        let points_of = |len: usize, per: usize, what: &str| -> Result<usize> {
+            if !orders.is_empty() {
+                let want: usize = orders.iter().map(|&o| per * held(o.into()) / stride).sum();
+                if len != want {
+                    return Err(layout(format!(
+                        "{len} {what} for {} points of the stored orders ({want})",
+                        orders.len()
+                    )));
+                }
+                Ok(orders.len())
+            } else if len.is_multiple_of(per) {
                 Ok(len / per)
             } else {
                 Err(layout(format!(
@@ -499,19 +526,58 @@ impl Store {
                 )))
             }
         };
+        // The point and coefficient of the i-th held value (for messages).
+        let whose = |i: usize| -> (usize, usize) {
+            let mut left = i;
+            for p in 0.. {
+                let n = if orders.is_empty() {
+                    stride
+                } else {
+                    orders.get(p).map_or(stride, |&o| held(o.into()))
+                };
+                if left < n {
+                    return (p, left);
+                }
+                left -= n;
+            }
+            (0, 0)
+        };
+        // The codes of every point in full (padding what a point does not hold), from the
+        // held ones in order.
+        let expand = |points: usize, held: &[u32], pad: &dyn Fn(usize) -> u32| -> Vec<u32> {
+            let mut it = held.iter();
+            (0..points * stride)
+                .map(|i| {
+                    if keeps(orders, &bands, stride, i) {
+                        it.next().copied().unwrap_or(0)
+                    } else {
+                        pad(i % stride)
+                    }
+                })
+                .collect()
+        };
         match stored {
             StoredCoeffs::F32(coeffs) => {
-                let points = whole(coeffs.len(), stride, "coefficients")?;
+                let points = points_of(coeffs.len(), stride, "coefficients")?;
                 if let Some(i) = coeffs.iter().position(|c| !c.is_finite()) {
-                    return Err(layout(format!(
-                        "coefficient {i} (point {}) is not finite",
-                        i / stride
-                    )));
+                    let (p, k) = whose(i);
+                    return Err(layout(format!("coefficient {k} (point {p}) is not finite")));
                 }
-                Ok((Self::from_f32(counts, &coeffs), points))
+                let bits: Vec<u32> = coeffs.iter().map(|c| c.to_bits()).collect();
+                let values: Vec<f32> = expand(points, &bits, &|_| 0)
+                    .into_iter()
+                    .map(f32::from_bits)
+                    .collect();
+                Ok((Self::from_f32(counts, &values), points))
             }
             StoredCoeffs::F16(bytes) => {
-                let points = whole(bytes.len(), 2 * stride, "f16 coefficient bytes")?;
+                if !bytes.len().is_multiple_of(2) {
+                    return Err(layout(format!(
+                        "{} f16 coefficient bytes is not a whole number of coefficients",
+                        bytes.len()
+                    )));
+                }
+                let points = points_of(bytes.len() / 2, stride, "f16 coefficients")?;
                 let codes: Vec<u32> = bytes
                     .chunks_exact(2)
                     .map(|b| u32::from(u16::from_le_bytes([b[0], b[1]])))
@@ -520,13 +586,14 @@ impl Store {
                     let e = (h >> 10) & 31;
                     e == 31 || (e == 0 && h & 0x3ff != 0)
                 }) {
+                    let (p, k) = whose(i);
                     return Err(layout(format!(
-                        "f16 coefficient {i} (point {}) is 0x{:04x}: infinite, NaN or \
+                        "f16 coefficient {k} (point {p}) is 0x{:04x}: infinite, NaN or \
                          subnormal, which a field never stores",
-                        i / stride,
                         codes[i]
                     )));
                 }
+                let codes = expand(points, &codes, &|_| 0);
                 Ok((
                     Self::from_codes(ShQuantize::F16, counts, Vec::new(), &codes),
                     points,
@@ -555,22 +622,36 @@ impl Store {
                 {
                     return Err(layout(format!("step {i} is {s}, not a finite value >= 0")));
                 }
-                let points = whole(dc.len(), 6, "band-0 code bytes")?;
-                let ac_count = points * (stride - 3);
+                if !dc.len().is_multiple_of(6) {
+                    return Err(layout(format!(
+                        "{} band-0 code bytes is not a whole number of points of 6",
+                        dc.len()
+                    )));
+                }
+                let points = dc.len() / 6;
+                if !orders.is_empty() && orders.len() != points {
+                    return Err(layout(format!(
+                        "{points} points of band-0 codes, {} stored orders",
+                        orders.len()
+                    )));
+                }
+                let ac_count: usize = if orders.is_empty() {
+                    points * (stride - 3)
+                } else {
+                    orders.iter().map(|&o| held_ac(o.into())).sum()
+                };
                 let ac_bytes = (ac_count * bits as usize).div_ceil(8);
                 if ac.len() != ac_bytes {
                     return Err(layout(format!(
-                        "{} code bytes for {points} points of {} codes of {bits} bits \
-                         ({ac_bytes} bytes)",
-                        ac.len(),
-                        stride - 3
+                        "{} code bytes for {points} points holding {ac_count} codes of {bits} \
+                         bits ({ac_bytes} bytes)",
+                        ac.len()
                     )));
                 }
-                let bands = bands_of(counts);
                 let mut reader = BitReader::new(&ac);
-                let mut codes = Vec::with_capacity(points * stride);
+                let mut held_codes = Vec::with_capacity(points * stride);
                 let mut dcs = dc.chunks_exact(2);
-                for i in 0..points * stride {
+                for i in (0..points * stride).filter(|&i| keeps(orders, &bands, stride, i)) {
                     let j = i % stride;
                     let q = if bands[j] == 0 {
                         let b = dcs.next().unwrap_or(&[0, 0]);
@@ -586,15 +667,22 @@ impl Store {
                             i / stride
                         )));
                     }
-                    codes.push(q);
+                    held_codes.push(q);
                 }
                 if reader.rest() != 0 {
                     return Err(layout("the code bytes' padding bits are not 0".to_owned()));
                 }
+                let codes = expand(points, &held_codes, &|j| form.zero(bands[j]));
                 Ok((Self::from_codes(form, counts, steps, &codes), points))
             }
         }
     }
+}
+
+/// Whether flat coefficient index `i` (point i / stride, coefficient i % stride) is one its
+/// point holds: every one when `orders` is empty, else those of bands up to the point's order.
+fn keeps(orders: &[u8], bands: &[usize], stride: usize, i: usize) -> bool {
+    orders.is_empty() || bands[i % stride] <= usize::from(orders[i / stride])
 }
 
 /// The channel of coefficient index `j`.
@@ -705,7 +793,7 @@ mod tests {
     type Edit<'a> = &'a dyn Fn(&mut u8, &mut Vec<f32>, &mut Vec<u8>, &mut Vec<u8>);
 
     fn refused(stored: StoredCoeffs, needle: &str) {
-        let e = Store::from_stored([4, 4, 1], stored)
+        let e = Store::from_stored([4, 4, 1], stored, &[])
             .unwrap_err()
             .to_string();
         assert!(e.contains(needle), "{e} does not say {needle:?}");
@@ -721,7 +809,7 @@ mod tests {
             steps,
             dc,
             ac,
-        } = q.stored(3)
+        } = q.stored(3, &[])
         else {
             panic!("a code form")
         };
@@ -735,7 +823,7 @@ mod tests {
                 ac: a,
             }
         };
-        assert!(Store::from_stored(counts, with(&|_, _, _, _| {})).is_ok());
+        assert!(Store::from_stored(counts, with(&|_, _, _, _| {}), &[]).is_ok());
         refused(with(&|b, _, _, _| *b = 7), "code width 7");
         refused(with(&|_, s, _, _| s[1] = f32::NAN), "step 1 is NaN");
         refused(with(&|_, s, _, _| s[0] = -1.0), "step 0 is -1");
@@ -800,9 +888,20 @@ mod tests {
                     i / stride
                 );
             }
-            let (again, n) = Store::from_stored(counts, q.stored(points)).unwrap();
+            let (again, n) = Store::from_stored(counts, q.stored(points, &[]), &[]).unwrap();
             prop_assert_eq!(n, points);
             prop_assert_eq!(again.codes(points), q.codes(points));
+            // With per-point orders: the held bands round trip, the others read as 0.
+            let top = orders.iter().copied().max().unwrap_or(0);
+            let per_point: Vec<u8> = (0..points).map(|p| ((p * 7 + seed as usize) % (top + 1)) as u8).collect();
+            let (cut, n) = Store::from_stored(counts, q.stored(points, &per_point), &per_point).unwrap();
+            prop_assert_eq!(n, points);
+            let bands = bands_of(counts);
+            for i in 0..points * stride {
+                let (p, j) = (i / stride, i % stride);
+                let want = if bands[j] <= usize::from(per_point[p]) { q.value(p, j) } else { 0.0 };
+                prop_assert_eq!(cut.value(p, j).to_bits(), want.to_bits(), "{:?} point {} coefficient {}", form, p, j);
+            }
             let tiled = q.tiled(points, 2 * points + 3);
             let codes = tiled.codes(2 * points + 3);
             prop_assert_eq!(&codes[..points * stride], &q.codes(points)[..]);

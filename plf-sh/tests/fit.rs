@@ -443,3 +443,86 @@ fn sample_fit_parameters_are_checked_by_name() {
     });
     assert!(e.contains("damping"), "{e}");
 }
+
+#[test]
+fn an_adaptive_budget_keeps_only_the_mean_where_the_colour_does_not_depend_on_the_view() {
+    // Eight points of one colour from every side, eight whose colour follows the view.
+    let mut b = SampleSetBuilder::new();
+    for p in 0..16 {
+        b.push_point(Vec3::new(p as f32, 0.0, 0.0), Vec3::Z);
+        for k in 0..60 {
+            let z = 0.05 + 0.95 * (k as f32 + 0.5) / 60.0;
+            let a = k as f32 * 2.399_963;
+            let r = (1.0 - z * z).sqrt();
+            let d = Vec3::new(r * a.cos(), r * a.sin(), z);
+            let c = if p < 8 {
+                [0.3, 0.5, 0.7]
+            } else {
+                [
+                    0.4 + 0.3 * d.x,
+                    0.5 + 0.2 * d.y * d.x,
+                    0.3 + 0.4 * d.z * d.z,
+                ]
+            };
+            b.push_sample(d, c);
+        }
+    }
+    let set = b.build().unwrap();
+    let fit = |budget: &str| {
+        let mut p = ShParams::paper(4, 642, ColorSpace::Rgb);
+        p.fit = ShFit::samples();
+        p.budget = plf_sh::ShBudget::parse(budget).unwrap();
+        encode(&set, &ShFitter::new(p.check().unwrap()).unwrap(), &|_| {})
+            .unwrap()
+            .0
+    };
+    let full = fit("full");
+    let auto = fit("auto:0.5dB");
+    for p in 0..16 {
+        let o = auto.point_order(p);
+        if p < 8 {
+            assert_eq!(o, 0, "point {p}: a constant colour needs its mean only");
+        } else {
+            assert!(
+                o >= 2,
+                "point {p}: a quadratic colour needs order 2, kept {o}"
+            );
+        }
+        assert_eq!(full.point_order(p), 4);
+    }
+    assert!(
+        auto.stored_bytes() * 10 < full.stored_bytes() * 7,
+        "{} bytes against {}",
+        auto.stored_bytes(),
+        full.stored_bytes()
+    );
+    // Within the allowed loss on the samples themselves.
+    let mse = |f: &ShField| {
+        let mut e = 0.0f64;
+        for p in 0..16 {
+            let (dirs, vals) = set.point_samples(p);
+            for (d, v) in dirs.iter().zip(vals) {
+                let c = f.reconstruct_local(p, *d);
+                e += (0..3).map(|k| f64::from(c[k] - v[k]).powi(2)).sum::<f64>();
+            }
+        }
+        e
+    };
+    assert!(mse(&auto) <= mse(&full) * 10f64.powf(0.05) + 1e-9);
+    // The budget is stored and read back with the orders.
+    let bytes = postcard::to_allocvec(&auto).unwrap();
+    let back: ShField = postcard::from_bytes(&bytes).unwrap();
+    assert_eq!(back, auto);
+    assert!(
+        auto.describe().contains("budget=auto:0.5dB"),
+        "{}",
+        auto.describe()
+    );
+    let hist: f64 = auto.channel_summary()[0]
+        .figures
+        .iter()
+        .filter(|(n, _)| n.starts_with("points_at_order_"))
+        .map(|(_, v)| v)
+        .sum();
+    assert_eq!(hist, 16.0);
+}
