@@ -19,6 +19,7 @@
 #![warn(missing_docs)]
 
 mod backend;
+mod budget;
 mod encode;
 mod error;
 pub mod frame;
@@ -33,6 +34,7 @@ mod samples;
 pub use backend::{
     Backend, Encoder, MatrixRow, OptionDoc, ParseFn, SpecOptions, backend_of, parse_spec,
 };
+pub use budget::{BUDGET_OPTION, Budget};
 pub use encode::{EncodeReport, Fitter, PointInput, encode, encode_chunks};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;

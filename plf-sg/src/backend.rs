@@ -3,8 +3,8 @@
 
 use plf_color::{COLOR_OPTIONS, color_options};
 use plf_core::{
-    Backend, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud, Representation,
-    Result, SampleSet, SpecOptions, encode, encode_chunks,
+    BUDGET_OPTION, Backend, Budget, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud,
+    Representation, Result, SampleSet, SpecOptions, encode, encode_chunks,
 };
 
 use crate::field::KIND;
@@ -17,7 +17,7 @@ const FORMS: &str = "sg:K e.g. sg:2 (a mean colour and up to K lobes per point, 
 const DEFAULT_AUTO_MARGIN: f64 = 0.2;
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 4] = [
+const OPTIONS: [OptionDoc; 5] = [
     OptionDoc {
         name: "fit",
         values: "refined|greedy",
@@ -42,6 +42,7 @@ const OPTIONS: [OptionDoc; 4] = [
         default: "f32",
         help: "q8: means and amplitudes in 8-bit steps of their ranges, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28)",
     },
+    BUDGET_OPTION,
 ];
 
 fn bad(spec: &str, reason: impl Into<String>) -> Error {
@@ -88,6 +89,9 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSgParams> {
     p.max_sharpness = options.parse_or("max_sharpness", DEFAULT_MAX_SHARPNESS, spec)?;
     p.quantize =
         [Quantize::F32, Quantize::Q8][options.choice("quantize", &["f32", "q8"], 0, spec)?];
+    if let Some(b) = options.get("budget") {
+        p.budget = Budget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
+    }
     p.lobes = match options.get("lobes") {
         None | Some("fixed") => LobeRule::Fixed,
         Some("auto") => LobeRule::Auto {
@@ -159,6 +163,7 @@ fn matrix_rows() -> Vec<MatrixRow> {
         rows.push(MatrixRow::new(&format!("sg:{k}"), "quantize=q8"));
     }
     rows.push(MatrixRow::new("sg:2", "plan=Y:2,I:1,Q:1,quantize=q8"));
+    rows.push(MatrixRow::new("sg:3", "budget=auto:0.5dB,quantize=q8"));
     rows
 }
 

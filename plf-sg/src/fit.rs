@@ -9,7 +9,7 @@
 
 use nalgebra::{SMatrix, SVector};
 use plf_core::glam::Vec3;
-use plf_core::{Fitter, PointInput, Resampler, Result};
+use plf_core::{Budget, Fitter, PointInput, Resampler, Result};
 
 use crate::field::{Lobe, PointSg, SgField, active};
 use crate::params::{MAX_LOBES, MIN_SHARPNESS, Quantize, SgFit, ValidSgParams};
@@ -384,6 +384,8 @@ impl SgFitter {
         let margin = self.params.lobes().margin();
         let mut lobes: Vec<Lf> = Vec::new();
         let mut sse = self.residuals(s, mu, &lobes);
+        // The accepted model of every lobe count, for the budget's choice.
+        let mut models: Vec<([f64; 3], Vec<Lf>, f64)> = vec![(mu, Vec::new(), sse)];
         for j in 0..self.params.max_lobes() {
             if n < MIN_SUPPORT {
                 break;
@@ -416,6 +418,12 @@ impl SgFitter {
             mu = new_mu;
             lobes = new_lobes;
             sse = new_sse;
+            models.push((mu, lobes.clone(), sse));
+        }
+        if self.params.budget() != Budget::Full {
+            let errors: Vec<f64> = models.iter().map(|m| m.2).collect();
+            let k = self.params.budget().choose(&errors);
+            (mu, lobes) = (models[k].0, models[k].1.clone());
         }
         PointSg {
             mean: mu.map(|x| (x * scale) as f32),

@@ -1,7 +1,7 @@
 //! Parameters of the SG backend: unchecked [`SgParams`], checked once into [`ValidSgParams`].
 
 use plf_color::{ChannelPlan, ColorSpace};
-use plf_core::{Error, Result};
+use plf_core::{Budget, Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// The most lobes a point may have (the fit's fixed-size systems are sized for it).
@@ -101,6 +101,10 @@ pub struct SgParams {
     pub lobes: LobeRule,
     /// How the numbers are stored.
     pub quantize: Quantize,
+    /// Every point with the lobes the rule keeps, or each with the fewest lobes whose error on
+    /// its samples is within a loss of that ([`Budget`]; each count's model is the fit with that
+    /// many lobes, not a truncation).
+    pub budget: Budget,
 }
 
 impl SgParams {
@@ -113,6 +117,7 @@ impl SgParams {
             max_sharpness: DEFAULT_MAX_SHARPNESS,
             lobes: LobeRule::Fixed,
             quantize: Quantize::F32,
+            budget: Budget::Full,
         }
     }
 
@@ -149,6 +154,7 @@ impl SgParams {
                 reason: format!("{margin} is outside (0, 1)"),
             });
         }
+        self.budget.check()?;
         Ok(ValidSgParams(self))
     }
 }
@@ -185,5 +191,9 @@ impl ValidSgParams {
     /// How the numbers are stored.
     pub fn quantize(&self) -> Quantize {
         self.0.quantize
+    }
+    /// The per-point budget.
+    pub fn budget(&self) -> Budget {
+        self.0.budget
     }
 }

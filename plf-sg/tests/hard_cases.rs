@@ -321,3 +321,35 @@ fn sharp_lobes_skipped_for_a_whole_block_agree_bit_for_bit_with_the_single_point
         }
     }
 }
+
+#[test]
+fn an_adaptive_budget_keeps_the_fewest_lobes_within_the_loss() {
+    // A highlight and a faint broad second lobe under noise: the full rule keeps the second
+    // (it lowers the error at all), a budget of 2 dB does not (it lowers it by less).
+    let axis = Vec3::new(0.3, -0.2, 0.93);
+    let dirs = hemisphere(400);
+    let samples: Vec<(Vec3, [f32; 3])> = dirs
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            let noise = ((i * 7919) % 101) as f32 / 101.0 - 0.5;
+            let v = lobe(d, axis, 40.0, [0.5, 0.4, 0.3], [0.2, 0.25, 0.3]);
+            let faint = lobe(d, Vec3::new(-0.6, 0.5, 0.62), 3.0, [0.02; 3], [0.0; 3]);
+            (d, [0, 1, 2].map(|c| v[c] + faint[c] + 0.05 * noise))
+        })
+        .collect();
+    let set = one_point(&samples);
+    let mut p = SgParams::new(3, ColorSpace::Rgb);
+    let full = fit_with(&set, p);
+    p.budget = plf_core::Budget::parse("auto:2dB").unwrap();
+    let auto = fit_with(&set, p);
+    assert_eq!(auto.lobe_counts(), &[1]);
+    assert!(full.lobe_counts()[0] >= 2, "{:?}", full.lobe_counts());
+    // The single lobe is the highlight.
+    let l = auto.point(0).lobes[0];
+    let got = Vec3::from(l.axis);
+    assert!(got.angle_between(axis.normalize()) < 0.02, "{got}");
+    // A constant colour keeps its mean only.
+    let flat: Vec<(Vec3, [f32; 3])> = dirs.iter().map(|&d| (d, [0.4, 0.5, 0.6])).collect();
+    assert_eq!(fit_with(&one_point(&flat), p).lobe_counts(), &[0]);
+}

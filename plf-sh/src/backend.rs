@@ -3,12 +3,12 @@
 
 use plf_color::{COLOR_OPTIONS, ChannelPlan, color_options};
 use plf_core::{
-    Backend, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud, Representation,
-    Result, SampleSet, SpecOptions, encode, encode_chunks,
+    BUDGET_OPTION, Backend, Budget, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud,
+    Representation, Result, SampleSet, SpecOptions, encode, encode_chunks,
 };
 
 use crate::field::KIND;
-use crate::{BandWindow, ShBudget, ShFit, ShFitter, ShParams, ShQuantize, ValidShParams};
+use crate::{BandWindow, ShFit, ShFitter, ShParams, ShQuantize, ValidShParams};
 
 /// The sphere directions of `sh:L` without `:N`.
 const DEFAULT_DIRECTIONS: usize = 2562;
@@ -51,12 +51,7 @@ const OPTIONS: [OptionDoc; 6] = [
         default: "f32",
         help: "how the coefficients are stored and read: half floats, or codes of 8 to 4 bits above band 0 with a step per channel and band (band 0 on 16 bits); decoded in the batch kernel's lanes",
     },
-    OptionDoc {
-        name: "budget",
-        values: "full|auto:D (D in dB, e.g. auto:0.5dB)",
-        default: "full",
-        help: "auto: each point keeps the lowest order whose error on its own samples is within D dB of the full order's (a view-independent point keeps its mean colour only); inspect shows the orders' histogram",
-    },
+    BUDGET_OPTION,
 ];
 
 fn bad(spec: &str, reason: impl Into<String>) -> Error {
@@ -123,7 +118,7 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidShParams> {
         [options.choice("window", &WINDOWS, 0, spec)?];
     p.quantize = ShQuantize::ALL[options.choice("quantize", &ShQuantize::NAMES, 0, spec)?];
     if let Some(b) = options.get("budget") {
-        p.budget = ShBudget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
+        p.budget = Budget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
     }
     p.check().map_err(|e| bad(spec, e.to_string()))
 }

@@ -8,12 +8,13 @@ use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_eac
 use serde::{Deserialize, Serialize};
 
 use crate::basis::{Real, ShBasis, sh_count};
-use crate::params::{BandWindow, MAX_FIELD_ORDER, ShBudget, ShFit};
+use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::quant::{
     Ac, Lanes, ShQuantize, Store, StoredCoeffs, byte_lanes, code_lanes, f16_lanes, nibble_lanes,
     u16_lanes,
 };
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
+use plf_core::Budget;
 
 /// Figure names of the per-point order histogram, by order (orders above the last are summed
 /// into [`ORDER_HISTOGRAM_REST`]).
@@ -59,7 +60,7 @@ pub struct ShField {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    budget: ShBudget,
+    budget: Budget,
     /// The coefficients in lane blocks; the last block is padded with zeros, and so are the
     /// bands above a point's order.
     store: Store,
@@ -85,7 +86,7 @@ struct Meta {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    budget: ShBudget,
+    budget: Budget,
 }
 
 /// The stored form (format version 3 on).
@@ -96,7 +97,7 @@ pub(crate) struct ShFieldData {
     window: BandWindow,
     layout: SphereLayout,
     level: u32,
-    budget: ShBudget,
+    budget: Budget,
     orders: Vec<u8>,
     coeffs: StoredCoeffs,
 }
@@ -171,7 +172,7 @@ impl ShField {
             window,
             layout,
             level,
-            budget: ShBudget::Full,
+            budget: Budget::Full,
         };
         Self::from_stored(meta, StoredCoeffs::F32(coeffs), Vec::new())
     }
@@ -216,7 +217,7 @@ impl ShField {
                 point_orders[p]
             )));
         }
-        if !point_orders.is_empty() && meta.budget == ShBudget::Full {
+        if !point_orders.is_empty() && meta.budget == Budget::Full {
             return Err(Error::Layout(
                 "sh: per-point orders are stored, but the budget is `full`".to_owned(),
             ));
@@ -273,7 +274,7 @@ impl ShField {
     /// # Errors
     /// [`Error::Layout`] when `orders` does not have one order per point, each at most the
     /// plan's largest.
-    pub fn with_orders(&self, budget: ShBudget, orders: Vec<u8>) -> Result<Self> {
+    pub fn with_orders(&self, budget: Budget, orders: Vec<u8>) -> Result<Self> {
         if orders.len() != self.points {
             return Err(Error::Layout(format!(
                 "sh: {} orders for {} points",
@@ -303,7 +304,7 @@ impl ShField {
     }
 
     /// The adaptive budget the field was fitted under.
-    pub fn budget(&self) -> ShBudget {
+    pub fn budget(&self) -> Budget {
         self.budget
     }
 
@@ -606,7 +607,7 @@ impl Representation for ShField {
             q => format!(" {}", q.name()),
         };
         let form = match self.budget {
-            ShBudget::Full => form,
+            Budget::Full => form,
             b => format!("{form} budget={}", b.name()),
         };
         format!(
@@ -741,9 +742,7 @@ mod tests {
             if adaptive {
                 let top = orders.into_iter().max().unwrap_or(0) + 1;
                 let per_point = (0..21).map(|p| ((p * 5 + 1) % top) as u8).collect();
-                f = f
-                    .with_orders(ShBudget::Auto { db: 0.5 }, per_point)
-                    .unwrap();
+                f = f.with_orders(Budget::Auto { db: 0.5 }, per_point).unwrap();
             }
             let f = f.quantized(form).unwrap();
             let basis = ShBasis::<f32>::new(f.max_order());

@@ -4,11 +4,11 @@ use std::collections::HashMap;
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
-use plf_core::{Error, Fitter, PointInput, Resampler, Result};
+use plf_core::{Budget, Error, Fitter, PointInput, Resampler, Result};
 
 use crate::basis::{ShBasis, sh_count};
 use crate::field::ShField;
-use crate::params::{ShBudget, ShFit, ValidShParams};
+use crate::params::{ShFit, ValidShParams};
 use crate::quant::ShQuantize;
 use crate::sphere::SphereSampling;
 
@@ -448,8 +448,8 @@ impl Fitter for ShFitter {
         s: &mut ShScratch,
     ) -> Result<PointSh> {
         let mut fit = self.fit_coefficients(point, input, s)?;
-        if let ShBudget::Auto { db } = self.params.budget() {
-            fit.order = Some(self.adaptive_order(&fit.coeffs, input, db));
+        if self.params.budget() != Budget::Full {
+            fit.order = Some(self.adaptive_order(&fit.coeffs, input));
         }
         Ok(fit)
     }
@@ -470,7 +470,7 @@ impl Fitter for ShFitter {
             self.params.level(),
             coeffs,
         )?;
-        if self.params.budget() != ShBudget::Full {
+        if self.params.budget() != Budget::Full {
             field = field.with_orders(self.params.budget(), orders)?;
         }
         match self.params.quantize() {
@@ -511,8 +511,8 @@ impl ShFitter {
     }
 
     /// The lowest order o whose error on the point's own samples (every channel, bands above o
-    /// dropped) is within `db` decibels of the error at the plan's orders ([`ShBudget`]).
-    fn adaptive_order(&self, coeffs: &[f32], input: &PointInput<'_>, db: f64) -> u8 {
+    /// dropped) the budget allows ([`Budget::choose`]).
+    fn adaptive_order(&self, coeffs: &[f32], input: &PointInput<'_>) -> u8 {
         let space = self.params.plan().space();
         let orders = self.params.orders();
         let top = orders.into_iter().max().unwrap_or(0);
@@ -543,7 +543,6 @@ impl ShFitter {
                 }
             }
         }
-        let allowed = err[top] * 10f64.powf(db / 10.0);
-        err.iter().position(|&e| e <= allowed).unwrap_or(top) as u8
+        self.params.budget().choose(&err) as u8
     }
 }

@@ -32,9 +32,7 @@ pub use backend::{BACKEND, parse as parse_spec};
 pub use basis::{Real, ShBasis, eval_basis, eval_basis_batch, sh_count, sh_index};
 pub use field::{KIND, ShField};
 pub use fitter::{PointSh, ShFitter, ShScratch, SphereResampler};
-pub use params::{
-    BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShBudget, ShFit, ShParams, ValidShParams,
-};
+pub use params::{BandWindow, MAX_DAMPING_TERM, MAX_FIELD_ORDER, ShFit, ShParams, ValidShParams};
 pub use quant::ShQuantize;
 pub use rotate::ShRotation;
 pub use sphere::{MAX_LEVEL, SphereLayout, SphereSampling, spherical_triangle_area};

@@ -1,7 +1,7 @@
 //! Parameters of the SH backend: unchecked [`ShParams`], checked once into [`ValidShParams`].
 
 use plf_color::{ChannelPlan, ColorSpace};
-use plf_core::{Error, Result};
+use plf_core::{Budget, Error, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::basis::sh_count;
@@ -130,77 +130,10 @@ pub struct ShParams {
     pub window: BandWindow,
     /// The form the coefficients are stored and read in (rounded after the fit).
     pub quantize: ShQuantize,
-    /// Every point at the plan's orders, or each at the lowest order its own samples allow.
-    pub budget: ShBudget,
-}
-
-/// How many bands each point keeps.
-///
-/// With `Auto { db }` a point keeps the lowest order o (up to the plan's) whose error on the
-/// point's own samples, summed over the channels with every band above o dropped, is within
-/// `db` decibels of the error at the plan's orders: mse(o) <= mse(L) 10^(db / 10) (and 0 when
-/// mse(L) is). A point whose colour does not depend on the view keeps its mean colour only; the
-/// file stores no band above a point's order.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub enum ShBudget {
-    /// Every point at the plan's orders.
-    #[default]
-    Full,
-    /// Each point at the lowest order within `db` decibels of the plan's on its samples.
-    Auto {
-        /// The allowed loss, dB (finite, >= 0).
-        db: f64,
-    },
-}
-
-impl ShBudget {
-    /// The option value: `full` or `auto:0.5dB`.
-    pub fn name(self) -> String {
-        match self {
-            ShBudget::Full => "full".to_owned(),
-            ShBudget::Auto { db } => format!("auto:{db}dB"),
-        }
-    }
-
-    /// Parse `full`, `auto:D` or `auto:DdB` (D in decibels).
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] naming `budget`.
-    pub fn parse(text: &str) -> Result<Self> {
-        let bad = |reason: &str| Error::InvalidParameter {
-            name: "budget",
-            reason: format!(
-                "{text:?}: {reason} (full, or auto:D with D a loss in dB >= 0, e.g. auto:0.5dB)"
-            ),
-        };
-        if text == "full" {
-            return Ok(ShBudget::Full);
-        }
-        let d = text
-            .strip_prefix("auto:")
-            .ok_or_else(|| bad("not full or auto:D"))?;
-        let d = d.strip_suffix("dB").unwrap_or(d);
-        let db: f64 = d.parse().map_err(|_| bad("the loss is not a number"))?;
-        let b = ShBudget::Auto { db };
-        b.check()?;
-        Ok(b)
-    }
-
-    /// Validate.
-    ///
-    /// # Errors
-    /// [`Error::InvalidParameter`] naming `budget` when the loss is not finite and >= 0.
-    pub fn check(self) -> Result<()> {
-        match self {
-            ShBudget::Auto { db } if !(db.is_finite() && db >= 0.0) => {
-                Err(Error::InvalidParameter {
-                    name: "budget",
-                    reason: format!("a loss of {db} dB is not a finite value >= 0"),
-                })
-            }
-            _ => Ok(()),
-        }
-    }
+    /// Every point at the plan's orders, or each at the lowest order its own samples allow
+    /// ([`Budget`]: a point keeps the lowest order within the loss of the plan's on its own
+    /// samples, with the bands above it dropped from the fit).
+    pub budget: Budget,
 }
 
 impl ShParams {
@@ -213,7 +146,7 @@ impl ShParams {
             fit: ShFit::Projection,
             window: BandWindow::None,
             quantize: ShQuantize::F32,
-            budget: ShBudget::Full,
+            budget: Budget::Full,
         }
     }
 
@@ -349,7 +282,7 @@ impl ValidShParams {
         self.params.quantize
     }
     /// The per-point budget.
-    pub fn budget(&self) -> ShBudget {
+    pub fn budget(&self) -> Budget {
         self.params.budget
     }
     /// The sphere layout chosen.

@@ -471,7 +471,7 @@ fn an_adaptive_budget_keeps_only_the_mean_where_the_colour_does_not_depend_on_th
     let fit = |budget: &str| {
         let mut p = ShParams::paper(4, 642, ColorSpace::Rgb);
         p.fit = ShFit::samples();
-        p.budget = plf_sh::ShBudget::parse(budget).unwrap();
+        p.budget = plf_core::Budget::parse(budget).unwrap();
         encode(&set, &ShFitter::new(p.check().unwrap()).unwrap(), &|_| {})
             .unwrap()
             .0

@@ -4,8 +4,8 @@
 
 use plf_color::{COLOR_OPTIONS, ChannelPlan, color_options};
 use plf_core::{
-    Backend, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud, Representation,
-    Result, SampleSet, SpecOptions, encode, encode_chunks,
+    BUDGET_OPTION, Backend, Budget, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud,
+    Representation, Result, SampleSet, SpecOptions, encode, encode_chunks,
 };
 
 use crate::field::KIND;
@@ -18,7 +18,7 @@ const LOOKUPS: [&str; 2] = ["nearest", "bilinear"];
 const FILLS: [&str; 2] = ["least-squares", "delaunay"];
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 4] = [
+const OPTIONS: [OptionDoc; 5] = [
     OptionDoc {
         name: "lookup",
         values: "nearest|bilinear",
@@ -43,6 +43,7 @@ const OPTIONS: [OptionDoc; 4] = [
         default: "3e-4",
         help: "least-squares fill: the membrane weight (about the integral of |grad g|^2)",
     },
+    BUDGET_OPTION,
 ];
 
 fn bad(spec: &str, reason: impl Into<String>) -> Error {
@@ -110,6 +111,12 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSvdParams> {
         lookup: [Lookup::Nearest, Lookup::Bilinear][options.choice("lookup", &LOOKUPS, 0, spec)?],
         plan: plan.unwrap_or(ChannelPlan::paper(space, ChannelPlan::UNLIMITED)),
         fill,
+        budget: options
+            .get("budget")
+            .map(Budget::parse)
+            .transpose()
+            .map_err(|e| bad(spec, e.to_string()))?
+            .unwrap_or_default(),
     };
     p.check().map_err(|e| bad(spec, e.to_string()))
 }
@@ -199,6 +206,13 @@ fn matrix_rows() -> Vec<MatrixRow> {
         rows.push(MatrixRow::new(
             "svd:40x40:20%",
             &format!("lookup=bilinear,color={color}"),
+        ));
+    }
+    // Adaptive budgets: each channel of each point at the smallest rank within the loss.
+    for db in ["0.1", "0.5"] {
+        rows.push(MatrixRow::new(
+            "svd:20x20:20%",
+            &format!("budget=auto:{db}dB"),
         ));
     }
     for plan in ["Y:40,I:1,Q:1", "Y:40,I:2,Q:2"] {

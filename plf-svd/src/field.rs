@@ -491,10 +491,21 @@ impl Representation for SvdField {
                 let ranks = self.ranks().iter().map(|r| r[c]);
                 let n = self.ranks().len().max(1) as f64;
                 let mean = ranks.clone().map(f64::from).sum::<f64>() / n;
-                let max = ranks.max().unwrap_or(0);
+                let max = ranks.clone().max().unwrap_or(0);
+                let at = |k: u16| ranks.clone().filter(|&r| r == k).count() as f64;
                 plf_core::ChannelSummary {
                     channel,
-                    figures: vec![("mean_rank", mean), ("max_rank", f64::from(max))],
+                    figures: vec![
+                        ("mean_rank", mean),
+                        ("max_rank", f64::from(max)),
+                        ("points_at_rank_0", at(0)),
+                        ("points_at_rank_1", at(1)),
+                        ("points_at_rank_2", at(2)),
+                        (
+                            "points_above_rank_2",
+                            self.ranks().len() as f64 - at(0) - at(1) - at(2),
+                        ),
+                    ],
                 }
             })
             .collect()

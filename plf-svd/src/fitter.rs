@@ -1,10 +1,11 @@
 //! The SVD backend's [`Fitter`]: per point and channel, a [`TruncatedSvd`] of the grid.
 
-use plf_core::{Fitter, PointInput, Resampler, Result};
+use plf_core::glam::Vec3;
+use plf_core::{Budget, Fitter, PointInput, Resampler, Result};
 
 use crate::field::SvdField;
 use crate::fill::{GridFill, LsqFill};
-use crate::grid::GridResampler;
+use crate::grid::{GridResampler, nearest_cell};
 use crate::params::ValidSvdParams;
 use crate::truncated::{SvdWorkspace, TruncatedSvd};
 
@@ -74,6 +75,25 @@ pub struct PointSvd {
     fallbacks: u32,
 }
 
+/// The squared error on the samples (local directions, values in the fit's colour space) of
+/// channel `c` of `fit` at every rank 0 ..= k, each sample reading its nearest grid cell.
+fn rank_errors(fit: &TruncatedSvd, local: &[Vec3], values: &[[f64; 3]], c: usize) -> Vec<f64> {
+    let (m, n, k) = (fit.rows, fit.cols, fit.k);
+    let mut err = vec![0.0; k + 1];
+    for (d, v) in local.iter().zip(values) {
+        let (i, j) = (nearest_cell(d.y, m), nearest_cell(d.x, n));
+        let mut value = fit.mean;
+        let mut r = v[c] - value;
+        err[0] += r * r;
+        for t in 0..k {
+            value += fit.u[i * k + t] * fit.svt[j * k + t];
+            r = v[c] - value;
+            err[t + 1] += r * r;
+        }
+    }
+    err
+}
+
 impl Fitter for SvdFitter {
     type Output = SvdField;
     type Scratch = SvdScratch;
@@ -99,11 +119,15 @@ impl Fitter for SvdFitter {
         s: &mut SvdScratch,
     ) -> Result<PointSvd> {
         let resampled = input.resampled;
-        if let Some(lsq) = &self.lsq {
+        let adaptive = self.params.budget() != Budget::Full;
+        if self.lsq.is_some() || adaptive {
+            // The samples in the fit's colour space.
             let space = self.params.plan().space();
             s.values.clear();
             s.values
                 .extend(input.values.iter().map(|v| space.from_rgb(*v)));
+        }
+        if let Some(lsq) = &self.lsq {
             lsq.fill(point, input.local, &s.values, &mut s.grids)?;
         }
         let (m, n) = (self.params.rows(), self.params.cols());
@@ -123,7 +147,12 @@ impl Fitter for SvdFitter {
             } else {
                 space.push_channel(resampled, c, &mut s.channel);
             }
-            let fit = TruncatedSvd::fit(&s.channel, m, n, self.params.truncation(), cap, &mut s.ws);
+            let mut fit =
+                TruncatedSvd::fit(&s.channel, m, n, self.params.truncation(), cap, &mut s.ws);
+            if adaptive && fit.k > 0 {
+                let errors = rank_errors(&fit, input.local, &s.values, c);
+                fit.truncate(self.params.budget().choose(&errors));
+            }
             out.mean[c] = fit.mean as f32;
             // k <= min(m, n) <= 1024 fits u16.
             out.ranks[c] = fit.k as u16;

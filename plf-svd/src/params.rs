@@ -1,7 +1,7 @@
 //! Parameters of the SVD backend: unchecked [`SvdParams`], checked once into [`ValidSvdParams`].
 
 use plf_color::{ChannelPlan, ColorSpace};
-use plf_core::{Error, Result};
+use plf_core::{Budget, Error, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::fill::GridFill;
@@ -68,6 +68,10 @@ pub struct SvdParams {
     pub plan: ChannelPlan,
     /// How the grid is filled from the samples (the paper: [`GridFill::Delaunay`]).
     pub fill: GridFill,
+    /// Every channel of every point at the rank its truncation keeps, or each at the smallest
+    /// rank within a loss of it on the point's own samples ([`Budget`]; the samples read the
+    /// grid at their nearest cells).
+    pub budget: Budget,
 }
 
 impl SvdParams {
@@ -85,6 +89,7 @@ impl SvdParams {
             lookup: Lookup::Nearest,
             plan: ChannelPlan::paper(space, ChannelPlan::UNLIMITED),
             fill: GridFill::Delaunay,
+            budget: Budget::Full,
         }
     }
 
@@ -121,6 +126,7 @@ impl SvdParams {
                 reason: format!("{smoothing} is not a finite value > 0"),
             });
         }
+        self.budget.check()?;
         Ok(ValidSvdParams(self))
     }
 }
@@ -153,6 +159,10 @@ impl ValidSvdParams {
     /// The grid fill.
     pub fn fill(&self) -> GridFill {
         self.0.fill
+    }
+    /// The per-point budget.
+    pub fn budget(&self) -> Budget {
+        self.0.budget
     }
     /// The channel plan.
     pub fn plan(&self) -> ChannelPlan {

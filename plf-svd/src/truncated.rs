@@ -89,6 +89,27 @@ pub struct TruncatedSvd {
 }
 
 impl TruncatedSvd {
+    /// Keep only the first `k` triplets (no change when `k` is at least the kept count): the
+    /// rank-`k` approximation, since the triplets are in descending order of their singular
+    /// values.
+    pub fn truncate(&mut self, k: usize) {
+        if k >= self.k {
+            return;
+        }
+        let old = self.k;
+        self.u = self
+            .u
+            .chunks_exact(old)
+            .flat_map(|row| row[..k].iter().copied())
+            .collect();
+        self.svt = self
+            .svt
+            .chunks_exact(old)
+            .flat_map(|col| col[..k].iter().copied())
+            .collect();
+        self.k = k;
+    }
+
     /// Fit a row-major `rows` x `cols` grid, keeping at most `cap` triplets.
     ///
     /// # Panics

@@ -171,3 +171,63 @@ fn k_max_and_plan_budgets_cap_the_rank() {
         assert!(r[0] <= 2 && r[1] <= 1 && r[2] == 0, "{r:?}");
     }
 }
+
+#[test]
+fn an_adaptive_budget_drops_the_ranks_a_point_does_not_need() {
+    // R: a rank-1 function of the view (separable), G: constant, B: rank 2 at least.
+    let set = samples(|d| {
+        [
+            0.5 + 0.4 * d.x * d.y,
+            0.6,
+            0.3 + 0.3 * d.x * d.x + 0.2 * d.y,
+        ]
+    });
+    let mut p = SvdParams::paper(16, 16, 1.0, ColorSpace::Rgb);
+    let full = fit(&set, p);
+    p.budget = plf_core::Budget::parse("auto:0.5dB").unwrap();
+    let auto = fit(&set, p);
+    for (f, a) in full.ranks().iter().zip(auto.ranks()) {
+        for c in 0..3 {
+            assert!(a[c] <= f[c], "ranks {a:?} above {f:?}");
+        }
+        assert_eq!(a[1], 0, "a constant channel keeps its mean only");
+        assert!(a[0] >= 1 && a[2] >= 1, "{a:?}");
+    }
+    let (sum_full, sum_auto) = (
+        full.ranks()
+            .iter()
+            .flatten()
+            .map(|&r| u32::from(r))
+            .sum::<u32>(),
+        auto.ranks()
+            .iter()
+            .flatten()
+            .map(|&r| u32::from(r))
+            .sum::<u32>(),
+    );
+    assert!(
+        sum_auto < sum_full,
+        "{sum_auto} triplets against {sum_full}"
+    );
+    assert!(auto.stored_bytes() < full.stored_bytes());
+    // Within the loss on the samples (each channel's error within 0.5 dB of the full rank's).
+    let err = |f: &SvdField| {
+        let mut e = 0.0f64;
+        for p in 0..set.point_count() {
+            let (dirs, vals) = set.point_samples(p);
+            for (d, v) in dirs.iter().zip(vals) {
+                let c = f.reconstruct_direction(set.points(), p, *d).unwrap();
+                e += (0..3).map(|k| f64::from(c[k] - v[k]).powi(2)).sum::<f64>();
+            }
+        }
+        e
+    };
+    assert!(
+        err(&auto) <= err(&full) * 10f64.powf(0.05) + 1e-9,
+        "{} vs {}",
+        err(&auto),
+        err(&full)
+    );
+    let parse = plf_svd::parse_spec("svd:16x16:1%", &"budget=auto:x".parse().unwrap());
+    assert!(parse.unwrap_err().to_string().contains("budget"));
+}
