@@ -20,7 +20,7 @@ const FITS: [&str; 4] = ["samples", "projection", "quadrature", "least-squares"]
 const WINDOWS: [&str; 3] = ["none", "hann", "lanczos"];
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 6] = [
+const OPTIONS: [OptionDoc; 7] = [
     OptionDoc {
         name: "fit",
         values: "samples|projection|quadrature|least-squares",
@@ -52,6 +52,12 @@ const OPTIONS: [OptionDoc; 6] = [
         help: "how the coefficients are stored and read: half floats, or codes of 8 to 4 bits above band 0 with a step per channel and band (band 0 on 16 bits); decoded in the batch kernel's lanes",
     },
     BUDGET_OPTION,
+    OptionDoc {
+        name: "codebook",
+        values: "N, 2 to 65536",
+        default: "none",
+        help: "the bands above the mean as the index of the nearest of N entries (k-means over the points' coefficients, which is the error over the sphere; indices of ceil(log2 N) bits), band 0 in 16-bit codes; with the f32 form and the full budget",
+    },
 ];
 
 fn bad(spec: &str, reason: impl Into<String>) -> Error {
@@ -117,6 +123,12 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidShParams> {
     p.window = [BandWindow::None, BandWindow::Hann, BandWindow::Lanczos]
         [options.choice("window", &WINDOWS, 0, spec)?];
     p.quantize = ShQuantize::ALL[options.choice("quantize", &ShQuantize::NAMES, 0, spec)?];
+    if let Some(n) = options.get("codebook") {
+        p.codebook = Some(
+            n.parse()
+                .map_err(|_| bad(spec, format!("option `codebook={n}`: not a whole number")))?,
+        );
+    }
     if let Some(b) = options.get("budget") {
         p.budget = Budget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
     }
@@ -216,6 +228,11 @@ fn matrix_rows() -> Vec<MatrixRow> {
         rows.push(MatrixRow::new("sh:4:2560", &format!("quantize={form}")));
     }
     rows.push(MatrixRow::new("sh:2:2560", "quantize=q8"));
+    // Codebooks of the bands above the mean (8- and 10-bit indices; larger ones pay on larger
+    // fields than the development capture's 6,000 points).
+    for n in [256, 1024] {
+        rows.push(MatrixRow::new("sh:4:2560", &format!("codebook={n}")));
+    }
     // Adaptive budgets: each point at the lowest order within the loss of the full order.
     for db in ["0.1", "0.5"] {
         rows.push(MatrixRow::new("sh:4:2560", &format!("budget=auto:{db}dB")));

@@ -303,6 +303,35 @@ impl ShField {
         ))
     }
 
+    /// This field with the bands above the mean replaced by the nearest of at most `entries`
+    /// codebook entries (k-means over its points' coefficients) and band 0 in 16-bit codes.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `codebook` for fewer than 2 or more than 65536
+    /// entries or a field of order 0; [`Error::Layout`] for a field with per-point orders.
+    pub fn with_codebook(&self, entries: usize) -> Result<Self> {
+        if !self.orders.is_empty() {
+            return Err(Error::Layout(
+                "sh: a codebook field keeps every point at the plan's orders".to_owned(),
+            ));
+        }
+        let store = Store::with_codebook(self.counts, &self.coefficients(), entries)?;
+        Ok(Self::with_store(
+            self.meta(),
+            store,
+            self.points,
+            Vec::new(),
+        ))
+    }
+
+    /// The number of codebook entries, when the bands above the mean are stored as indices.
+    pub fn codebook_entries(&self) -> Option<usize> {
+        self.store
+            .codebook
+            .as_ref()
+            .map(|c| c.entries.len() / c.dim)
+    }
+
     /// The adaptive budget the field was fitted under.
     pub fn budget(&self) -> Budget {
         self.budget
@@ -445,6 +474,25 @@ impl ShField {
                     let v = &v[b * st + at..];
                     colour[c] = channel_dot(count.min(n), basis, |k| f16_lanes(v[k]));
                     at += count;
+                }
+            }
+            Lanes::Codebook { dc, index } => {
+                if let Some(cb) = &self.store.codebook {
+                    let idx = index[b].map(usize::from);
+                    let mut from = 0;
+                    for (c, &count) in self.counts.iter().enumerate() {
+                        // Band 0 as (q - z) step, the bands above it from the points' entries.
+                        let step = self.store.dc_step_lanes(c);
+                        let dc =
+                            (code_lanes(u16_lanes(dc[b * 3 + c])) - f32x8::splat(32767.0)) * step;
+                        colour[c] = channel_dot(count.min(n), basis, |k| match k {
+                            0 => dc,
+                            k => f32x8::new(std::array::from_fn(|l| {
+                                cb.entries[idx[l] * cb.dim + from + k - 1]
+                            })),
+                        });
+                        from += count - 1;
+                    }
                 }
             }
             Lanes::Q { dc, ac } => {
@@ -610,6 +658,10 @@ impl Representation for ShField {
             Budget::Full => form,
             b => format!("{form} budget={}", b.name()),
         };
+        let form = match self.codebook_entries() {
+            None => form,
+            Some(n) => format!("{form} codebook={n}"),
+        };
         format!(
             "sh L={} {fit}{window}{form}, {} directions ({:?} level {}), plan {}",
             self.max_order,
@@ -739,12 +791,20 @@ mod tests {
                 .flat_map(move |q| [(o, q, false), (o, q, true)])
         }) {
             let mut f = field(orders, 21);
-            if adaptive {
+            if adaptive && form == ShQuantize::F32 && orders != [0, 0, 0] {
+                // The codebook form rides on this case: five entries for 21 points.
+                f = f.with_codebook(5).unwrap();
+                assert_eq!(f.codebook_entries(), Some(5));
+            } else if adaptive {
                 let top = orders.into_iter().max().unwrap_or(0) + 1;
                 let per_point = (0..21).map(|p| ((p * 5 + 1) % top) as u8).collect();
                 f = f.with_orders(Budget::Auto { db: 0.5 }, per_point).unwrap();
             }
-            let f = f.quantized(form).unwrap();
+            let f = if f.codebook_entries().is_some() {
+                f
+            } else {
+                f.quantized(form).unwrap()
+            };
             let basis = ShBasis::<f32>::new(f.max_order());
             let mut buf = vec![0.0f32; 2 * basis.len()];
             let mut lane_buf = vec![f32x8::ZERO; 2 * basis.len()];

@@ -473,6 +473,9 @@ impl Fitter for ShFitter {
         if self.params.budget() != Budget::Full {
             field = field.with_orders(self.params.budget(), orders)?;
         }
+        if let Some(n) = self.params.codebook() {
+            field = field.with_codebook(n)?;
+        }
         match self.params.quantize() {
             ShQuantize::F32 => Ok(field),
             form => field.quantized(form),

@@ -16,6 +16,7 @@
 
 mod backend;
 mod basis;
+mod codebook;
 mod field;
 mod fitter;
 mod params;

@@ -134,6 +134,10 @@ pub struct ShParams {
     /// ([`Budget`]: a point keeps the lowest order within the loss of the plan's on its own
     /// samples, with the bands above it dropped from the fit).
     pub budget: Budget,
+    /// The bands above the mean as the index of one of at most this many codebook entries
+    /// (k-means over the points' coefficients; 2 to 65536), band 0 in 16-bit codes; `None`
+    /// stores every coefficient. Needs the `f32` form and the full budget.
+    pub codebook: Option<usize>,
 }
 
 impl ShParams {
@@ -147,6 +151,7 @@ impl ShParams {
             window: BandWindow::None,
             quantize: ShQuantize::F32,
             budget: Budget::Full,
+            codebook: None,
         }
     }
 
@@ -220,6 +225,26 @@ impl ShParams {
             }
         }
         self.budget.check()?;
+        if let Some(n) = self.codebook {
+            let reason = if !(2..=crate::codebook::MAX_ENTRIES).contains(&n) {
+                Some(format!(
+                    "{n} entries is outside 2..={}",
+                    crate::codebook::MAX_ENTRIES
+                ))
+            } else if max_order == 0 {
+                Some("order 0 has no band above the mean to put in a codebook".to_owned())
+            } else if self.quantize != ShQuantize::F32 || self.budget != Budget::Full {
+                Some("a codebook takes the f32 form and the full budget (its entries are f32, every point indexes one)".to_owned())
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                return Err(Error::InvalidParameter {
+                    name: "codebook",
+                    reason,
+                });
+            }
+        }
         Ok(ValidShParams {
             params: self,
             layout,
@@ -284,6 +309,10 @@ impl ValidShParams {
     /// The per-point budget.
     pub fn budget(&self) -> Budget {
         self.params.budget
+    }
+    /// The codebook's largest entry count, if the bands above the mean go into one.
+    pub fn codebook(&self) -> Option<usize> {
+        self.params.codebook
     }
     /// The sphere layout chosen.
     pub fn layout(&self) -> SphereLayout {

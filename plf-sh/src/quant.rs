@@ -101,6 +101,31 @@ pub(crate) enum StoredCoeffs {
         /// packed from the lowest bit of the first byte up; the last byte's unused bits are 0.
         ac: Vec<u8>,
     },
+    /// Band 0 as 16-bit codes, the bands above it as the index of a codebook entry.
+    Codebook {
+        /// Bits per index, 1 to 16.
+        bits: u8,
+        /// Per channel, the step of its band-0 codes.
+        steps: Vec<f32>,
+        /// The entries: each the coefficients above band 0 of every channel, in point order
+        /// (stride - 3 each).
+        entries: Vec<f32>,
+        /// Per point, per channel, the band-0 code as two little-endian bytes.
+        dc: Vec<u8>,
+        /// Per point its entry's index, `bits` each, packed as the codes of `Q`.
+        index: Vec<u8>,
+    },
+}
+
+/// A codebook of the bands above band 0.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Codebook {
+    /// The entries, `dim` coefficients each.
+    pub(crate) entries: Vec<f32>,
+    /// Coefficients above band 0 per point (stride - 3).
+    pub(crate) dim: usize,
+    /// Bits per stored index.
+    bits: u8,
 }
 
 /// The coefficients of the points in lane blocks.
@@ -113,6 +138,11 @@ pub(crate) enum Lanes {
     Q {
         dc: Vec<[u16; LANES]>,
         ac: Ac,
+    },
+    /// Band-0 codes (three per block) and each point's codebook index (one per block).
+    Codebook {
+        dc: Vec<[u16; LANES]>,
+        index: Vec<[u16; LANES]>,
     },
 }
 
@@ -139,6 +169,8 @@ pub(crate) struct Store {
     counts: [usize; 3],
     /// Coefficients per point.
     stride: usize,
+    /// The codebook of the bands above band 0, when they are stored as its indices.
+    pub(crate) codebook: Option<Codebook>,
 }
 
 /// The band of every coefficient index of a point whose channels have `counts` coefficients.
@@ -234,6 +266,7 @@ impl Store {
             bands: bands_of(counts),
             counts,
             stride,
+            codebook: None,
         }
     }
 
@@ -293,7 +326,111 @@ impl Store {
             bands,
             counts,
             stride,
+            codebook: None,
         }
+    }
+
+    /// A codebook store: band 0 as 16-bit codes with a step per channel, and per point the
+    /// index of its codebook entry (codes point after point: band-0 codes, and the index at
+    /// every coefficient above band 0).
+    fn from_codebook_codes(
+        counts: [usize; 3],
+        steps: Vec<f32>,
+        codes: &[u32],
+        codebook: Codebook,
+    ) -> Self {
+        let stride: usize = counts.iter().sum();
+        let points = codes.len() / stride;
+        let blocks = block_count(points);
+        let bands = bands_of(counts);
+        let mut dc = vec![[32767u16; LANES]; blocks * 3];
+        let mut index = vec![[0u16; LANES]; blocks];
+        for (i, &q) in codes.iter().enumerate() {
+            let (p, j) = (i / stride, i % stride);
+            let (b, lane) = (p / LANES, p % LANES);
+            if bands[j] == 0 {
+                dc[b * 3 + channel_of(counts, j)][lane] = q as u16;
+            } else {
+                index[b][lane] = q as u16;
+            }
+        }
+        Self {
+            form: ShQuantize::F32,
+            lanes: Lanes::Codebook { dc, index },
+            step_lanes: steps.iter().map(|&s| f32x8::splat(s)).collect(),
+            steps,
+            slots: band_slots(counts),
+            bands,
+            counts,
+            stride,
+            codebook: Some(codebook),
+        }
+    }
+
+    /// Band 0 in 16-bit codes and the bands above it as the nearest of at most `entries`
+    /// codebook entries (k-means, [`crate::codebook`]).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `codebook` when the entries are not 2 to 65536, or
+    /// the plan has no band above 0.
+    pub(crate) fn with_codebook(
+        counts: [usize; 3],
+        coeffs: &[f32],
+        entries: usize,
+    ) -> Result<Self> {
+        let stride: usize = counts.iter().sum();
+        let dim = stride - 3;
+        if dim == 0 || !(2..=crate::codebook::MAX_ENTRIES).contains(&entries) {
+            return Err(Error::InvalidParameter {
+                name: "codebook",
+                reason: format!(
+                    "{entries} entries for {dim} coefficients above band 0: a codebook needs 2 \
+                     to {} entries and a plan of order 1 or more",
+                    crate::codebook::MAX_ENTRIES
+                ),
+            });
+        }
+        let bands = bands_of(counts);
+        let slots = band_slots(counts);
+        let mut steps = vec![0.0f32; slots.last().map_or(0, |s| s + 1)];
+        let mut ac = Vec::with_capacity(coeffs.len() / stride * dim);
+        for point in coeffs.chunks_exact(stride) {
+            for (j, &c) in point.iter().enumerate() {
+                if bands[j] == 0 {
+                    steps[slots[j]] = steps[slots[j]].max(c.abs());
+                } else {
+                    ac.push(c);
+                }
+            }
+        }
+        for s in &mut steps {
+            *s /= 32767.0;
+        }
+        let (table, index) = crate::codebook::kmeans(&ac, dim, entries);
+        let bits = (usize::BITS - (entries - 1).leading_zeros()).max(1) as u8;
+        let codes: Vec<u32> = coeffs
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| {
+                let j = i % stride;
+                if bands[j] == 0 {
+                    let step = steps[slots[j]];
+                    if step > 0.0 {
+                        ((c / step).round() + 32767.0).clamp(0.0, 65534.0) as u32
+                    } else {
+                        32767
+                    }
+                } else {
+                    index[i / stride]
+                }
+            })
+            .collect();
+        let codebook = Codebook {
+            entries: table,
+            dim,
+            bits,
+        };
+        Ok(Self::from_codebook_codes(counts, steps, &codes, codebook))
     }
 
     /// Quantise f32 coefficients (point after point) to `form`.
@@ -360,6 +497,17 @@ impl Store {
         }
     }
 
+    /// The step of channel `c`'s band 0, as lanes.
+    pub(crate) fn dc_step_lanes(&self, c: usize) -> f32x8 {
+        self.step_lanes[self.dc_slot(c)]
+    }
+
+    /// The step slot of channel `c`'s band 0.
+    fn dc_slot(&self, c: usize) -> usize {
+        let first: usize = self.counts[..c].iter().sum();
+        self.slots[first]
+    }
+
     /// Per channel and band, the step (code forms; empty otherwise).
     pub(crate) fn steps(&self) -> &[f32] {
         &self.steps
@@ -389,12 +537,26 @@ impl Store {
                     }
                 }
             }
+            Lanes::Codebook { dc, index } => {
+                if self.bands[j] == 0 {
+                    u32::from(dc[b * 3 + channel_of(self.counts, j)][lane])
+                } else {
+                    u32::from(index[b][lane])
+                }
+            }
         }
     }
 
     /// Coefficient `j` of point `p` as the kernel reads it.
     pub(crate) fn value(&self, p: usize, j: usize) -> f32 {
         let q = self.code(p, j);
+        if let Some(cb) = &self.codebook {
+            return if self.bands[j] == 0 {
+                (q as f32 - 32767.0) * self.steps[self.slots[j]]
+            } else {
+                cb.entries[q as usize * cb.dim + j - channel_of(self.counts, j) - 1]
+            };
+        }
         match self.form {
             ShQuantize::F32 => f32::from_bits(q),
             ShQuantize::F16 => f16_scalar(q as u16),
@@ -428,6 +590,9 @@ impl Store {
             })
             .collect();
         let counts = self.counts;
+        if let Some(cb) = &self.codebook {
+            return Self::from_codebook_codes(counts, self.steps.clone(), &tiled, cb.clone());
+        }
         match self.form {
             ShQuantize::F32 => {
                 let values: Vec<f32> = tiled.into_iter().map(f32::from_bits).collect();
@@ -440,6 +605,10 @@ impl Store {
     /// Bytes the kernel reads per point.
     pub(crate) fn bytes_per_point(&self) -> f64 {
         let st = self.stride as f64;
+        if self.codebook.is_some() {
+            // Band 0 and the index; the entries are shared (and cached).
+            return 8.0;
+        }
         match self.form {
             ShQuantize::F32 => 4.0 * st,
             ShQuantize::F16 => 2.0 * st,
@@ -451,6 +620,28 @@ impl Store {
     /// The stored form: of each point only the bands up to its order (`orders[p]`; every band
     /// when `orders` is empty).
     pub(crate) fn stored(&self, points: usize, orders: &[u8]) -> StoredCoeffs {
+        if let Some(cb) = &self.codebook {
+            let codes = self.codes(points);
+            let mut dc = Vec::with_capacity(points * 6);
+            let mut index = BitWriter::default();
+            for point in codes.chunks_exact(self.stride) {
+                for (j, &q) in point.iter().enumerate() {
+                    if self.bands[j] == 0 {
+                        dc.extend_from_slice(&(q as u16).to_le_bytes());
+                    }
+                }
+                if let Some(j) = self.bands.iter().position(|&l| l > 0) {
+                    index.push(point[j], u32::from(cb.bits));
+                }
+            }
+            return StoredCoeffs::Codebook {
+                bits: cb.bits,
+                steps: (0..3).map(|c| self.steps[self.dc_slot(c)]).collect(),
+                entries: cb.entries.clone(),
+                dc,
+                index: index.finish(),
+            };
+        }
         let kept: Vec<(usize, u32)> = self
             .codes(points)
             .into_iter()
@@ -596,6 +787,109 @@ impl Store {
                 let codes = expand(points, &codes, &|_| 0);
                 Ok((
                     Self::from_codes(ShQuantize::F16, counts, Vec::new(), &codes),
+                    points,
+                ))
+            }
+            StoredCoeffs::Codebook {
+                bits,
+                steps,
+                entries,
+                dc,
+                index,
+            } => {
+                if !orders.is_empty() {
+                    return Err(layout(
+                        "a codebook field stores no per-point orders".to_owned(),
+                    ));
+                }
+                let dim = stride - 3;
+                if !(1..=16).contains(&bits) || dim == 0 {
+                    return Err(layout(format!(
+                        "a codebook of {bits}-bit indices for {dim} coefficients above band 0 \
+                         (1 to 16 bits, and a plan of order 1 or more)"
+                    )));
+                }
+                if steps.len() != 3 {
+                    return Err(layout(format!("{} band-0 steps, not 3", steps.len())));
+                }
+                if let Some((c, st)) = steps
+                    .iter()
+                    .enumerate()
+                    .find(|(_, s)| !(s.is_finite() && **s >= 0.0))
+                {
+                    return Err(layout(format!(
+                        "band-0 step of channel {c} is {st}, not a finite value >= 0"
+                    )));
+                }
+                if !entries.len().is_multiple_of(dim) || entries.is_empty() {
+                    return Err(layout(format!(
+                        "{} codebook values is not a whole number of entries of {dim}",
+                        entries.len()
+                    )));
+                }
+                let count = entries.len() / dim;
+                if count > 1 << bits {
+                    return Err(layout(format!(
+                        "{count} codebook entries do not fit {bits}-bit indices"
+                    )));
+                }
+                if let Some(i) = entries.iter().position(|v| !v.is_finite()) {
+                    return Err(layout(format!(
+                        "codebook entry {} value {} is not finite",
+                        i / dim,
+                        i % dim
+                    )));
+                }
+                if !dc.len().is_multiple_of(6) {
+                    return Err(layout(format!(
+                        "{} band-0 code bytes is not a whole number of points of 6",
+                        dc.len()
+                    )));
+                }
+                let points = dc.len() / 6;
+                if index.len() != (points * bits as usize).div_ceil(8) {
+                    return Err(layout(format!(
+                        "{} index bytes for {points} points of {bits} bits",
+                        index.len()
+                    )));
+                }
+                let mut reader = BitReader::new(&index);
+                let mut codes = Vec::with_capacity(points * stride);
+                for (p, d) in dc.chunks_exact(6).enumerate() {
+                    let k = reader.take(u32::from(bits));
+                    if k as usize >= count {
+                        return Err(layout(format!(
+                            "point {p}'s codebook index {k} is past the {count} entries"
+                        )));
+                    }
+                    for (j, &l) in bands.iter().enumerate() {
+                        if l == 0 {
+                            let c = channel_of(counts, j);
+                            let q = u32::from(u16::from_le_bytes([d[2 * c], d[2 * c + 1]]));
+                            if q > 65534 {
+                                return Err(layout(format!(
+                                    "band-0 code {q} of point {p} is above the largest, 65534"
+                                )));
+                            }
+                            codes.push(q);
+                        } else {
+                            codes.push(k);
+                        }
+                    }
+                }
+                if reader.rest() != 0 {
+                    return Err(layout("the index bytes' padding bits are not 0".to_owned()));
+                }
+                let slots = band_slots(counts);
+                let mut full = vec![0.0f32; slots.last().map_or(0, |s| s + 1)];
+                let mut first = 0;
+                for (c, &n) in counts.iter().enumerate() {
+                    full[slots[first]] = steps[c];
+                    first += n;
+                }
+                let codebook = Codebook { entries, dim, bits };
+                Ok((
+                    Self::from_codebook_codes(counts, full, &codes, codebook),
                     points,
                 ))
             }

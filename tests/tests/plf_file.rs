@@ -577,3 +577,42 @@ fn damaged_compact_or_compressed_files_are_errors_never_panics() {
     let e = from_bytes(&reseal(b), &registry()).unwrap_err();
     assert!(e.to_string().contains("compact positions"), "{e}");
 }
+
+#[test]
+fn codebook_sh_fields_round_trip_to_the_bit_and_refuse_damage() {
+    let mut p = ShParams::paper(3, 320, ColorSpace::Rgb);
+    p.codebook = Some(16);
+    let f = field_of(&ShFitter::new(p.check().unwrap()).unwrap());
+    assert!(f.representation.describe().contains("codebook=16"));
+    let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
+    let back = from_bytes(&good, &registry()).unwrap();
+    assert_eq!(colours(&back), colours(&f));
+    let full = sh_field(3, ShQuantize::F32);
+    // 40 points: the 16 entries weigh as much as 16 points, each point 6 + 1 / 2 bytes.
+    assert!(good.len() * 2 < to_bytes(&full, "x.plf".as_ref()).unwrap().len());
+    // Truncations and flipped bytes, resealed: errors or finite fields, never a panic.
+    let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
+    let at = 16 + hlen + 24 * f.points.len() + 8;
+    for cut in at..good.len() - 4 {
+        let mut b = good[..cut].to_vec();
+        b[at - 8..at].copy_from_slice(&((cut - at) as u64).to_le_bytes());
+        b.extend_from_slice(&[0; 4]);
+        assert!(from_bytes(&reseal(b), &registry()).is_err(), "cut at {cut}");
+    }
+    for i in at..good.len() - 4 {
+        let mut b = good.clone();
+        b[i] ^= 0x81;
+        if let Ok(back) = from_bytes(&reseal(b), &registry()) {
+            assert!(
+                colours(&back)
+                    .iter()
+                    .all(|&c| f32::from_bits(c).is_finite()),
+                "byte {i}"
+            );
+        }
+    }
+    // A codebook with a budget or a compact form is refused by name.
+    p.quantize = ShQuantize::Q8;
+    let e = p.check().unwrap_err().to_string();
+    assert!(e.contains("codebook"), "{e}");
+}
