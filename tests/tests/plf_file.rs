@@ -378,29 +378,7 @@ fn compact_sh_fields_round_trip_to_the_bit_and_cost_what_they_store() {
 fn damaged_compact_sh_payloads_are_refused_by_name() {
     let f = sh_field(2, ShQuantize::Q4);
     let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
-    let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
-    let at = 16 + hlen + 24 * f.points.len() + 8;
-    // Every truncation of the payload, resealed: an error, never a panic.
-    for cut in (at..good.len() - 4).step_by(7) {
-        let mut b = good[..cut].to_vec();
-        let len = (cut - at) as u64;
-        b[at - 8..at].copy_from_slice(&len.to_le_bytes());
-        b.extend_from_slice(&[0; 4]);
-        assert!(from_bytes(&reseal(b), &registry()).is_err(), "cut at {cut}");
-    }
-    // Every byte flipped, resealed: an error or a field that reads (no panic, no NaN).
-    for i in at..good.len() - 4 {
-        let mut b = good.clone();
-        b[i] ^= 0x5a;
-        if let Ok(back) = from_bytes(&reseal(b), &registry()) {
-            assert!(
-                colours(&back)
-                    .iter()
-                    .all(|&c| f32::from_bits(c).is_finite()),
-                "byte {i}"
-            );
-        }
-    }
+    payload_damage_is_refused(&good, f.points.len(), 7, 0x5a);
 }
 
 #[test]
@@ -448,6 +426,32 @@ fn reseal(mut b: Vec<u8>) -> Vec<u8> {
     let crc = crc32fast::hash(&b[..end]);
     b[end..].copy_from_slice(&crc.to_le_bytes());
     b
+}
+
+/// Truncations of the payload of `good` (a file of `points` f32 points, every `step`-th
+/// length) are errors, and every payload byte xor `flip` is an error or a field whose colours
+/// are finite: resealed each time, so that the reader meets the damage, not the checksum.
+fn payload_damage_is_refused(good: &[u8], points: usize, step: usize, flip: u8) {
+    let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
+    let at = 16 + hlen + 24 * points + 8;
+    for cut in (at..good.len() - 4).step_by(step) {
+        let mut b = good[..cut].to_vec();
+        b[at - 8..at].copy_from_slice(&((cut - at) as u64).to_le_bytes());
+        b.extend_from_slice(&[0; 4]);
+        assert!(from_bytes(&reseal(b), &registry()).is_err(), "cut at {cut}");
+    }
+    for i in at..good.len() - 4 {
+        let mut b = good.to_vec();
+        b[i] ^= flip;
+        if let Ok(back) = from_bytes(&reseal(b), &registry()) {
+            assert!(
+                colours(&back)
+                    .iter()
+                    .all(|&c| f32::from_bits(c).is_finite()),
+                "byte {i}"
+            );
+        }
+    }
 }
 
 /// Every layout a writer offers.
@@ -590,27 +594,7 @@ fn codebook_sh_fields_round_trip_to_the_bit_and_refuse_damage() {
     let full = sh_field(3, ShQuantize::F32);
     // 40 points: the 16 entries weigh as much as 16 points, each point 6 + 1 / 2 bytes.
     assert!(good.len() * 2 < to_bytes(&full, "x.plf".as_ref()).unwrap().len());
-    // Truncations and flipped bytes, resealed: errors or finite fields, never a panic.
-    let hlen = u32::from_le_bytes(good[12..16].try_into().unwrap()) as usize;
-    let at = 16 + hlen + 24 * f.points.len() + 8;
-    for cut in at..good.len() - 4 {
-        let mut b = good[..cut].to_vec();
-        b[at - 8..at].copy_from_slice(&((cut - at) as u64).to_le_bytes());
-        b.extend_from_slice(&[0; 4]);
-        assert!(from_bytes(&reseal(b), &registry()).is_err(), "cut at {cut}");
-    }
-    for i in at..good.len() - 4 {
-        let mut b = good.clone();
-        b[i] ^= 0x81;
-        if let Ok(back) = from_bytes(&reseal(b), &registry()) {
-            assert!(
-                colours(&back)
-                    .iter()
-                    .all(|&c| f32::from_bits(c).is_finite()),
-                "byte {i}"
-            );
-        }
-    }
+    payload_damage_is_refused(&good, f.points.len(), 1, 0x81);
     // A codebook with a budget or a compact form is refused by name.
     p.quantize = ShQuantize::Q8;
     let e = p.check().unwrap_err().to_string();
