@@ -114,6 +114,17 @@ fn gather(v: &[Vec3; LANES]) -> [f32x8; 3] {
     ]
 }
 
+/// Eight bytes as eight floats (0 to 255), zero-extended in the vector unit (two unpacks and
+/// a conversion, not eight scalar ones): the decoding of 8-bit codes in a lane kernel.
+#[inline(always)]
+pub fn byte_lanes(q: [u8; LANES]) -> f32x8 {
+    use wide::{bytemuck::cast, i16x8, i32x8, u8x16, u64x2};
+    let v = u64x2::new([u64::from_le_bytes(q), 0]);
+    f32x8::from_i32x8(i32x8::from_i16x8(i16x8::from_u8x16_low(cast::<_, u8x16>(
+        v,
+    ))))
+}
+
 /// `m c` for a 3x3 matrix (rows) and a colour of lanes: the colour-space conversion of a block,
 /// with the operations of `plf_color::apply3` per lane.
 #[inline(always)]
@@ -298,6 +309,14 @@ mod tests {
                 positions[k],
                 normals[k]
             );
+        }
+    }
+
+    #[test]
+    fn byte_lanes_are_the_bytes_as_floats() {
+        for start in (0..=255u8).step_by(8) {
+            let q: [u8; LANES] = std::array::from_fn(|k| start.wrapping_add(k as u8 * 31));
+            assert_eq!(byte_lanes(q).to_array(), q.map(f32::from));
         }
     }
 

@@ -175,6 +175,6 @@ pub const BACKEND: Backend = Backend {
     paper_options: "",
     parse: parse_boxed,
     matrix_rows,
-    bench_specs: &["sg:1", "sg:2"],
+    bench_specs: &["sg:1", "sg:1 quantize=q8", "sg:2", "sg:2 quantize=q8"],
     paper_ns_per_point: None,
 };

@@ -2,13 +2,15 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, block_count, for_each_view_block_ahead, mat3_lanes, prefetch};
+use plf_core::lanes::{
+    LANES, block_count, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
+};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit};
-use crate::quant::{Q8Data, dequantize};
+use crate::quant::{CodeLanes, Q8Data, dequantize};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sg";
@@ -62,6 +64,13 @@ pub(crate) fn exp_lanes(x: f32x8) -> f32x8 {
 /// and the amplitude per channel.
 const SLOT: usize = 7;
 
+/// The offset of a padding lane's lobe (see [`SgField::assemble`]): its argument, negated.
+const PAD_OFFSET: f32 = 1e4;
+
+/// Vectors per lobe slot of a quantised field's blocks: the geometry only (its amplitudes are
+/// codes beside it).
+const GEO: usize = 4;
+
 /// One lobe: G(d) = amplitude exp(sharpness (d . axis - 1)), per channel of the plan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lobe {
@@ -105,9 +114,16 @@ pub struct SgField {
     /// back as).
     q8: Option<Q8Data>,
     // Derived.
+    /// The f32 form: per block the means (three vectors); empty for a quantised field.
     block_means: Vec<f32x8>,
+    /// Where each block's lobe slots start in `block_lobes` (and, over the slot size, which
+    /// slot it starts at).
     block_start: Vec<usize>,
+    /// Per lobe slot of each block: s x, s y, s z, s, then (f32 form) the three amplitudes.
     block_lobes: Vec<f32x8>,
+    /// The quantised form's codes, which its kernel reads (amplitudes and means decoded in
+    /// the lanes).
+    codes: Option<CodeLanes>,
     rgb: [[f32; 3]; 3],
     identity: bool,
 }
@@ -277,35 +293,44 @@ impl SgField {
         points: Vec<PointSg>,
         q8: Option<Q8Data>,
     ) -> Self {
-        let counts = points.iter().map(|p| p.lobes.len() as u8).collect();
+        let counts: Vec<u8> = points.iter().map(|p| p.lobes.len() as u8).collect();
         let nb = block_count(points.len());
-        let mut block_means = vec![f32x8::ZERO; 3 * nb];
+        // A quantised field's kernel reads the codes: its blocks hold the geometry only.
+        let width = if q8.is_some() { GEO } else { SLOT };
+        let mut block_means = vec![f32x8::ZERO; if q8.is_some() { 0 } else { 3 * nb }];
         let mut block_start = Vec::with_capacity(nb + 1);
         let mut block_lobes = Vec::new();
+        let mut block_slots = Vec::with_capacity(nb);
         block_start.push(0);
         for b in 0..nb {
             let members = &points[b * LANES..((b + 1) * LANES).min(points.len())];
             let slots = members.iter().map(|p| p.lobes.len()).max().unwrap_or(0);
+            block_slots.push(slots);
             let base = block_lobes.len();
-            // Padding: an axis along the normal, sharpness 1, zero amplitude.
+            // Padding: a lobe no direction reaches (zero axis term, offset 1e4: its argument
+            // is -1e4 for every direction, below the floor of -40, so the kernel's live mask
+            // drops the lane) with zero amplitude.
+            let pad = [
+                f32x8::ZERO,
+                f32x8::ZERO,
+                f32x8::ZERO,
+                f32x8::splat(PAD_OFFSET),
+                f32x8::ZERO,
+                f32x8::ZERO,
+                f32x8::ZERO,
+            ];
             for _ in 0..slots {
-                block_lobes.extend_from_slice(&[
-                    f32x8::ZERO,
-                    f32x8::ZERO,
-                    f32x8::ONE,
-                    f32x8::ONE,
-                    f32x8::ZERO,
-                    f32x8::ZERO,
-                    f32x8::ZERO,
-                ]);
+                block_lobes.extend_from_slice(&pad[..width]);
             }
             for (lane, p) in members.iter().enumerate() {
-                for c in 0..3 {
-                    // + 0.0 turns a -0 into +0, so that no sum in the kernel is -0.
-                    block_means[3 * b + c].as_mut_array()[lane] = p.mean[c] + 0.0;
+                if q8.is_none() {
+                    for c in 0..3 {
+                        // + 0.0 turns a -0 into +0, so that no sum in the kernel is -0.
+                        block_means[3 * b + c].as_mut_array()[lane] = p.mean[c] + 0.0;
+                    }
                 }
                 for (j, l) in p.lobes.iter().enumerate() {
-                    let slot = &mut block_lobes[base + SLOT * j..base + SLOT * (j + 1)];
+                    let slot = &mut block_lobes[base + width * j..base + width * (j + 1)];
                     let s = l.sharpness;
                     let vals = [
                         s * l.axis[0],
@@ -323,6 +348,9 @@ impl SgField {
             }
             block_start.push(block_lobes.len());
         }
+        let codes = q8
+            .as_ref()
+            .map(|q| q.lanes(&counts, plan.budgets().map(|b| b as usize), &block_slots));
         Self {
             plan,
             fit,
@@ -334,6 +362,7 @@ impl SgField {
             block_means,
             block_start,
             block_lobes,
+            codes,
             rgb: plan.space().to_rgb_matrix(),
             identity: plan.space() == plf_color::ColorSpace::Rgb,
         }
@@ -378,6 +407,9 @@ impl SgField {
     /// The kernel: the eight points of block `b` toward the local view directions (x, y, z).
     #[inline]
     fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8) -> [f32x8; 3] {
+        if let Some(q) = &self.codes {
+            return self.eval_block_codes(q, b, x, y, z);
+        }
         let m = &self.block_means[3 * b..3 * b + 3];
         let mut c = [m[0], m[1], m[2]];
         let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
@@ -397,6 +429,48 @@ impl SgField {
             c[0] += l[4] * e;
             c[1] += l[5] * e;
             c[2] += l[6] * e;
+        }
+        if self.identity {
+            c
+        } else {
+            mat3_lanes(&self.rgb, c)
+        }
+    }
+}
+
+impl SgField {
+    /// The kernel of a quantised field: the same lobes, with the means and amplitudes decoded
+    /// from their codes in the lanes (lo + q step, the operations of the stored form's
+    /// reading), so its colours are those of the f32 kernel on the field as it reads back.
+    #[inline]
+    fn eval_block_codes(
+        &self,
+        q: &CodeLanes,
+        b: usize,
+        x: f32x8,
+        y: f32x8,
+        z: f32x8,
+    ) -> [f32x8; 3] {
+        let decode = |code: [u8; LANES], [lo, step]: &[f32x8; 2]| *lo + byte_lanes(code) * *step;
+        // + 0.0: no mean is -0, so no sum is (as in the f32 form).
+        let mut c: [f32x8; 3] =
+            std::array::from_fn(|ch| decode(q.means[3 * b + ch], &q.mean_decode[ch]) + f32x8::ZERO);
+        let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
+        let first_slot = self.block_start[b] / GEO;
+        let budgets = self.budgets();
+        let floor = f32x8::splat(MIN_EXP_ARG);
+        for (j, l) in lobes.chunks_exact(GEO).enumerate() {
+            let arg = x * l[0] + y * l[1] + z * l[2] - l[3];
+            let live = arg.simd_ge(floor);
+            if !live.any() {
+                continue;
+            }
+            // A lane whose point has no lobe j (padding) is never live: it adds exactly 0.
+            let e = live.select(exp_lanes(arg), f32x8::ZERO);
+            let amps = &q.amps[3 * (first_slot + j)..3 * (first_slot + j) + 3];
+            for ch in active(budgets, j) {
+                c[ch] += decode(amps[ch], &q.amp_decode[ch]) * e;
+            }
         }
         if self.identity {
             c
@@ -439,7 +513,10 @@ impl Reconstructor for SgField {
                 for l in lobes.iter().step_by(2) {
                     prefetch(l);
                 }
-                prefetch(&self.block_means[3 * b]);
+                match &self.codes {
+                    Some(q) => prefetch(&q.means[3 * b]),
+                    None => prefetch(&self.block_means[3 * b]),
+                }
                 v
             },
             |b, v| self.eval_block(b, v.x, v.y, v.z),
@@ -505,21 +582,30 @@ impl Representation for SgField {
             return None;
         }
         let points = (0..n).map(|i| self.points[i % base].clone()).collect();
-        // The f32 stored form: the same field in memory, tiled.
+        // The same stored form: a quantised field tiles its codes.
+        let q8 = self
+            .q8
+            .as_ref()
+            .map(|q| q.tiled(&self.counts, self.budgets(), n));
         Some(Box::new(Self::assemble(
             self.plan,
             self.fit,
             self.rule,
             self.max_sharpness,
             points,
-            None,
+            q8,
         )))
     }
 
     fn bytes_read_per_point(&self) -> Option<f64> {
-        // The means and every lobe slot of the point's block (padded lanes included), f32.
+        // The means and every lobe slot of the point's block (padded lanes included): f32
+        // vectors, and the codes of a quantised field.
         let vectors = self.block_means.len() + self.block_lobes.len();
-        Some((vectors * LANES * 4) as f64 / self.points.len().max(1) as f64)
+        let codes = self
+            .codes
+            .as_ref()
+            .map_or(0, |q| (q.means.len() + q.amps.len()) * LANES);
+        Some((vectors * LANES * 4 + codes) as f64 / self.points.len().max(1) as f64)
     }
 }
 
@@ -616,5 +702,87 @@ mod tests {
             assert!(e.is_normal() && e <= 1.011, "{x}: {e}");
         }
         assert_eq!(exp_lanes(f32x8::ZERO).as_array()[0], 1.0);
+    }
+
+    #[test]
+    fn the_8_bit_kernel_reads_the_codes_and_equals_the_f32_kernel_on_what_they_read_as() {
+        // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes.
+        for plan in [
+            ChannelPlan::rgb(3),
+            ChannelPlan::paper(plf_color::ColorSpace::Yiq, 3),
+        ] {
+            let budgets = plan.budgets().map(|b| b as usize);
+            let points: Vec<PointSg> = (0..37)
+                .map(|p| {
+                    let t = p as f32 * 0.61;
+                    PointSg {
+                        mean: [0.2 + 0.01 * t.sin(), 0.3, -0.05 + 0.1 * t.cos()],
+                        lobes: (0..p % 4)
+                            .map(|j| {
+                                let a = t + j as f32;
+                                let axis = Vec3::new(0.4 * a.cos(), 0.4 * a.sin(), 0.9).normalize();
+                                Lobe {
+                                    axis: axis.to_array(),
+                                    sharpness: 2.0 + 30.0 * (j as f32 + 0.5),
+                                    amplitude: std::array::from_fn(|c| {
+                                        if j < budgets[c] {
+                                            0.3 - 0.1 * c as f32 + 0.05 * a.sin()
+                                        } else {
+                                            0.0
+                                        }
+                                    }),
+                                }
+                            })
+                            .collect(),
+                    }
+                })
+                .collect();
+            let (q, back) = crate::quant::quantize(&points, budgets, 256.0).unwrap();
+            let coded = SgField::assemble(
+                plan,
+                SgFit::Refined,
+                LobeRule::Fixed,
+                256.0,
+                back.clone(),
+                Some(q),
+            );
+            let plain = SgField::assemble(plan, SgFit::Refined, LobeRule::Fixed, 256.0, back, None);
+            assert!(coded.codes.is_some() && coded.block_means.is_empty());
+            assert!(coded.bytes_read_per_point() < plain.bytes_read_per_point());
+            let cloud = PointCloud::new(
+                (0..37)
+                    .map(|p| Vec3::new(p as f32 * 0.1, 0.0, 0.0))
+                    .collect(),
+                (0..37).map(|_| Vec3::Z).collect(),
+            )
+            .unwrap();
+            for eye in [
+                Vec3::new(0.3, 0.2, 3.0),
+                Vec3::new(-2.0, 1.0, 0.5),
+                Vec3::new(1.7, 0.0, 1.0),
+            ] {
+                let mut a = vec![[0.0f32; 3]; 37];
+                let mut b = vec![[0.0f32; 3]; 37];
+                coded.reconstruct_all(&cloud, eye, &mut a).unwrap();
+                plain.reconstruct_all(&cloud, eye, &mut b).unwrap();
+                for p in 0..37 {
+                    assert_eq!(
+                        a[p].map(f32::to_bits),
+                        b[p].map(f32::to_bits),
+                        "point {p}, eye {eye}"
+                    );
+                    let local = plf_core::frame::local_view(cloud.positions()[p], Vec3::Z, eye);
+                    let one = coded.reconstruct_local(p, local);
+                    assert_eq!(
+                        one.map(f32::to_bits),
+                        a[p].map(f32::to_bits),
+                        "point {p} alone"
+                    );
+                }
+            }
+            // Tiled, the codes stay codes.
+            let (tc, tp) = (coded.tiled(80).unwrap(), plain.tiled(80).unwrap());
+            assert!(tc.bytes_read_per_point() < tp.bytes_read_per_point());
+        }
     }
 }

@@ -37,6 +37,100 @@ fn step(r: [f32; 2]) -> f32 {
     (r[1] - r[0]) / 255.0
 }
 
+/// The 8-bit codes of a quantised field as the batch kernel reads them: per block its points'
+/// mean codes and, per lobe slot, the amplitude codes side by side (the axes and
+/// sharpness stay f32 lanes beside them: decoding them per view would cost more than they
+/// weigh).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct CodeLanes {
+    /// Per block, three: the mean codes per channel.
+    pub(crate) means: Vec<[u8; 8]>,
+    /// Per lobe slot of each block (the blocks' slots in order), three: the amplitude codes per
+    /// channel (0 where the plan gives the channel no amplitude or the point no lobe there).
+    pub(crate) amps: Vec<[u8; 8]>,
+    /// Per channel, lo and step of the means, as lanes: a code q reads lo + q step.
+    pub(crate) mean_decode: [[plf_core::wide::f32x8; 2]; 3],
+    /// Per channel, lo and step of the amplitudes, as lanes.
+    pub(crate) amp_decode: [[plf_core::wide::f32x8; 2]; 3],
+}
+
+impl Q8Data {
+    /// The same codes for `n` points: point i is point i mod the field's (lobe `counts` as
+    /// stored).
+    pub(crate) fn tiled(&self, counts: &[u8], budgets: [usize; 3], n: usize) -> Self {
+        let base = counts.len();
+        // Where each point's lobes and amplitudes start.
+        let (mut lobe_at, mut amp_at) =
+            (Vec::with_capacity(base + 1), Vec::with_capacity(base + 1));
+        let (mut l, mut a) = (0usize, 0usize);
+        for &c in counts {
+            lobe_at.push(l);
+            amp_at.push(a);
+            l += usize::from(c);
+            a += (0..usize::from(c))
+                .map(|j| crate::field::active(budgets, j).count())
+                .sum::<usize>();
+        }
+        lobe_at.push(l);
+        amp_at.push(a);
+        let mut out = Self {
+            mean_range: self.mean_range,
+            amp_range: self.amp_range,
+            means: Vec::new(),
+            axes: Vec::new(),
+            sharpness: Vec::new(),
+            amps: Vec::new(),
+        };
+        for i in 0..n {
+            let p = i % base;
+            out.means.extend_from_slice(&self.means[3 * p..3 * p + 3]);
+            out.axes
+                .extend_from_slice(&self.axes[4 * lobe_at[p]..4 * lobe_at[p + 1]]);
+            out.sharpness
+                .extend_from_slice(&self.sharpness[lobe_at[p]..lobe_at[p + 1]]);
+            out.amps
+                .extend_from_slice(&self.amps[amp_at[p]..amp_at[p + 1]]);
+        }
+        out
+    }
+
+    /// The codes in lane blocks for points with these lobe `counts`, `slots[b]` lobe slots in
+    /// block b.
+    pub(crate) fn lanes(&self, counts: &[u8], budgets: [usize; 3], slots: &[usize]) -> CodeLanes {
+        use plf_core::lanes::LANES;
+        use plf_core::wide::f32x8;
+        let nb = slots.len();
+        let mut out = CodeLanes {
+            means: vec![[0; LANES]; 3 * nb],
+            amps: vec![[0; LANES]; 3 * slots.iter().sum::<usize>()],
+            mean_decode: self
+                .mean_range
+                .map(|r| [f32x8::splat(r[0]), f32x8::splat(step(r))]),
+            amp_decode: self
+                .amp_range
+                .map(|r| [f32x8::splat(r[0]), f32x8::splat(step(r))]),
+        };
+        let (mut at_amp, mut slot_base) = (0usize, 0usize);
+        for (b, &n) in slots.iter().enumerate() {
+            for lane in 0..LANES {
+                let p = b * LANES + lane;
+                let Some(&count) = counts.get(p) else { break };
+                for c in 0..3 {
+                    out.means[3 * b + c][lane] = self.means[3 * p + c];
+                }
+                for j in 0..usize::from(count) {
+                    for c in crate::field::active(budgets, j) {
+                        out.amps[3 * (slot_base + j) + c][lane] = self.amps[at_amp];
+                        at_amp += 1;
+                    }
+                }
+            }
+            slot_base += n;
+        }
+        out
+    }
+}
+
 fn q8(v: f32, r: [f32; 2]) -> u8 {
     let s = step(r);
     if s > 0.0 {

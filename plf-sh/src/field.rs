@@ -2,7 +2,7 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, block_count, mat3_lanes};
+use plf_core::lanes::{LANES, block_count, byte_lanes, mat3_lanes};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
@@ -10,8 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::basis::{Real, ShBasis, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::quant::{
-    Ac, Lanes, ShQuantize, Store, StoredCoeffs, byte_lanes, code_lanes, f16_lanes, nibble_lanes,
-    u16_lanes,
+    Ac, Lanes, ShQuantize, Store, StoredCoeffs, code_lanes, f16_lanes, nibble_lanes, u16_lanes,
 };
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 use plf_core::Budget;
@@ -509,7 +508,7 @@ impl ShField {
                     let from = b * (st - 3) + at - c;
                     colour[c] = match ac {
                         Ac::Bytes(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
-                            code_lanes(byte_lanes(a[from + i]))
+                            byte_lanes(a[from + i])
                         }),
                         Ac::Nibbles(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
                             code_lanes(nibble_lanes(a[from + i]))

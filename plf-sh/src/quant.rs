@@ -220,13 +220,6 @@ pub(crate) fn code_lanes(q: i32x8) -> f32x8 {
     f32x8::from_i32x8(q)
 }
 
-/// Eight byte codes as lane integers (zero-extended in the vector unit).
-#[inline(always)]
-pub(crate) fn byte_lanes(q: [u8; LANES]) -> i32x8 {
-    let v = u64x2::new([u64::from_le_bytes(q), 0]);
-    i32x8::from_i16x8(i16x8::from_u8x16_low(cast::<_, u8x16>(v)))
-}
-
 /// Eight 16-bit codes as lane integers.
 #[inline(always)]
 pub(crate) fn u16_lanes(q: [u16; LANES]) -> i32x8 {
