@@ -692,9 +692,11 @@ impl Store {
         let held = |o: usize| -> usize { bands.iter().filter(|&&l| l <= o).count() };
         let held_ac = |o: usize| held(o) - 3;
         // The point count: the orders' when given, else what the lengths say.
-        let points_of = |len: usize, per: usize, what: &str| -> Result<usize> {
+        // The point count of `len` stored coefficients: the orders' when given (and then the
+        // coefficients they hold), else whole points of `stride`.
+        let points_of = |len: usize, what: &str| -> Result<usize> {
             if !orders.is_empty() {
-                let want: usize = orders.iter().map(|&o| per * held(o.into()) / stride).sum();
+                let want: usize = orders.iter().map(|&o| held(o.into())).sum();
                 if len != want {
                     return Err(layout(format!(
                         "{len} {what} for {} points of the stored orders ({want})",
@@ -702,11 +704,11 @@ impl Store {
                     )));
                 }
                 Ok(orders.len())
-            } else if len.is_multiple_of(per) {
-                Ok(len / per)
+            } else if len.is_multiple_of(stride) {
+                Ok(len / stride)
             } else {
                 Err(layout(format!(
-                    "{len} {what} is not a whole number of points of {per}"
+                    "{len} {what} is not a whole number of points of {stride}"
                 )))
             }
         };
@@ -742,7 +744,7 @@ impl Store {
         };
         match stored {
             StoredCoeffs::F32(coeffs) => {
-                let points = points_of(coeffs.len(), stride, "coefficients")?;
+                let points = points_of(coeffs.len(), "coefficients")?;
                 if let Some(i) = coeffs.iter().position(|c| !c.is_finite()) {
                     let (p, k) = whose(i);
                     return Err(layout(format!("coefficient {k} (point {p}) is not finite")));
@@ -761,7 +763,7 @@ impl Store {
                         bytes.len()
                     )));
                 }
-                let points = points_of(bytes.len() / 2, stride, "f16 coefficients")?;
+                let points = points_of(bytes.len() / 2, "f16 coefficients")?;
                 let codes: Vec<u32> = bytes
                     .chunks_exact(2)
                     .map(|b| u32::from(u16::from_le_bytes([b[0], b[1]])))
