@@ -272,3 +272,22 @@ fn the_bench_command_reports_every_row_and_field() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("svd") || err.contains("rows"), "{err}");
 }
+
+#[test]
+fn the_matrix_specs_the_benchmarks_cite_parse_and_name_real_options() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/matrix-specs");
+    let mut files = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let spec: plf_eval::matrix::MatrixFile =
+            toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(!spec.rows.is_empty(), "{}", path.display());
+        for row in &spec.rows {
+            row.encoder()
+                .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), row.label()));
+        }
+        files += 1;
+    }
+    assert!(files >= 4, "{files} spec files in {}", dir.display());
+}
