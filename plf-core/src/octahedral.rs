@@ -4,7 +4,7 @@
 //! A unit vector is divided by its L1 norm (a point of the octahedron |x| + |y| + |z| = 1); the
 //! upper half is kept as (x, y), the lower half folded over the diagonals; u and v in [-1, 1]
 //! are stored as round((t / 2 + 1 / 2) 65535). Decoding unfolds and normalises in `f64`. The
-//! angular error is below 1e-4 rad everywhere (tested; about 3e-5 in the worst cell).
+//! angular error is below 1e-4 rad everywhere (tested over 20,000 directions).
 
 fn sign(x: f64) -> f64 {
     if x < 0.0 { -1.0 } else { 1.0 }
