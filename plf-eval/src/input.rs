@@ -195,20 +195,8 @@ impl Input {
                       points: usize,
                       source: String,
                       from: ColorEncoding| {
-            let b = crate::progress::bar("encode", "points", points, quiet);
-            let mut converted =
-                chunks.map(|c| c.and_then(|s| s.map_values(|v| from.convert(encoding, v))));
-            let (representation, points, report) = encoder
-                .encode_chunks(&mut converted, &|k| b.inc(k as u64))
-                .input_at(&at)?;
-            b.finish_and_clear();
-            let field = Field {
-                points,
-                representation,
-                source,
-                encoding,
-            };
-            Ok((field, report))
+            encode_sample_chunks(encoder, chunks, points, source, from, encoding, quiet)
+                .input_at(&at)
         };
         if let Self::Dataset(p, opts) = self {
             let d = Dataset::load_with(p, "train", opts)?;
@@ -221,7 +209,7 @@ impl Input {
                     None
                 }
             });
-            let source = format!("dataset {} (train)", p.display());
+            let source = capture_source(p, "train");
             let out = encode(&mut samples, d.positions.len(), source, CAPTURE_ENCODING)?;
             if let Some(e) = failed {
                 return Err(e.into());
@@ -249,7 +237,7 @@ impl Input {
         } else {
             let s = self.simulated(chunk)?;
             let mut chunks = simulate_chunks(&s, chunk, quiet);
-            let source = format!("scene {} ({at})", s.file.name);
+            let source = simulation_source(&s, self);
             let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
             let out = encode(&mut samples, s.len(), source, SIMULATION_ENCODING)?;
             for w in &chunks.report().warnings {
@@ -340,6 +328,46 @@ impl std::fmt::Display for Input {
             }
         }
     }
+}
+
+/// Encode chunks of samples (`points` in all, for the progress bar) whose colours are in `from`
+/// into a field in `to` with `encoder`, recording `source` in the field: the one encode path of
+/// `encode`, the matrix-free commands and the language bindings, so that the same samples give
+/// the same file whichever calls it.
+///
+/// # Errors
+/// The first chunk's error or the encode's, naming the point.
+pub fn encode_sample_chunks(
+    encoder: &dyn Encoder,
+    chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
+    points: usize,
+    source: String,
+    from: ColorEncoding,
+    to: ColorEncoding,
+    quiet: bool,
+) -> plf_core::Result<(Field, EncodeReport)> {
+    let b = crate::progress::bar("encode", "points", points, quiet);
+    let mut converted = chunks.map(|c| c.and_then(|s| s.map_values(|v| from.convert(to, v))));
+    let (representation, points, report) =
+        encoder.encode_chunks(&mut converted, &|k| b.inc(k as u64))?;
+    b.finish_and_clear();
+    let field = Field {
+        points,
+        representation,
+        source,
+        encoding: to,
+    };
+    Ok((field, report))
+}
+
+/// The source a field encoded from a dataset's `split` records: `dataset <folder> (<split>)`.
+pub fn capture_source(dir: &Path, split: &str) -> String {
+    format!("dataset {} ({split})", dir.display())
+}
+
+/// The source a field simulated from `input`'s scene records: `scene <name> (<input>)`.
+pub fn simulation_source(scene: &Scene, input: &Input) -> String {
+    format!("scene {} ({input})", scene.file.name)
 }
 
 /// Load a scene file to be simulated `chunk` points at a time (`usize::MAX`: all at once),

@@ -41,7 +41,7 @@ pub fn run(a: Args) -> Result<()> {
         "{}",
         serde_json::to_string_pretty(&r).input_at("the capture report")?
     );
-    let source = format!("dataset {} ({})", a.dataset.display(), a.split);
+    let source = crate::input::capture_source(&a.dataset, &a.split);
     write_samples(&a.output, &set, &source, CAPTURE_ENCODING)?;
     Ok(())
 }
