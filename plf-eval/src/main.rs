@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plf_eval::commands::{
-    bench, capture, encode, export, inspect, matrix, render, score, simulate,
+    bench, capture, encode, export, inspect, matrix, reconstruct, render, score, simulate,
 };
 use plf_io::files::escape_control;
 
@@ -33,6 +33,7 @@ enum Command {
     Encode(encode::Args),
     Inspect(inspect::Args),
     Matrix(matrix::Args),
+    Reconstruct(reconstruct::Args),
     Render(render::Args),
     Score(score::Args),
     Bench(bench::Args),
@@ -46,6 +47,7 @@ fn main() -> ExitCode {
         Command::Encode(a) => encode::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Matrix(a) => matrix::run(a),
+        Command::Reconstruct(a) => reconstruct::run(a),
         Command::Render(a) => render::run(a),
         Command::Score(a) => score::run(a),
         Command::Bench(a) => bench::run(a),
