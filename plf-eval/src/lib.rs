@@ -19,3 +19,4 @@ pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod simulate;
+pub mod view;

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plf_eval::commands::{
-    bench, capture, encode, export, inspect, matrix, reconstruct, render, score, simulate,
+    bench, capture, encode, export, inspect, matrix, reconstruct, render, score, simulate, view,
 };
 use plf_io::files::escape_control;
 
@@ -16,6 +16,7 @@ use plf_io::files::escape_control;
 ///   plf-eval simulate scenes/bunny.toml -o /tmp/b
 ///   plf-eval encode /tmp/b --backend svd:40x40:20% --color rgb -o /tmp/b.plf
 ///   plf-eval inspect /tmp/b.plf
+///   plf-eval view /tmp/b.plf --open          # orbit it in the browser
 ///
 /// Exit status: 0 success, 2 usage (a malformed flag, specification or output path), 3 input
 /// (an invalid scene, dataset, file or data), 4 I/O (the system refused a read or write).
@@ -38,6 +39,7 @@ enum Command {
     Score(score::Args),
     Bench(bench::Args),
     Export(export::Args),
+    View(view::Args),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Score(a) => score::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Export(a) => export::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

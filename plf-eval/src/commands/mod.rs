@@ -10,3 +10,4 @@ pub mod reconstruct;
 pub mod render;
 pub mod score;
 pub mod simulate;
+pub mod view;
