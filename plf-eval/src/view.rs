@@ -56,7 +56,8 @@ pub struct ViewField {
     pub field: Field,
     /// Bytes of the file it came from.
     pub file_bytes: u64,
-    /// Median distance from a point to its nearest neighbour (over a fixed sample of points).
+    /// The typical spacing of the points ([`plf_core::point_spacing`], the rule the CPU
+    /// renderer's splats use too).
     pub spacing: f32,
     /// The view-independent mean colours, computed on first request.
     mean: OnceLock<Vec<[f32; 3]>>,
@@ -67,7 +68,7 @@ pub struct ViewField {
 impl ViewField {
     /// A field to serve, with its point spacing measured.
     pub fn new(name: String, field: Field, file_bytes: u64) -> Self {
-        let spacing = point_spacing(field.points.positions());
+        let spacing = plf_core::point_spacing(field.points.positions());
         Self {
             name,
             field,
@@ -140,33 +141,6 @@ impl ViewField {
         crate::output::into_display(f.encoding, &mut out);
         Ok(out)
     }
-}
-
-/// Median nearest-neighbour distance over up to 256 points spread through the cloud (brute
-/// force against every point: 256 N distance evaluations).
-pub fn point_spacing(p: &[Vec3]) -> f32 {
-    if p.len() < 2 {
-        return 1.0;
-    }
-    let step = p.len().div_ceil(256);
-    let mut d: Vec<f32> = (0..p.len())
-        .step_by(step)
-        .map(|i| {
-            p.iter()
-                .enumerate()
-                .filter(|&(j, _)| j != i)
-                .map(|(_, q)| q.distance_squared(p[i]))
-                .filter(|&x| x > 0.0)
-                .fold(f32::INFINITY, f32::min)
-                .sqrt()
-        })
-        .filter(|x| x.is_finite())
-        .collect();
-    if d.is_empty() {
-        return 1.0;
-    }
-    d.sort_by(f32::total_cmp);
-    d[d.len() / 2]
 }
 
 /// The hemisphere average of every point's colour: [`MEAN_DIRECTIONS`] local directions on a

@@ -36,7 +36,7 @@ const fragmentShader = `
     gl_FragColor = vec4(vRgb, 1.0);
   }`;
 
-// Splat diameter over the median nearest-neighbour spacing (the panel's slider).
+// Splat diameter over the point spacing (plf_core::point_spacing; the panel's slider).
 const state = { fields: [], frames: 0, mean: false, renderQueued: false, waiters: [], splat: 3.0 };
 const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio || 1);
