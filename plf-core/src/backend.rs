@@ -195,6 +195,29 @@ pub trait Encoder: Send + Sync + Debug {
         chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<(Box<dyn Representation>, PointCloud, EncodeReport)>;
+
+    /// Fit one shard's points ([`crate::encode_fits`]): the per-point fits, serialized, the
+    /// shard's cloud and its report, for [`Encoder::assemble`] to make the field of every
+    /// shard afterwards.
+    ///
+    /// # Errors
+    /// A chunk's error or the encode's, naming the point.
+    /// `first_point` is the index of the shard's first point in the whole cloud (errors name
+    /// points by it).
+    fn encode_fits(
+        &self,
+        chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
+        first_point: usize,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<(Vec<u8>, PointCloud, EncodeReport)>;
+
+    /// Assemble the field from every shard's serialized fits, in point order
+    /// ([`crate::assemble_fits`]): the field [`Encoder::encode_chunks`] of all the points
+    /// gives, bit for bit.
+    ///
+    /// # Errors
+    /// [`Error::Layout`] naming a shard whose fits do not decode, or the assembly's error.
+    fn assemble(&self, shards: &[&[u8]]) -> Result<Box<dyn Representation>>;
 }
 
 /// One option a backend's specification parser accepts, for `--help` and error messages.

@@ -38,8 +38,10 @@ pub trait Fitter: Sync {
     type Output: Representation;
     /// Per-worker scratch space, reused across points (no allocation per point).
     type Scratch: Send;
-    /// One point's fitted data.
-    type PointFit: Send;
+    /// One point's fitted data. Serializable, so that the points of a field can be fitted in
+    /// shards on different machines ([`encode_fits`]) and assembled together afterwards
+    /// ([`assemble_fits`]) into the field one encode of every point gives.
+    type PointFit: Send + serde::Serialize + serde::de::DeserializeOwned;
 
     /// The target domain.
     fn resampler(&self) -> &dyn Resampler;
@@ -135,10 +137,68 @@ where
     Ok((field, cloud, report))
 }
 
+/// The first half of [`encode_chunks`] for one shard of a field's points: the chunks are
+/// resampled and fitted as there, and the per-point fits returned, serialized (postcard), with
+/// the cloud and the report, without assembling a field. [`assemble_fits`] of every shard's
+/// fits, in point order, is the field [`encode_chunks`] of all the points gives, bit for bit
+/// (a field-wide step of the assembly, such as a quantiser's scale or a codebook, sees every
+/// point).
+///
+/// # Errors
+/// As [`encode_chunks`], a point named by its index in the whole cloud, the shard's first point
+/// being `first_point` (a chunk's own error is returned as it is: its producer names points in
+/// the whole cloud); [`Error::Layout`] if the fits cannot be serialized.
+pub fn encode_fits<F, I>(
+    chunks: I,
+    first_point: usize,
+    fitter: &F,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(Vec<u8>, PointCloud, EncodeReport)>
+where
+    F: Fitter,
+    I: IntoIterator<Item = Result<SampleSet>>,
+{
+    let mut state = ChunkState::new(fitter);
+    state.first_point = first_point;
+    let mut cloud = PointCloud::default();
+    for chunk in chunks {
+        let set = chunk?;
+        state.fit(&set, fitter, progress)?;
+        cloud.append(set.points());
+    }
+    let bytes = postcard::to_stdvec(&state.fits)
+        .map_err(|e| Error::Layout(format!("serializing the shard's fits: {e}")))?;
+    Ok((bytes, cloud, state.report))
+}
+
+/// The second half: assemble the field from the serialized fits of every shard ([`encode_fits`]),
+/// in point order.
+///
+/// # Errors
+/// [`Error::Layout`] naming the shard whose fits do not decode as this fitter's (another
+/// backend's, or damaged), or the assembly's error.
+pub fn assemble_fits<F: Fitter>(fitter: &F, shards: &[&[u8]]) -> Result<F::Output> {
+    let mut fits = Vec::new();
+    for (i, bytes) in shards.iter().enumerate() {
+        let (part, rest): (Vec<F::PointFit>, _) = postcard::take_from_bytes(bytes)
+            .map_err(|e| Error::Layout(format!("shard {i}: its fits do not decode: {e}")))?;
+        if !rest.is_empty() {
+            return Err(Error::Layout(format!(
+                "shard {i}: {} bytes after its fits",
+                rest.len()
+            )));
+        }
+        fits.extend(part);
+    }
+    fitter.assemble(fits)
+}
+
 /// The fits and the report so far of an encode over chunks.
 struct ChunkState<P> {
     fits: Vec<P>,
     report: EncodeReport,
+    /// Index in the whole cloud of the first point fitted here (a shard's first point).
+    first_point: usize,
     /// The resampler's targets, bucketed once for every chunk and point.
     index: TargetIndex,
 }
@@ -148,6 +208,7 @@ impl<P: Send> ChunkState<P> {
         let targets = fitter.resampler().targets();
         Self {
             fits: Vec::new(),
+            first_point: 0,
             report: EncodeReport {
                 targets: targets.len(),
                 ..EncodeReport::default()
@@ -164,7 +225,7 @@ impl<P: Send> ChunkState<P> {
         progress: &(dyn Fn(usize) + Sync),
     ) -> Result<()> {
         let index = &self.index;
-        let first = self.report.points;
+        let first = self.first_point + self.report.points;
         let init = || (fitter.new_scratch(), PointBuffers::default());
         let one = |(scratch, bufs): &mut (F::Scratch, PointBuffers), point: usize| {
             let stats = resample_point(samples, point, first + point, index, bufs)?;

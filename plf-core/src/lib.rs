@@ -35,7 +35,9 @@ pub use backend::{
     Backend, Encoder, MatrixRow, OptionDoc, ParseFn, SpecOptions, backend_of, parse_spec,
 };
 pub use budget::{BUDGET_OPTION, Budget};
-pub use encode::{EncodeReport, Fitter, PointInput, encode, encode_chunks};
+pub use encode::{
+    EncodeReport, Fitter, PointInput, assemble_fits, encode, encode_chunks, encode_fits,
+};
 pub use error::{Error, Result};
 pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};

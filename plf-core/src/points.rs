@@ -43,6 +43,12 @@ impl PointCloud {
         Ok(Self { positions, normals })
     }
 
+    /// A cloud of points taken from validated clouds (a range of one), not checked again.
+    pub(crate) fn from_validated(positions: Vec<Vec3>, normals: Vec<Vec3>) -> Self {
+        debug_assert_eq!(positions.len(), normals.len());
+        Self { positions, normals }
+    }
+
     /// Number of points.
     pub fn len(&self) -> usize {
         self.positions.len()

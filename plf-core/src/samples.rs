@@ -107,6 +107,29 @@ impl SampleSet {
         })
     }
 
+    /// The points `range` with their samples, as they are here (nothing is validated or
+    /// normalised again): a shard of this set.
+    ///
+    /// # Panics
+    /// When `range` passes the end of the points.
+    pub fn range(&self, range: std::ops::Range<usize>) -> SampleSet {
+        let (a, b) = (self.offsets[range.start], self.offsets[range.end]);
+        let points = PointCloud::from_validated(
+            self.points.positions()[range.clone()].to_vec(),
+            self.points.normals()[range.clone()].to_vec(),
+        );
+        Self {
+            points,
+            offsets: self.offsets[range.start..=range.end]
+                .iter()
+                .map(|o| o - a)
+                .collect(),
+            directions: self.directions[a..b].to_vec(),
+            values: self.values[a..b].to_vec(),
+            dropped: self.dropped[range].to_vec(),
+        }
+    }
+
     /// The points (positions and unit normals).
     pub fn points(&self) -> &PointCloud {
         &self.points

@@ -595,10 +595,30 @@ impl Dataset {
     /// # Panics
     /// When `chunk` is 0.
     pub fn capture_chunks(&self, chunk: usize) -> CaptureChunks<'_> {
+        self.capture_chunks_in(0..self.positions.len(), chunk)
+    }
+
+    /// As [`Dataset::capture_chunks`], for the points `range` only (a shard): the chunks,
+    /// concatenated, equal the points `range` of the whole capture's (the depth maps of a
+    /// dataset without a mesh still come from every point). The error for a capture without
+    /// any sample is given only when `range` is every point: a shard may see none.
+    ///
+    /// # Panics
+    /// When `chunk` is 0 or `range` passes the end of the points.
+    pub fn capture_chunks_in(
+        &self,
+        range: std::ops::Range<usize>,
+        chunk: usize,
+    ) -> CaptureChunks<'_> {
         assert!(
             chunk > 0,
             "capture_chunks: the chunk size must be at least 1"
         );
+        assert!(
+            range.end <= self.positions.len(),
+            "capture_chunks_in: {range:?} passes the end"
+        );
+        let whole = range == (0..self.positions.len());
         let spacing = self.spacing();
         let depth_maps = if self.mesh.is_none() {
             self.views
@@ -611,10 +631,11 @@ impl Dataset {
         CaptureChunks {
             dataset: self,
             chunk,
-            next: 0,
+            next: range.start,
+            end: range.end,
             spacing,
             depth_maps,
-            checked: false,
+            checked: !whole,
             report: CaptureReport {
                 views: self.views.len(),
                 mesh_depth: self.mesh.is_some(),
@@ -746,6 +767,7 @@ pub struct CaptureChunks<'a> {
     dataset: &'a Dataset,
     chunk: usize,
     next: usize,
+    end: usize,
     spacing: f32,
     depth_maps: Vec<Vec<f32>>,
     checked: bool,
@@ -763,7 +785,7 @@ impl Iterator for CaptureChunks<'_> {
     type Item = Result<(SampleSet, Vec<u32>)>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let n = self.dataset.positions.len();
+        let n = self.end;
         if self.next >= n {
             if !self.checked {
                 self.checked = true;

@@ -6,7 +6,6 @@
 //! colour encoding of the values), CRC-32 of all that precedes it. Version 1 files read as linear
 //! light, the only encoding version 1 wrote.
 
-use std::io::Write;
 use std::path::Path;
 
 use plf_color::ColorEncoding;
@@ -14,8 +13,8 @@ use plf_core::glam::Vec3;
 use plf_core::{PointCloud, SampleSet};
 use serde::{Deserialize, Serialize};
 
-use crate::atomic::write_atomically;
 use crate::error::{IoError, Result};
+use crate::framed::{unframe, write_framed};
 
 /// Magic of a samples file.
 pub const SAMPLES_MAGIC: [u8; 8] = *b"PLFSAMP\x1a";
@@ -80,16 +79,7 @@ pub fn write_samples(
             .collect(),
     };
     let payload = postcard::to_allocvec(&data).map_err(|e| IoError::format(path, e.to_string()))?;
-    let mut out = Vec::with_capacity(payload.len() + 24);
-    out.extend_from_slice(&SAMPLES_MAGIC);
-    out.extend_from_slice(&SAMPLES_VERSION.to_le_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&payload);
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    write_atomically(path, |w: &mut dyn Write| {
-        w.write_all(&out).map_err(|e| IoError::io(path, e))
-    })
+    write_framed(path, SAMPLES_MAGIC, SAMPLES_VERSION, &payload)
 }
 
 /// Read a sample set, its source description and its colour encoding.
@@ -102,30 +92,8 @@ pub fn write_samples(
 pub fn read_samples(path: &Path) -> Result<SamplesFile> {
     let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
     let bad = |m: &str| IoError::format(path, m.to_owned());
-    if bytes.len() < 24 || bytes[..8] != SAMPLES_MAGIC {
-        return Err(bad("not a samples file (wrong magic or too short)"));
-    }
-    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if version == 0 || version > SAMPLES_VERSION {
-        return Err(bad(&format!(
-            "samples format version {version} is not one this reader reads (1 to {SAMPLES_VERSION})"
-        )));
-    }
-    let mut l = [0u8; 8];
-    l.copy_from_slice(&bytes[12..20]);
-    let len = u64::from_le_bytes(l);
-    if len != (bytes.len() - 24) as u64 {
-        return Err(bad(&format!(
-            "payload length {len} does not match the file ({} bytes)",
-            bytes.len()
-        )));
-    }
+    let (version, payload) = unframe(path, &bytes, SAMPLES_MAGIC, SAMPLES_VERSION, "samples")?;
     let end = bytes.len() - 4;
-    let stored = u32::from_le_bytes([bytes[end], bytes[end + 1], bytes[end + 2], bytes[end + 3]]);
-    if stored != crc32fast::hash(&bytes[..end]) {
-        return Err(bad("checksum mismatch: the file is damaged"));
-    }
-    let payload = &bytes[20..end];
     let decoded = if version == 1 {
         postcard::take_from_bytes::<SamplesDataV1>(payload).map(|(d, rest)| {
             let d = SamplesData {

@@ -72,7 +72,7 @@ const PAD_OFFSET: f32 = 1e4;
 const GEO: usize = 4;
 
 /// One lobe: G(d) = amplitude exp(sharpness (d . axis - 1)), per channel of the plan.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Lobe {
     /// Unit axis in the point's local frame.
     pub axis: [f32; 3],
@@ -84,7 +84,7 @@ pub struct Lobe {
 }
 
 /// One point's fit: its mean colour in the plan's colour space and its lobes.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PointSg {
     /// The colour away from every lobe, per channel of the plan.
     pub mean: [f32; 3],

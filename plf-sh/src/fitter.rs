@@ -319,7 +319,7 @@ pub struct ShScratch {
 }
 
 /// One point's coefficients, channel after channel, and its order under an adaptive budget.
-#[derive(Debug)]
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
 pub struct PointSh {
     coeffs: Vec<f32>,
     order: Option<u8>,

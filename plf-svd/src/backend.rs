@@ -150,6 +150,22 @@ impl Encoder for ValidSvdParams {
         let (field, cloud, report) = encode_chunks(chunks, &SvdFitter::new(*self)?, progress)?;
         Ok((Box::new(field), cloud, report))
     }
+
+    fn encode_fits(
+        &self,
+        chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
+        first_point: usize,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<(Vec<u8>, PointCloud, EncodeReport)> {
+        plf_core::encode_fits(chunks, first_point, &SvdFitter::new(*self)?, progress)
+    }
+
+    fn assemble(&self, shards: &[&[u8]]) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(plf_core::assemble_fits(
+            &SvdFitter::new(*self)?,
+            shards,
+        )?))
+    }
 }
 
 fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {

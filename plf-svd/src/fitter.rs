@@ -67,7 +67,7 @@ pub struct SvdScratch {
 }
 
 /// One point's fit.
-#[derive(Debug)]
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
 pub struct PointSvd {
     mean: [f32; 3],
     ranks: [u16; 3],
