@@ -5,8 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use plf_color::ColorEncoding;
+use plf_core::glam::Vec3;
 use plf_core::{EncodeReport, Encoder, SampleSet, SampleSetBuilder};
 use plf_io::capture::{CAPTURE_ENCODING, CaptureOptions, Dataset, Sampling};
+use plf_io::part::Part;
 use plf_io::plf::{Compression, Field, PointForm, WriteOptions};
 
 use crate::error::{Context, Error, Result};
@@ -247,6 +249,96 @@ impl Input {
         }
     }
 
+    /// Encode shard `index` of `shards` of this input's points (contiguous ranges,
+    /// [`plf_io::part::shard_range`]) with `encoder` (parsed from `spec` and `options`) into a
+    /// part: the fits of the shard's points, the input's identity ([`input_identity`]) and
+    /// everything a merge checks. Only the shard's points are simulated, captured or fitted (a
+    /// capture still reads every image: any camera may see them).
+    ///
+    /// # Errors
+    /// The input's error or the encode's, naming the file and the point (in the whole input).
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode_shard(
+        &self,
+        encoder: &dyn Encoder,
+        spec: &str,
+        options: &plf_core::SpecOptions,
+        (index, shards): (u32, u32),
+        chunk: usize,
+        quiet: bool,
+        encoding: ColorEncoding,
+    ) -> Result<Part> {
+        let at = self.to_string();
+        let fit = |chunks: &mut dyn Iterator<Item = plf_core::Result<SampleSet>>,
+                   range: std::ops::Range<usize>,
+                   from: ColorEncoding| {
+            let b = crate::progress::bar("encode", "points", range.len(), quiet);
+            let mut converted =
+                chunks.map(|c| c.and_then(|s| s.map_values(|v| from.convert(encoding, v))));
+            let out = encoder
+                .encode_fits(&mut converted, range.start, &|k| b.inc(k as u64))
+                .input_at(&at);
+            b.finish_and_clear();
+            out
+        };
+        let (total, source, input, (fits, cloud, report)) = if let Self::Dataset(p, opts) = self {
+            let d = Dataset::load_with(p, "train", opts)?;
+            let n = d.positions.len();
+            let range = plf_io::part::shard_range(index, shards, n);
+            let mut chunks = d.capture_chunks_in(range.clone(), chunk);
+            let mut failed = None;
+            let mut samples = chunks.by_ref().map_while(|c| match c {
+                Ok((set, _)) => Some(Ok(set)),
+                Err(e) => {
+                    failed = Some(e);
+                    None
+                }
+            });
+            let out = fit(&mut samples, range, CAPTURE_ENCODING)?;
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
+            (n, capture_source(p, "train"), dataset_identity(&d), out)
+        } else if let Self::Samples(p) = self {
+            let file = plf_io::samples::read_samples(p)?;
+            let n = file.set.point_count();
+            let range = plf_io::part::shard_range(index, shards, n);
+            let id = samples_identity(&file.set, &file.source);
+            let out = fit(
+                &mut std::iter::once(Ok(file.set.range(range.clone()))),
+                range,
+                file.encoding,
+            )?;
+            (n, file.source, id, out)
+        } else {
+            let s = self.simulated(chunk)?;
+            let n = s.len();
+            let range = plf_io::part::shard_range(index, shards, n);
+            let mut chunks = crate::simulate::simulate_chunks_in(&s, range.clone(), chunk, quiet);
+            let mut samples = chunks.by_ref().map(|c| c.map(|c| c.samples));
+            let out = fit(&mut samples, range, SIMULATION_ENCODING)?;
+            (n, simulation_source(&s, self), scene_identity(&s), out)
+        };
+        let range = plf_io::part::shard_range(index, shards, total);
+        Ok(Part {
+            kind: encoder.kind().to_owned(),
+            spec: spec.to_owned(),
+            options: options.to_string(),
+            encoding,
+            source,
+            input,
+            total_points: total as u64,
+            index,
+            shards,
+            start: range.start as u64,
+            end: range.end as u64,
+            report: Part::report_fields(&report),
+            positions: cloud.positions().iter().map(|p| p.to_array()).collect(),
+            normals: cloud.normals().iter().map(|p| p.to_array()).collect(),
+            fits,
+        })
+    }
+
     /// What a matrix or a score runs on, every colour in `encoding`: a scene simulated
     /// (training samples and held-out truth), a dataset's train split captured with `split`
     /// captured as the truth (at the nearest pixel), or a samples file with every
@@ -358,6 +450,85 @@ pub fn encode_sample_chunks(
         encoding: to,
     };
     Ok((field, report))
+}
+
+/// CRC-32 of the bits of vectors, in order.
+fn vec3_digest(h: &mut crc32fast::Hasher, v: &[Vec3]) {
+    for p in v {
+        for c in p.to_array() {
+            h.update(&c.to_le_bytes());
+        }
+    }
+}
+
+fn identity(parts: &[(&str, u32, usize)]) -> String {
+    parts
+        .iter()
+        .map(|(what, crc, n)| format!("{what} {n} crc32 {crc:08x}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The identity of a scene input, the same on every machine: CRC-32s of its points
+/// (positions and normals), of its cameras (centres and axes) and of its description (the
+/// parsed scene file: geometry, material, lights, camera layout).
+pub fn scene_identity(s: &Scene) -> String {
+    let mut pts = crc32fast::Hasher::new();
+    vec3_digest(&mut pts, &s.positions);
+    vec3_digest(&mut pts, &s.normals);
+    let mut cams = crc32fast::Hasher::new();
+    for c in &s.cameras {
+        vec3_digest(&mut cams, &[c.position, c.right, c.up, c.forward]);
+        cams.update(&c.fov_x.to_le_bytes());
+    }
+    let desc = crc32fast::hash(format!("{:?}", s.file).as_bytes());
+    identity(&[
+        ("points", pts.finalize(), s.positions.len()),
+        ("cameras", cams.finalize(), s.cameras.len()),
+        ("scene", desc, 1),
+    ])
+}
+
+/// The identity of a dataset input: CRC-32s of its points, of its train cameras (centres, axes,
+/// intrinsics) and of its images' pixels.
+pub fn dataset_identity(d: &Dataset) -> String {
+    let mut pts = crc32fast::Hasher::new();
+    vec3_digest(&mut pts, &d.positions);
+    vec3_digest(&mut pts, &d.normals);
+    let (mut cams, mut pixels) = (crc32fast::Hasher::new(), crc32fast::Hasher::new());
+    for v in &d.views {
+        vec3_digest(&mut cams, &[v.position, v.axes[0], v.axes[1], v.axes[2]]);
+        for f in v.focal.iter().chain(&v.centre) {
+            cams.update(&f.to_le_bytes());
+        }
+        pixels.update(v.image.as_raw());
+    }
+    identity(&[
+        ("points", pts.finalize(), d.positions.len()),
+        ("cameras", cams.finalize(), d.views.len()),
+        ("images", pixels.finalize(), d.views.len()),
+    ])
+}
+
+/// The identity of a samples file's set: CRC-32s of its points and of its samples.
+pub fn samples_identity(set: &SampleSet, source: &str) -> String {
+    let mut pts = crc32fast::Hasher::new();
+    vec3_digest(&mut pts, set.points().positions());
+    vec3_digest(&mut pts, set.points().normals());
+    let mut smp = crc32fast::Hasher::new();
+    for i in 0..set.point_count() {
+        let (d, v) = set.point_samples(i);
+        vec3_digest(&mut smp, d);
+        for c in v.iter().flatten() {
+            smp.update(&c.to_le_bytes());
+        }
+        smp.update(&(d.len() as u64).to_le_bytes());
+    }
+    identity(&[
+        ("points", pts.finalize(), set.point_count()),
+        ("samples", smp.finalize(), set.sample_count()),
+        ("source", crc32fast::hash(source.as_bytes()), 1),
+    ])
 }
 
 /// The source a field encoded from a dataset's `split` records: `dataset <folder> (<split>)`.

@@ -4,7 +4,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use plf_eval::commands::{
-    bench, capture, encode, export, inspect, matrix, reconstruct, render, score, simulate, view,
+    bench, capture, encode, export, inspect, matrix, merge, reconstruct, render, score, simulate,
+    view,
 };
 use plf_io::files::escape_control;
 
@@ -34,6 +35,7 @@ enum Command {
     Encode(encode::Args),
     Inspect(inspect::Args),
     Matrix(matrix::Args),
+    Merge(merge::Args),
     Reconstruct(reconstruct::Args),
     Render(render::Args),
     Score(score::Args),
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Encode(a) => encode::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Matrix(a) => matrix::run(a),
+        Command::Merge(a) => merge::run(a),
         Command::Reconstruct(a) => reconstruct::run(a),
         Command::Render(a) => render::run(a),
         Command::Score(a) => score::run(a),

@@ -53,6 +53,7 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
             points: PointsArg::Compact,
             compress: CompressArg::Zstd,
         },
+        shard: None,
     })
     .unwrap();
     let head = plf_io::plf::read_header(&field).unwrap();

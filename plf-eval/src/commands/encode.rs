@@ -8,8 +8,8 @@ use plf_core::SpecOptions;
 use plf_io::files::check_output_file;
 
 use crate::backends::{parse_spec, spec_help};
-use crate::error::{Context, Result};
-use crate::input::{DatasetArgs, EncodingArg, Input, LayoutArgs};
+use crate::error::{Context, Error, Result};
+use crate::input::{CompressArg, DatasetArgs, EncodingArg, Input, LayoutArgs, PointsArg};
 
 /// The options of a specification from the command line: each `-O key=value,...` in order, then
 /// `--color` and `--plan` on top.
@@ -77,6 +77,36 @@ pub struct Args {
     /// How the file is laid out.
     #[command(flatten)]
     pub layout: LayoutArgs,
+    /// Encode only shard I of N (`--shard 2/8`, I from 0): the I-th of N contiguous point
+    /// ranges, the same split on every machine. The output is then a part file (.plfpart)
+    /// holding the shard's fits, its range, the input's identity (digests of its points, its
+    /// cameras and its description) and the backend's parameters; `plf-eval merge` of every
+    /// shard writes the file this command writes without --shard, byte for byte. Only the
+    /// shard's points are simulated or captured and fitted; a capture still reads every image.
+    /// --points and --compress belong to merge.
+    #[arg(long, value_name = "I/N", allow_hyphen_values = true)]
+    pub shard: Option<String>,
+}
+
+/// `I/N` with `I < N`, `N >= 1`.
+///
+/// # Errors
+/// A usage error naming the value.
+pub fn parse_shard(text: &str) -> Result<(u32, u32)> {
+    let bad = || {
+        Error::usage(format!(
+            "--shard `{text}`: expected I/N with 0 <= I < N (e.g. 2/8)"
+        ))
+    };
+    let (i, n) = text.split_once('/').ok_or_else(bad)?;
+    let (i, n): (u32, u32) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
 }
 
 /// Run it.
@@ -90,6 +120,38 @@ pub fn run(a: Args) -> Result<()> {
     let encoder = parse_spec(&a.backend, &options)?;
     let t = Instant::now();
     let chunk = usize::try_from(a.chunk_points).unwrap_or(usize::MAX);
+    if let Some(shard) = &a.shard {
+        let shard = parse_shard(shard)?;
+        if a.layout.points != PointsArg::F32 || a.layout.compress != CompressArg::None {
+            return Err(Error::usage(
+                "--points and --compress lay out the merged file: give them to `plf-eval merge`, not to a shard",
+            ));
+        }
+        let part = input.encode_shard(
+            encoder.as_ref(),
+            &a.backend,
+            &options,
+            shard,
+            chunk,
+            a.quiet,
+            a.color_space.into(),
+        )?;
+        plf_io::part::write_part(&a.output, &part)?;
+        let bytes = std::fs::metadata(&a.output)
+            .io_at(a.output.display())?
+            .len();
+        eprintln!(
+            "encoded shard {} of {} (points {}..{} of {}) in {:.2} s: {} = {bytes} bytes",
+            part.index,
+            part.shards,
+            part.start,
+            part.end,
+            part.total_points,
+            t.elapsed().as_secs_f64(),
+            a.output.display()
+        );
+        return Ok(());
+    }
     let (field, report) = input.encode(encoder.as_ref(), chunk, a.quiet, a.color_space.into())?;
     let secs = t.elapsed().as_secs_f64();
     plf_io::plf::write_field_with(&a.output, &field, &a.layout.into())?;

@@ -6,6 +6,7 @@ pub mod encode;
 pub mod export;
 pub mod inspect;
 pub mod matrix;
+pub mod merge;
 pub mod reconstruct;
 pub mod render;
 pub mod score;

@@ -263,16 +263,37 @@ impl SimulationChunk {
 /// # Panics
 /// When `chunk` is 0.
 pub fn simulate_chunks(scene: &Scene, chunk: usize, quiet: bool) -> SimulationChunks<'_> {
+    simulate_chunks_in(scene, 0..scene.len(), chunk, quiet)
+}
+
+/// As [`simulate_chunks`], for the points `range` only (a shard): the chunks, concatenated,
+/// equal the points `range` of [`simulate_chunks`]'s, and errors name points in the whole
+/// scene.
+///
+/// # Panics
+/// When `chunk` is 0 or `range` passes the end of the scene's points.
+pub fn simulate_chunks_in(
+    scene: &Scene,
+    range: std::ops::Range<usize>,
+    chunk: usize,
+    quiet: bool,
+) -> SimulationChunks<'_> {
     assert!(
         chunk > 0,
         "simulate_chunks: the chunk size must be at least 1"
+    );
+    assert!(
+        range.end <= scene.len(),
+        "simulate_chunks_in: {range:?} passes the end"
     );
     let e = scene.effects;
     let stages = 3 + Effect::ALL.iter().filter(|x| e.has(**x)).count() as u64;
     SimulationChunks {
         scene,
         chunk,
-        next: 0,
+        start: range.start,
+        next: range.start,
+        end: range.end,
         stats: Effect::ALL
             .iter()
             .map(|&effect| EffectStat {
@@ -283,7 +304,7 @@ pub fn simulate_chunks(scene: &Scene, chunk: usize, quiet: bool) -> SimulationCh
             })
             .collect(),
         counts: Counts::default(),
-        bar: crate::progress::bar("simulate", "steps", stages as usize * scene.len(), quiet),
+        bar: crate::progress::bar("simulate", "steps", stages as usize * range.len(), quiet),
         t0: Instant::now(),
     }
 }
@@ -292,7 +313,9 @@ pub fn simulate_chunks(scene: &Scene, chunk: usize, quiet: bool) -> SimulationCh
 pub struct SimulationChunks<'a> {
     scene: &'a Scene,
     chunk: usize,
+    start: usize,
     next: usize,
+    end: usize,
     stats: Vec<EffectStat>,
     counts: Counts,
     bar: ProgressBar,
@@ -313,7 +336,7 @@ impl SimulationChunks<'_> {
     /// The report of the chunks computed so far (all of them once the iterator is done).
     pub fn report(&self) -> SimulationReport {
         let scene = self.scene;
-        let n = self.next;
+        let n = self.next - self.start;
         SimulationReport {
             scene: scene.file.name.clone(),
             points: n,
@@ -349,7 +372,7 @@ impl Iterator for SimulationChunks<'_> {
     type Item = plf_core::Result<SimulationChunk>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let n = self.scene.len();
+        let n = self.end;
         if self.next >= n {
             self.bar.finish_and_clear();
             return None;
