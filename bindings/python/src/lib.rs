@@ -45,6 +45,32 @@ create_exception!(
     "A file that is not valid in its format: truncated, damaged (checksum), of a version or a backend this build does not read, or holding invalid data. The message names the file and what is wrong where."
 );
 
+/// A file layout from its names (`points`: f32 or compact; `compress`: none or zstd).
+fn write_options(points: &str, compress: &str) -> PyResult<WriteOptions> {
+    let points = match points {
+        "f32" => PointForm::F32,
+        "compact" => PointForm::Compact,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "points: `{points}`: expected f32 or compact"
+            )));
+        }
+    };
+    let compression = match compress {
+        "none" => Compression::None,
+        "zstd" => Compression::Zstd,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "compress: `{compress}`: expected none or zstd"
+            )));
+        }
+    };
+    Ok(WriteOptions {
+        points,
+        compression,
+    })
+}
+
 /// The Python exception for a plf-io error, carrying `message`: by its cause.
 fn io_error_with(e: &IoError, message: String) -> PyErr {
     match e {
@@ -264,28 +290,7 @@ impl PyField {
     /// an unknown form.
     #[pyo3(signature = (path, points = "f32", compress = "none"))]
     fn write(&self, py: Python<'_>, path: PathBuf, points: &str, compress: &str) -> PyResult<()> {
-        let points = match points {
-            "f32" => PointForm::F32,
-            "compact" => PointForm::Compact,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "points: `{points}`: expected f32 or compact"
-                )));
-            }
-        };
-        let compression = match compress {
-            "none" => Compression::None,
-            "zstd" => Compression::Zstd,
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "compress: `{compress}`: expected none or zstd"
-                )));
-            }
-        };
-        let options = WriteOptions {
-            points,
-            compression,
-        };
+        let options = write_options(points, compress)?;
         py.detach(|| plf_io::plf::write_field_with(&path, &self.field, &options))
             .map_err(|e| io_error(&e))
     }
@@ -633,6 +638,97 @@ fn simulate<'py>(
     samples_dict(py, &set, source, to)
 }
 
+/// Encode one shard of an input into a part file (see `plf.distributed`): what
+/// `plf-eval encode INPUT --shard I/N -o PART` does. Returns a dict of the shard's figures.
+#[pyfunction]
+#[pyo3(signature = (input, backend, options, index, shards, output, color_space, chunk_points, no_manifest, allow_outside))]
+#[allow(clippy::too_many_arguments)]
+fn encode_shard<'py>(
+    py: Python<'py>,
+    input: Option<PathBuf>,
+    backend: &str,
+    options: Vec<(String, String)>,
+    index: u32,
+    shards: u32,
+    output: PathBuf,
+    color_space: &str,
+    chunk_points: usize,
+    no_manifest: bool,
+    allow_outside: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let to = encoding_of(color_space, "color_space")?;
+    if shards == 0 || index >= shards {
+        return Err(PyValueError::new_err(format!(
+            "shard {index} of {shards}: expected 0 <= index < shards"
+        )));
+    }
+    let mut spec_options = SpecOptions::default();
+    for (k, v) in &options {
+        spec_options.set(k, v);
+    }
+    let encoder = parse_spec(backend, &spec_options).map_err(|e| core_error(&e))?;
+    let args = DatasetArgs {
+        no_manifest,
+        allow_outside,
+    };
+    let t = Instant::now();
+    let part = py
+        .detach(|| {
+            let input = Input::new(input.as_deref(), &args);
+            plf_io::files::check_output_file(&output, &input.files())?;
+            let part = input.encode_shard(
+                encoder.as_ref(),
+                backend,
+                &spec_options,
+                (index, shards),
+                chunk_points.max(1),
+                true,
+                to,
+            )?;
+            plf_io::part::write_part(&output, &part)?;
+            Ok::<_, plf_eval::error::Error>(part)
+        })
+        .map_err(|e| eval_error(&e))?;
+    let d = PyDict::new(py);
+    d.set_item("index", part.index)?;
+    d.set_item("shards", part.shards)?;
+    d.set_item("start", part.start)?;
+    d.set_item("end", part.end)?;
+    d.set_item("samples", part.report[1])?;
+    d.set_item("seconds", t.elapsed().as_secs_f64())?;
+    d.set_item("part", output)?;
+    Ok(d)
+}
+
+/// Merge part files into a `.plf` file: what `plf-eval merge PARTS -o OUTPUT` does. Returns
+/// a dict of the merged field's figures.
+#[pyfunction]
+#[pyo3(signature = (parts, output, points = "f32", compress = "none"))]
+fn merge<'py>(
+    py: Python<'py>,
+    parts: Vec<PathBuf>,
+    output: PathBuf,
+    points: &str,
+    compress: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let options = write_options(points, compress)?;
+    let t = Instant::now();
+    let (report, bytes) = py
+        .detach(|| {
+            plf_io::files::check_output_file(&output, &parts)?;
+            let checked = plf_eval::commands::merge::check_parts(&parts)?;
+            let (field, report) = plf_eval::commands::merge::merge_parts(&checked)?;
+            plf_io::plf::write_field_with(&output, &field, &options)?;
+            let bytes = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
+            Ok::<_, plf_eval::error::Error>((report, bytes))
+        })
+        .map_err(|e| eval_error(&e))?;
+    let d = report_dict(py, &report, t.elapsed().as_secs_f64())?;
+    d.set_item("bytes", bytes)?;
+    d.set_item("output", output)?;
+    Ok(d)
+}
+
 /// The backend specification forms and options, as `plf-eval encode --help` lists them.
 #[pyfunction]
 fn backends_help() -> String {
@@ -648,6 +744,8 @@ fn _plf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(capture, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(backends_help, m)?)?;
+    m.add_function(wrap_pyfunction!(encode_shard, m)?)?;
+    m.add_function(wrap_pyfunction!(merge, m)?)?;
     m.add("FormatError", m.py().get_type::<FormatError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

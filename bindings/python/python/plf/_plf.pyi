@@ -82,3 +82,16 @@ def capture(
 ) -> dict[str, object]: ...
 def simulate(scene: Optional[str], encoding: str, quiet: bool) -> dict[str, object]: ...
 def backends_help() -> str: ...
+def encode_shard(
+    input: Optional[str],
+    backend: str,
+    options: list[tuple[str, str]],
+    index: int,
+    shards: int,
+    output: str,
+    color_space: str,
+    chunk_points: int,
+    no_manifest: bool,
+    allow_outside: bool,
+) -> dict[str, object]: ...
+def merge(parts: list[str], output: str, points: str = "f32", compress: str = "none") -> dict[str, object]: ...
