@@ -164,6 +164,84 @@ pub fn read_part(path: &Path) -> Result<Part> {
 mod tests {
     use super::*;
 
+    fn part(index: u32, shards: u32, total: u64) -> Part {
+        let r = shard_range(index, shards, total as usize);
+        let n = r.len();
+        Part {
+            kind: "sh".into(),
+            spec: "sh:2:2560".into(),
+            options: String::new(),
+            encoding: ColorEncoding::Display,
+            source: "test".into(),
+            input: "points 9 crc32 00000000".into(),
+            total_points: total,
+            index,
+            shards,
+            start: r.start as u64,
+            end: r.end as u64,
+            report: [n as u64, 0, 0, 0, 0, 0, 0, 10],
+            positions: vec![[0.0, 0.0, 1.0]; n],
+            normals: vec![[0.0, 0.0, 1.0]; n],
+            fits: vec![1, 2, 3],
+        }
+    }
+
+    #[test]
+    fn a_part_reads_back_as_written_and_inconsistent_fields_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.plfpart");
+        let good = part(1, 3, 9);
+        write_part(&path, &good).unwrap();
+        assert_eq!(read_part(&path).unwrap(), good);
+        for (bad, needle) in [
+            (
+                Part {
+                    index: 3,
+                    ..good.clone()
+                },
+                "shard 3 of 3",
+            ),
+            (
+                Part {
+                    start: 2,
+                    ..good.clone()
+                },
+                "are not shard 1 of 3",
+            ),
+            (
+                Part {
+                    total_points: 12,
+                    ..good.clone()
+                },
+                "are not shard 1 of 3",
+            ),
+            (
+                Part {
+                    positions: vec![[0.0; 3]; 2],
+                    ..good.clone()
+                },
+                "2 positions",
+            ),
+            (
+                Part {
+                    report: [4, 0, 0, 0, 0, 0, 0, 10],
+                    ..good.clone()
+                },
+                "4 fitted points",
+            ),
+        ] {
+            write_part(&path, &bad).unwrap();
+            let e = read_part(&path).unwrap_err().to_string();
+            assert!(e.contains(needle) && e.contains("p.plfpart"), "{e}");
+        }
+        write_part(&path, &good).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        for cut in [0, 10, 24, bytes.len() / 2, bytes.len() - 1] {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            assert!(read_part(&path).is_err(), "cut at {cut}");
+        }
+    }
+
     #[test]
     fn shard_ranges_cover_every_point_once_in_order() {
         for total in [0usize, 1, 7, 100, 4902, 1_000_003] {
