@@ -396,7 +396,10 @@ fn a_part_missing_doubled_foreign_or_damaged_is_refused_by_name() {
 fn the_fuzz_seeds_of_the_merge_are_fits_that_assemble() {
     // fuzz/seeds/assemble_fits: the first byte picks the spec as the fuzz target does.
     let specs = ["svd:20x20:20%", "sh:2:2560", "sg:2"];
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../fuzz/seeds/assemble_fits"));
+    let dir = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fuzz/seeds/assemble_fits"
+    ));
     let mut seen = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let bytes = std::fs::read(entry.unwrap().path()).unwrap();
