@@ -204,15 +204,13 @@ impl Input {
             let d = Dataset::load_with(p, "train", opts)?;
             let mut chunks = d.capture_chunks(chunk);
             let mut failed = None;
-            let mut samples = chunks.by_ref().map_while(|c| match c {
-                Ok((set, _)) => Some(Ok(set)),
-                Err(e) => {
-                    failed = Some(e);
-                    None
-                }
-            });
             let source = capture_source(p, "train");
-            let out = encode(&mut samples, d.positions.len(), source, CAPTURE_ENCODING)?;
+            let out = encode(
+                &mut sets_until_error(&mut chunks, &mut failed),
+                d.positions.len(),
+                source,
+                CAPTURE_ENCODING,
+            )?;
             if let Some(e) = failed {
                 return Err(e.into());
             }
@@ -287,14 +285,11 @@ impl Input {
             let range = plf_io::part::shard_range(index, shards, n);
             let mut chunks = d.capture_chunks_in(range.clone(), chunk);
             let mut failed = None;
-            let mut samples = chunks.by_ref().map_while(|c| match c {
-                Ok((set, _)) => Some(Ok(set)),
-                Err(e) => {
-                    failed = Some(e);
-                    None
-                }
-            });
-            let out = fit(&mut samples, range, CAPTURE_ENCODING)?;
+            let out = fit(
+                &mut sets_until_error(&mut chunks, &mut failed),
+                range,
+                CAPTURE_ENCODING,
+            )?;
             if let Some(e) = failed {
                 return Err(e.into());
             }
@@ -450,6 +445,21 @@ pub fn encode_sample_chunks(
         encoding: to,
     };
     Ok((field, report))
+}
+
+/// The sample sets of capture chunks, ending at the first error, which is kept in `failed`
+/// (an I/O or format error of the dataset, returned as it is once the encode has stopped).
+fn sets_until_error<'a>(
+    chunks: &'a mut plf_io::capture::CaptureChunks<'_>,
+    failed: &'a mut Option<plf_io::IoError>,
+) -> impl Iterator<Item = plf_core::Result<SampleSet>> + 'a {
+    chunks.map_while(move |c| match c {
+        Ok((set, _)) => Some(Ok(set)),
+        Err(e) => {
+            *failed = Some(e);
+            None
+        }
+    })
 }
 
 /// CRC-32 of the bits of vectors, in order.

@@ -28,7 +28,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Optional
 
-from . import _plf
+from . import _option, _plf
 
 __all__ = ["encode", "encode_shard"]
 
@@ -183,10 +183,3 @@ def _bar(done: int, total: int, t0: float) -> None:
         end="", file=sys.stderr, flush=True,
     )
 
-
-def _option(key: str, value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (str, int, float)):
-        return str(value)
-    raise TypeError(f"option {key}: expected a string or a number, got {type(value).__name__}")
