@@ -143,19 +143,11 @@ impl ViewField {
     }
 }
 
-/// The hemisphere average of every point's colour: [`MEAN_DIRECTIONS`] local directions on a
-/// Fibonacci spiral of the upper hemisphere (uniform in solid angle), each through
-/// `reconstruct_local`.
+/// The hemisphere average of every point's colour: [`MEAN_DIRECTIONS`] local directions of the
+/// upper hemisphere on the simulator's Fibonacci lattice ([`crate::scene::fibonacci`], uniform
+/// in solid angle), each through `reconstruct_local`.
 pub fn mean_colours(repr: &dyn Representation, cloud: &PointCloud) -> Vec<[f32; 3]> {
-    let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
-    let dirs: Vec<Vec3> = (0..MEAN_DIRECTIONS)
-        .map(|k| {
-            let z = 1.0 - (k as f32 + 0.5) / MEAN_DIRECTIONS as f32;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let phi = golden * k as f32;
-            Vec3::new(r * phi.cos(), r * phi.sin(), z)
-        })
-        .collect();
+    let dirs = crate::scene::fibonacci(MEAN_DIRECTIONS, true);
     use rayon::prelude::*;
     (0..cloud.len().min(repr.point_count()))
         .into_par_iter()

@@ -87,9 +87,8 @@ def test_a_worker_killed_while_shards_run_still_gives_the_byte_identical_file(cl
     t.join(timeout=600)
     assert killed is not None, "no shard was seen running"
     assert "error" not in result, result.get("error")
-    # The nanny restarted the worker and the scheduler ran its shard again elsewhere.
-    ran_on = {s["pid"] for s in result["report"]["shards"]}
-    assert killed not in ran_on or len(ran_on) > 1
+    # The nanny restarted the worker and the scheduler ran its shard again: every shard is there.
+    assert sorted(s["index"] for s in result["report"]["shards"]) == list(range(12))
     run_cli("encode", scene, "--backend", "sh:3:2560", "-o", tmp_path / "cli.plf", "--quiet")
     assert out.read_bytes() == (tmp_path / "cli.plf").read_bytes()
 

@@ -31,17 +31,29 @@ export function startViewer(...args) {
   });
 }
 
-/** Debian's Chromium, headless, with software WebGL and no background network. */
+/**
+ * Debian's Chromium, headless, with software WebGL and no background network. The launch is
+ * tried up to three times: a browser that dies while starting (seen once here, a SIGSEGV before
+ * any page) is the machine's, not the viewer's; what the tests check starts after it.
+ */
 export async function launchBrowser() {
   if (!existsSync(CHROMIUM)) return null;
-  return chromium.launch({
+  const options = {
     executablePath: CHROMIUM,
     headless: true,
     args: [
       '--no-sandbox', '--disable-background-networking', '--disable-component-update', '--disable-sync',
       '--no-first-run', '--disable-quic', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
     ],
-  });
+  };
+  for (let attempt = 1; ; attempt++) {
+    try {
+      return await chromium.launch(options);
+    } catch (err) {
+      if (attempt === 3) throw err;
+      console.error(`Chromium did not start (attempt ${attempt} of 3): ${String(err).split('\n')[0]}`);
+    }
+  }
 }
 
 /** A page of the viewer at `url`, loaded and showing its first eye. */
