@@ -26,6 +26,7 @@ pub mod frame;
 mod interpolant;
 pub mod lanes;
 pub mod octahedral;
+mod order;
 mod points;
 mod registry;
 mod representation;
@@ -42,6 +43,7 @@ pub use error::{Error, Result};
 pub use frame::LocalFrame;
 pub use interpolant::{InterpolantShape, TangentInterpolant, TargetIndex, Value3};
 pub use lanes::{LANES, ViewLanes, for_each_view_block};
+pub use order::{PointOrder, morton_order};
 pub use points::{PointCloud, point_spacing};
 pub use registry::{
     DeserializeFn, Legacy, Registration, Registry, deserialize_validated, is_valid_kind,

@@ -76,6 +76,18 @@ impl PointCloud {
         self.normals.extend_from_slice(&other.normals);
     }
 
+    /// The cloud whose point i is this cloud's point `order[i]` (a permutation, as
+    /// [`crate::PointOrder::permutation`] gives, or any selection of points).
+    ///
+    /// # Panics
+    /// When an index of `order` is not below `self.len()`.
+    pub fn reordered(&self, order: &[usize]) -> PointCloud {
+        Self {
+            positions: order.iter().map(|&i| self.positions[i]).collect(),
+            normals: order.iter().map(|&i| self.normals[i]).collect(),
+        }
+    }
+
     /// The typical spacing between the points ([`point_spacing`]).
     pub fn spacing(&self) -> f32 {
         point_spacing(&self.positions)

@@ -282,8 +282,26 @@ pub trait Representation: erased_serde::Serialize + Reconstructor + Send + Debug
     /// A field of `n` points whose point i is this field's point i mod `point_count()` (for
     /// benches at scale from a small fit); `None` when the backend does not offer it or the
     /// field has no points.
+    ///
+    /// The default takes [`Representation::reordered`] of `i mod point_count()`.
     fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
-        let _ = n;
+        let base = self.point_count();
+        if base == 0 {
+            return None;
+        }
+        let order: Vec<usize> = (0..n).map(|i| i % base).collect();
+        self.reordered(&order)
+    }
+
+    /// A field whose point i is this field's point `order[i]`, in the same stored form (for
+    /// writing a field's points along a space-filling curve, [`crate::PointOrder`], and for
+    /// [`Representation::tiled`]); each point's colour is the same as before, bit for bit.
+    /// `None` when the backend does not offer it.
+    ///
+    /// # Panics
+    /// When an index of `order` is not below `point_count()`.
+    fn reordered(&self, order: &[usize]) -> Option<Box<dyn Representation>> {
+        let _ = order;
         None
     }
 

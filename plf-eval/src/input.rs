@@ -75,6 +75,22 @@ pub struct LayoutArgs {
     /// frame, level 19).
     #[arg(long = "compress", value_enum, default_value = "none")]
     pub compress: CompressArg,
+    /// The order of the points in the file: `input` (as they came: point i is input point i)
+    /// or `morton` (sorted along the Morton curve of their bounding box, so that neighbours,
+    /// whose colours are alike, lie side by side and compress together under `--compress
+    /// zstd`). Every point keeps its colours bit for bit; only its index changes.
+    #[arg(long = "order", value_enum, default_value = "input")]
+    pub order: OrderArg,
+}
+
+/// `--order`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum OrderArg {
+    /// As the points came.
+    #[default]
+    Input,
+    /// Along the Morton (Z-order) curve.
+    Morton,
 }
 
 /// `--points`.
@@ -107,6 +123,10 @@ impl From<LayoutArgs> for WriteOptions {
             compression: match a.compress {
                 CompressArg::None => Compression::None,
                 CompressArg::Zstd => Compression::Zstd,
+            },
+            order: match a.order {
+                OrderArg::Input => plf_core::PointOrder::Input,
+                OrderArg::Morton => plf_core::PointOrder::Morton,
             },
         }
     }

@@ -186,6 +186,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
     let compact = plf_io::plf::WriteOptions {
         points: plf_io::plf::PointForm::Compact,
         compression: plf_io::plf::Compression::Zstd,
+        ..Default::default()
     };
     let cloud = compact.points.apply(e2.samples.points()).unwrap();
     let c = run_row(&RowSpec::new("sh:2:320", ""), &e2, &eyes, &compact, &cloud).unwrap();

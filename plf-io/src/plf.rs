@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plf_color::ColorEncoding;
 use plf_core::glam::Vec3;
-use plf_core::{PointCloud, Registry, Representation};
+use plf_core::{PointCloud, PointOrder, Registry, Representation};
 
 use crate::atomic::write_atomically;
 use crate::error::{IoError, Result};
@@ -16,7 +16,8 @@ pub const MAGIC: [u8; 8] = *b"PLFIELD\x1a";
 /// encoding to the header; version 1 files (which have none) read as linear light, the only
 /// encoding version 1 ever wrote. Version 3 changed the `sh` payload (its coefficients may be
 /// quantised); version 1 and 2 `sh` payloads read through the backend's legacy reader.
-pub const VERSION: u32 = 3;
+/// Version 4 added the point order to the header.
+pub const VERSION: u32 = 4;
 /// Bytes of the fixed part before the header: magic, version, header length.
 pub const PREAMBLE_BYTES: usize = 8 + 4 + 4;
 /// Bytes per point: position and normal, 6 x f32.
@@ -138,6 +139,10 @@ pub struct WriteOptions {
     pub points: PointForm,
     /// The compression of what follows the header.
     pub compression: Compression,
+    /// The order of the points in the file: as the field holds them, or sorted along a
+    /// space-filling curve (the writer reorders the points and the representation; each point
+    /// keeps its colours bit for bit).
+    pub order: PointOrder,
 }
 
 impl WriteOptions {
@@ -300,6 +305,28 @@ fn compact_points(bytes: &[u8], n: usize) -> std::result::Result<(Vec<Vec3>, Vec
 /// # Errors
 /// [`IoError::Format`] when the representation fails to serialise or the compression fails.
 pub fn to_bytes_with(field: &Field, path: &Path, options: &WriteOptions) -> Result<Vec<u8>> {
+    let ordered;
+    let field = match options.order.permutation(&field.points) {
+        None => field,
+        Some(order) => {
+            let representation = field.representation.reordered(&order).ok_or_else(|| {
+                IoError::format(
+                    path,
+                    format!(
+                        "the `{}` backend cannot reorder its points: write it with `--order input`",
+                        field.representation.kind()
+                    ),
+                )
+            })?;
+            ordered = Field {
+                points: field.points.reordered(&order),
+                representation,
+                source: field.source.clone(),
+                encoding: field.encoding,
+            };
+            &ordered
+        }
+    };
     let payload = postcard::to_allocvec::<dyn Representation>(field.representation.as_ref())
         .map_err(|e| IoError::format(path, format!("serialising the payload: {e}")))?;
     let mut header = Vec::new();
@@ -313,6 +340,7 @@ pub fn to_bytes_with(field: &Field, path: &Path, options: &WriteOptions) -> Resu
     put_str(&mut header, field.encoding.name());
     put_str(&mut header, options.points.name());
     put_str(&mut header, options.compression.name());
+    put_str(&mut header, options.order.name());
     let mut body = Vec::with_capacity(POINT_BYTES * n as usize + payload.len() + 8);
     write_points(&mut body, &field.points, options.points);
     body.extend_from_slice(&(payload.len() as u64).to_le_bytes());
@@ -415,6 +443,8 @@ pub struct PlfHeader {
     pub point_form: PointForm,
     /// How what follows the header is compressed (before version 3: not).
     pub compression: Compression,
+    /// The order of the points (before version 4: as the field held them, `input`).
+    pub order: PointOrder,
     /// Bytes of the payload.
     pub payload_bytes: u64,
     /// Bytes of the whole file.
@@ -487,6 +517,12 @@ fn check(bytes: &[u8]) -> std::result::Result<Checked<'_>, PlfError> {
         )
     } else {
         (PointForm::F32, Compression::None)
+    };
+    let order = if version >= 4 {
+        let o = h.string("point order")?;
+        o.parse::<PointOrder>().map_err(PlfError::Header)?
+    } else {
+        PointOrder::Input
     };
     if h.at != header.len() {
         return Err(PlfError::Header(format!(
@@ -581,6 +617,7 @@ fn check(bytes: &[u8]) -> std::result::Result<Checked<'_>, PlfError> {
         encoding,
         point_form,
         compression,
+        order,
         payload_bytes: plen,
         file_bytes: bytes.len() as u64,
     };

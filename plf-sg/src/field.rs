@@ -576,17 +576,13 @@ impl Representation for SgField {
             .collect()
     }
 
-    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
-        let base = self.points.len();
-        if base == 0 {
-            return None;
-        }
-        let points = (0..n).map(|i| self.points[i % base].clone()).collect();
-        // The same stored form: a quantised field tiles its codes.
+    fn reordered(&self, order: &[usize]) -> Option<Box<dyn Representation>> {
+        let points = order.iter().map(|&p| self.points[p].clone()).collect();
+        // The same stored form: a quantised field moves its codes.
         let q8 = self
             .q8
             .as_ref()
-            .map(|q| q.tiled(&self.counts, self.budgets(), n));
+            .map(|q| q.gathered(&self.counts, self.budgets(), order));
         Some(Box::new(Self::assemble(
             self.plan,
             self.fit,

@@ -55,9 +55,9 @@ pub(crate) struct CodeLanes {
 }
 
 impl Q8Data {
-    /// The same codes for `n` points: point i is point i mod the field's (lobe `counts` as
-    /// stored).
-    pub(crate) fn tiled(&self, counts: &[u8], budgets: [usize; 3], n: usize) -> Self {
+    /// The same codes for the points `order`: point i is the field's point `order[i]` (lobe
+    /// `counts` as stored).
+    pub(crate) fn gathered(&self, counts: &[u8], budgets: [usize; 3], order: &[usize]) -> Self {
         let base = counts.len();
         // Where each point's lobes and amplitudes start.
         let (mut lobe_at, mut amp_at) =
@@ -81,8 +81,7 @@ impl Q8Data {
             sharpness: Vec::new(),
             amps: Vec::new(),
         };
-        for i in 0..n {
-            let p = i % base;
+        for &p in order {
             out.means.extend_from_slice(&self.means[3 * p..3 * p + 3]);
             out.axes
                 .extend_from_slice(&self.axes[4 * lobe_at[p]..4 * lobe_at[p + 1]]);

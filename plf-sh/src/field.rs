@@ -715,21 +715,17 @@ impl Representation for ShField {
         Some(self.directions())
     }
 
-    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
-        let base = self.point_count();
-        if base == 0 {
-            return None;
-        }
-        // The same form: a compact field tiles its codes, an adaptive one its orders.
+    fn reordered(&self, order: &[usize]) -> Option<Box<dyn Representation>> {
+        // The same form: a compact field moves its codes, an adaptive one its orders.
         let orders = if self.orders.is_empty() {
             Vec::new()
         } else {
-            (0..n).map(|i| self.orders[i % base]).collect()
+            order.iter().map(|&i| self.orders[i]).collect()
         };
         Some(Box::new(Self::with_store(
             self.meta(),
-            self.store.tiled(base, n),
-            n,
+            self.store.gathered(self.points, order),
+            order.len(),
             orders,
         )))
     }

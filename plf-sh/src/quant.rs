@@ -572,15 +572,13 @@ impl Store {
     }
 
     /// The same codes for `n` points: point i is point i mod `points` of this store.
-    pub(crate) fn tiled(&self, points: usize, n: usize) -> Self {
+    /// The store whose point i is this store's (of `points` points) point `order[i]`.
+    pub(crate) fn gathered(&self, points: usize, order: &[usize]) -> Self {
         let codes = self.codes(points);
         let st = self.stride;
-        let tiled: Vec<u32> = (0..n)
-            .flat_map(|i| {
-                codes[(i % points) * st..(i % points + 1) * st]
-                    .iter()
-                    .copied()
-            })
+        let tiled: Vec<u32> = order
+            .iter()
+            .flat_map(|&p| codes[p * st..(p + 1) * st].iter().copied())
             .collect();
         let counts = self.counts;
         if let Some(cb) = &self.codebook {
@@ -1191,10 +1189,13 @@ mod tests {
                 let want = if bands[j] <= usize::from(per_point[p]) { q.value(p, j) } else { 0.0 };
                 prop_assert_eq!(cut.value(p, j).to_bits(), want.to_bits(), "{:?} point {} coefficient {}", form, p, j);
             }
-            let tiled = q.tiled(points, 2 * points + 3);
-            let codes = tiled.codes(2 * points + 3);
-            prop_assert_eq!(&codes[..points * stride], &q.codes(points)[..]);
-            prop_assert_eq!(&codes[points * stride..2 * points * stride], &q.codes(points)[..]);
+            let order: Vec<usize> = (0..2 * points + 3).map(|i| (i * 5 + 1) % points).collect();
+            let moved = q.gathered(points, &order);
+            let codes = moved.codes(order.len());
+            let before = q.codes(points);
+            for (i, &p) in order.iter().enumerate() {
+                prop_assert_eq!(&codes[i * stride..(i + 1) * stride], &before[p * stride..(p + 1) * stride]);
+            }
         }
     }
 

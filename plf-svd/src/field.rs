@@ -515,11 +515,8 @@ impl Representation for SvdField {
         Some(self.rows() * self.cols())
     }
 
-    fn tiled(&self, n: usize) -> Option<Box<dyn Representation>> {
+    fn reordered(&self, order: &[usize]) -> Option<Box<dyn Representation>> {
         let base = self.ranks().len();
-        if base == 0 {
-            return None;
-        }
         let (m, cols) = (self.rows(), self.cols());
         let mut starts = Vec::with_capacity(base + 1);
         starts.push(0usize);
@@ -528,12 +525,18 @@ impl Representation for SvdField {
             starts.push(starts[starts.len() - 1] + len);
         }
         let mut data = Vec::new();
-        for i in 0..n {
-            let p = i % base;
+        for &p in order {
             data.extend_from_slice(&self.data()[starts[p]..starts[p + 1]]);
         }
-        let means = (0..n).map(|i| self.means()[i % base]).collect();
-        let ranks = (0..n).map(|i| self.ranks()[i % base]).collect();
+        let means = order.iter().map(|&p| self.means()[p]).collect();
+        let ranks = order.iter().map(|&p| self.ranks()[p]).collect();
+        // The count of channels that kept their mean is the field's when every point is kept
+        // once; of a selection (a tiling) it is not known.
+        let mut seen = vec![false; base];
+        let permutation = order.len() == base
+            && order
+                .iter()
+                .all(|&p| !std::mem::replace(&mut seen[p], true));
         let field = SvdField::from_parts(
             m as u32,
             cols as u32,
@@ -543,7 +546,7 @@ impl Representation for SvdField {
             means,
             ranks,
             data,
-            0,
+            if permutation { self.fallbacks() } else { 0 },
         )
         .ok()?;
         Some(Box::new(field))

@@ -282,9 +282,9 @@ fn as_version_1(f: &Field) -> Vec<u8> {
     let now = to_bytes(f, "x.plf".as_ref()).unwrap();
     let hlen = u32::from_le_bytes(now[12..16].try_into().unwrap()) as usize;
     let enc = f.encoding.to_string();
-    // The encoding, the point form and the compression end the header (version 3): each a u32
-    // length and its bytes.
-    let cut = 4 + enc.len() + 4 + "f32".len() + 4 + "none".len();
+    // The encoding, the point form, the compression (version 3) and the point order (version
+    // 4) end the header: each a u32 length and its bytes.
+    let cut = 4 + enc.len() + 4 + "f32".len() + 4 + "none".len() + 4 + "input".len();
     let any: &dyn std::any::Any = f.representation.as_ref();
     let sh = any.downcast_ref::<ShField>().expect("an SH field");
     let payload = postcard::to_allocvec(&(
@@ -331,6 +331,31 @@ fn version_1_files_still_read_and_mean_linear_light() {
         (now.version, now.encoding),
         (plf_io::plf::VERSION, ColorEncoding::Display)
     );
+}
+
+#[test]
+fn version_3_files_still_read_in_input_order() {
+    // A version 3 header is a version 4 one without the point order.
+    for f in fields() {
+        let now = to_bytes(&f, "x.plf".as_ref()).unwrap();
+        let hlen = u32::from_le_bytes(now[12..16].try_into().unwrap()) as usize;
+        let cut = 4 + "input".len();
+        let mut old = now[..8].to_vec();
+        old.extend_from_slice(&3u32.to_le_bytes());
+        old.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
+        old.extend_from_slice(&now[16..16 + hlen - cut]);
+        old.extend_from_slice(&now[16 + hlen..now.len() - 4]);
+        let old = reseal([old, vec![0; 4]].concat());
+        let head = header_from_bytes(&old).unwrap();
+        assert_eq!((head.version, head.order), (3, plf_core::PointOrder::Input));
+        let back = from_bytes(&old, &registry()).unwrap();
+        assert_eq!(
+            colours(&back),
+            colours(&f),
+            "{}",
+            f.representation.describe()
+        );
+    }
 }
 
 /// The SH field of `params` with its coefficients in `form`, as a file field.
@@ -388,9 +413,9 @@ fn an_unknown_colour_encoding_is_refused_by_name() {
     );
     let mut b = to_bytes(&f, "x.plf".as_ref()).unwrap();
     let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
-    // "display" ends 15 bytes before the header's end (the point form `f32` and the
-    // compression `none` follow it, each after a u32 length): make it "dispxay".
-    b[16 + hlen - 15 - 3] = b'x';
+    // "display" ends 24 bytes before the header's end (the point form `f32`, the compression
+    // `none` and the order `input` follow it, each after a u32 length): make it "dispxay".
+    b[16 + hlen - 24 - 3] = b'x';
     let e = from_bytes(&reseal(b), &registry()).unwrap_err();
     assert!(matches!(e, PlfError::Header(_)), "{e}");
     assert!(e.to_string().contains("dispxay"), "{e}");
@@ -462,6 +487,7 @@ fn layouts() -> Vec<WriteOptions> {
             Compression::ALL.map(|compression| WriteOptions {
                 points,
                 compression,
+                ..WriteOptions::default()
             })
         })
         .collect()
@@ -500,6 +526,102 @@ fn every_layout_reads_back_the_points_it_promises_and_the_same_colours() {
                 );
             }
         }
+    }
+}
+
+/// The colours of every point of `f` from a few eyes, per point.
+fn colours_from_eyes(f: &Field) -> Vec<Vec<[u32; 3]>> {
+    let eyes = [
+        Vec3::new(1.0, 2.0, 3.0),
+        Vec3::new(-3.0, 0.5, -1.0),
+        Vec3::new(0.0, -4.0, 0.2),
+    ];
+    let mut per_point = vec![Vec::new(); f.points.len()];
+    for eye in eyes {
+        let mut out = vec![[0.0f32; 3]; f.points.len()];
+        f.representation
+            .reconstruct_all(&f.points, eye, &mut out)
+            .unwrap();
+        for (p, c) in per_point.iter_mut().zip(out) {
+            p.push(c.map(f32::to_bits));
+        }
+    }
+    per_point
+}
+
+#[test]
+fn a_morton_ordered_file_holds_every_point_with_its_colours_bit_for_bit() {
+    let mut all = fields();
+    for form in [ShQuantize::F16, ShQuantize::Q8, ShQuantize::Q4] {
+        all.push(sh_field(3, form));
+    }
+    let mut p = ShParams::paper(3, 320, ColorSpace::Rgb);
+    p.codebook = Some(16);
+    all.push(field_of(&ShFitter::new(p.check().unwrap()).unwrap()));
+    for quantize in [plf_sg::Quantize::F32, plf_sg::Quantize::Q8] {
+        let mut p = plf_sg::SgParams::new(2, ColorSpace::Rgb);
+        p.quantize = quantize;
+        all.push(field_of(
+            &plf_sg::SgFitter::new(p.check().unwrap()).unwrap(),
+        ));
+    }
+    for f in all {
+        let what = f.representation.describe();
+        let order = plf_core::morton_order(f.points.positions());
+        assert_ne!(
+            order,
+            (0..order.len()).collect::<Vec<_>>(),
+            "{what}: the sphere is not in Morton order"
+        );
+        let morton = WriteOptions {
+            order: plf_core::PointOrder::Morton,
+            ..WriteOptions::default()
+        };
+        let bytes = to_bytes_with(&f, "x.plf".as_ref(), &morton).unwrap();
+        assert_eq!(
+            header_from_bytes(&bytes).unwrap().order,
+            plf_core::PointOrder::Morton
+        );
+        let back = from_bytes(&bytes, &registry()).unwrap();
+        // Point i of the file is point order[i] of the field: the same position, normal and
+        // colours from every eye.
+        let (before, after) = (colours_from_eyes(&f), colours_from_eyes(&back));
+        for (i, &p) in order.iter().enumerate() {
+            assert_eq!(
+                back.points.positions()[i],
+                f.points.positions()[p],
+                "{what}: point {i}"
+            );
+            assert_eq!(
+                back.points.normals()[i],
+                f.points.normals()[p],
+                "{what}: point {i}"
+            );
+            assert_eq!(
+                after[i], before[p],
+                "{what}: colours of point {i} (field point {p})"
+            );
+        }
+        assert_eq!(back.representation.describe(), what);
+        assert_eq!(
+            back.representation.stored_bytes(),
+            f.representation.stored_bytes(),
+            "{what}"
+        );
+        // Sorted points sort to themselves: writing the file's field in Morton order again
+        // gives the same bytes.
+        assert_eq!(
+            to_bytes_with(&back, "x.plf".as_ref(), &morton).unwrap(),
+            bytes,
+            "{what}"
+        );
+        let input = header_from_bytes(&to_bytes(&back, "x.plf".as_ref()).unwrap()).unwrap();
+        assert_eq!(input.order, plf_core::PointOrder::Input);
+        assert_eq!(
+            input.payload_bytes,
+            header_from_bytes(&bytes).unwrap().payload_bytes,
+            "{what}"
+        );
     }
 }
 
@@ -565,6 +687,7 @@ fn damaged_compact_or_compressed_files_are_errors_never_panics() {
     let z = WriteOptions {
         points: PointForm::F32,
         compression: Compression::Zstd,
+        ..WriteOptions::default()
     };
     let mut b = to_bytes_with(&f, "x.plf".as_ref(), &z).unwrap();
     let hlen = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
@@ -575,6 +698,7 @@ fn damaged_compact_or_compressed_files_are_errors_never_panics() {
     let c = WriteOptions {
         points: PointForm::Compact,
         compression: Compression::None,
+        ..WriteOptions::default()
     };
     let mut b = to_bytes_with(&f, "x.plf".as_ref(), &c).unwrap();
     b[16 + hlen + 12..16 + hlen + 16].copy_from_slice(&f32::NAN.to_le_bytes());

@@ -52,6 +52,7 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         layout: LayoutArgs {
             points: PointsArg::Compact,
             compress: CompressArg::Zstd,
+            ..LayoutArgs::default()
         },
         shard: None,
     })
@@ -125,6 +126,7 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         layout: LayoutArgs {
             points: PointsArg::Compact,
             compress: CompressArg::Zstd,
+            ..LayoutArgs::default()
         },
     })
     .unwrap();

@@ -45,8 +45,9 @@ create_exception!(
     "A file that is not valid in its format: truncated, damaged (checksum), of a version or a backend this build does not read, or holding invalid data. The message names the file and what is wrong where."
 );
 
-/// A file layout from its names (`points`: f32 or compact; `compress`: none or zstd).
-fn write_options(points: &str, compress: &str) -> PyResult<WriteOptions> {
+/// A file layout from its names (`points`: f32 or compact; `compress`: none or zstd; `order`:
+/// input or morton).
+fn write_options(points: &str, compress: &str, order: &str) -> PyResult<WriteOptions> {
     let points = match points {
         "f32" => PointForm::F32,
         "compact" => PointForm::Compact,
@@ -65,9 +66,13 @@ fn write_options(points: &str, compress: &str) -> PyResult<WriteOptions> {
             )));
         }
     };
+    let order = order
+        .parse::<plf_core::PointOrder>()
+        .map_err(|e| PyValueError::new_err(format!("order: {e}")))?;
     Ok(WriteOptions {
         points,
         compression,
+        order,
     })
 }
 
@@ -286,11 +291,20 @@ impl PyField {
     /// Write the field to a `.plf` file, atomically (a failed write leaves any earlier file
     /// intact). `points`: `"f32"` (exact) or `"compact"` (positions as 16-bit offsets in the
     /// bounding box, normals octahedral); `compress`: `"none"` or `"zstd"` (the payload
-    /// entropy-coded). Raises `OSError` when the system refuses the write and `ValueError` for
-    /// an unknown form.
-    #[pyo3(signature = (path, points = "f32", compress = "none"))]
-    fn write(&self, py: Python<'_>, path: PathBuf, points: &str, compress: &str) -> PyResult<()> {
-        let options = write_options(points, compress)?;
+    /// entropy-coded); `order`: `"input"` (the field's point order) or `"morton"` (the points
+    /// sorted along the Morton curve, so that neighbours compress together; every point keeps
+    /// its colours, only its index changes). Raises `OSError` when the system refuses the write
+    /// and `ValueError` for an unknown form.
+    #[pyo3(signature = (path, points = "f32", compress = "none", order = "input"))]
+    fn write(
+        &self,
+        py: Python<'_>,
+        path: PathBuf,
+        points: &str,
+        compress: &str,
+        order: &str,
+    ) -> PyResult<()> {
+        let options = write_options(points, compress, order)?;
         py.detach(|| plf_io::plf::write_field_with(&path, &self.field, &options))
             .map_err(|e| io_error(&e))
     }
@@ -703,15 +717,16 @@ fn encode_shard<'py>(
 /// Merge part files into a `.plf` file: what `plf-eval merge PARTS -o OUTPUT` does. Returns
 /// a dict of the merged field's figures.
 #[pyfunction]
-#[pyo3(signature = (parts, output, points = "f32", compress = "none"))]
+#[pyo3(signature = (parts, output, points = "f32", compress = "none", order = "input"))]
 fn merge<'py>(
     py: Python<'py>,
     parts: Vec<PathBuf>,
     output: PathBuf,
     points: &str,
     compress: &str,
+    order: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let options = write_options(points, compress)?;
+    let options = write_options(points, compress, order)?;
     let t = Instant::now();
     let (report, bytes) = py
         .detach(|| {

@@ -93,7 +93,24 @@ def test_a_field_written_from_python_reads_back_with_the_same_colours(cli_fields
         field.write(tmp_path / "c.plf", points="f16")
     with pytest.raises(ValueError, match="compress"):
         field.write(tmp_path / "c.plf", compress="gzip")
+    with pytest.raises(ValueError, match="order"):
+        field.write(tmp_path / "c.plf", order="hilbert")
     assert not (tmp_path / "c.plf").exists()
+
+
+def test_a_morton_ordered_write_moves_each_point_with_its_colours(cli_fields, tmp_path):
+    for name in ("sh", "sg"):
+        field = plf.read(cli_fields[name])
+        field.write(tmp_path / "m.plf", order="morton")
+        moved = plf.read(tmp_path / "m.plf")
+        # The same points, in another order: match them by position (the sphere's are distinct).
+        a, b = field.positions, moved.positions
+        ia, ib = np.lexsort(a.T), np.lexsort(b.T)
+        assert not np.array_equal(a, b)
+        np.testing.assert_array_equal(a[ia], b[ib])
+        np.testing.assert_array_equal(field.normals[ia], moved.normals[ib])
+        for eye in EYES:
+            assert np.array_equal(bits(field.reconstruct(eye)[ia]), bits(moved.reconstruct(eye)[ib]))
 
 
 def test_export_3dgs_writes_the_same_ply_as_plf_eval_export(cli_fields, tmp_path):

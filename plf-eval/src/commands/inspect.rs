@@ -57,6 +57,7 @@ pub fn run(a: Args) -> Result<()> {
             "color_space": head.encoding.name(),
             "point_form": head.point_form.name(),
             "compression": head.compression.name(),
+            "point_order": head.order.name(),
             "points": head.points,
             "file_bytes": head.file_bytes,
             "file_kib": head.file_bytes as f64 / 1024.0,
@@ -87,7 +88,7 @@ pub fn run(a: Args) -> Result<()> {
         }
     );
     println!(
-        "  points:     {} ({}, {})",
+        "  points:     {} ({}, {}, {})",
         head.points,
         match head.point_form {
             PointForm::F32 => "positions and normals as f32",
@@ -96,6 +97,10 @@ pub fn run(a: Args) -> Result<()> {
         match head.compression {
             Compression::None => "not compressed",
             Compression::Zstd => "zstd-compressed",
+        },
+        match head.order {
+            plf_core::PointOrder::Input => "in input order",
+            plf_core::PointOrder::Morton => "in Morton order",
         }
     );
     println!(

@@ -111,6 +111,7 @@ pub fn run(a: Args) -> Result<()> {
         "color_space": eval.encoding.name(),
         "point_form": layout.points.name(),
         "compression": layout.compression.name(),
+        "point_order": layout.order.name(),
         "points": cloud.len(),
         "samples": eval.samples.sample_count(),
         "heldout_directions": eval.heldout.directions.len(),

@@ -39,9 +39,12 @@ class Field:
         """The representation's parameters in words."""
     def channels(self) -> list[dict[str, object]]:
         """Per colour channel, what the backend reports of it: ``channel``, then figures."""
-    def write(self, path: str, points: str = "f32", compress: str = "none") -> None:
+    def write(
+        self, path: str, points: str = "f32", compress: str = "none", order: str = "input"
+    ) -> None:
         """Write the field to a ``.plf`` file atomically; ``points`` ``"f32"`` or ``"compact"``,
-        ``compress`` ``"none"`` or ``"zstd"``."""
+        ``compress`` ``"none"`` or ``"zstd"``, ``order`` ``"input"`` or ``"morton"`` (points
+        sorted along the Morton curve; colours unchanged, indices permuted)."""
     def reconstruct(
         self,
         eye: Sequence[float],
@@ -94,4 +97,6 @@ def encode_shard(
     no_manifest: bool,
     allow_outside: bool,
 ) -> dict[str, object]: ...
-def merge(parts: list[str], output: str, points: str = "f32", compress: str = "none") -> dict[str, object]: ...
+def merge(
+    parts: list[str], output: str, points: str = "f32", compress: str = "none", order: str = "input"
+) -> dict[str, object]: ...
