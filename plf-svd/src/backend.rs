@@ -9,7 +9,7 @@ use plf_core::{
 };
 
 use crate::field::KIND;
-use crate::{GridFill, Lookup, SvdFitter, SvdParams, Truncation, ValidSvdParams};
+use crate::{GridFill, Lookup, SvdFitter, SvdParams, SvdQuantize, Truncation, ValidSvdParams};
 
 const FORMS: &str =
     "svd:MxN:T% e.g. svd:40x40:20% (grid, threshold relative to sigma_1), svd:MxN:k=K (fixed rank)";
@@ -18,7 +18,7 @@ const LOOKUPS: [&str; 2] = ["nearest", "bilinear"];
 const FILLS: [&str; 2] = ["least-squares", "delaunay"];
 
 /// This backend's options besides `color` and `plan`.
-const OPTIONS: [OptionDoc; 5] = [
+const OPTIONS: [OptionDoc; 6] = [
     OptionDoc {
         name: "lookup",
         values: "nearest|bilinear",
@@ -44,6 +44,12 @@ const OPTIONS: [OptionDoc; 5] = [
         help: "least-squares fill: the membrane weight (about the integral of |grad g|^2)",
     },
     BUDGET_OPTION,
+    OptionDoc {
+        name: "quantize",
+        values: "f32|q8",
+        default: "f32",
+        help: "how the factors are stored: f32, or q8 (each kept triplet's column of U and row of Sigma V^T as 8-bit codes with one f32 weight: about a quarter of the bytes)",
+    },
 ];
 
 fn bad(spec: &str, reason: impl Into<String>) -> Error {
@@ -117,6 +123,8 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSvdParams> {
             .transpose()
             .map_err(|e| bad(spec, e.to_string()))?
             .unwrap_or_default(),
+        quantize: [SvdQuantize::F32, SvdQuantize::Q8]
+            [options.choice("quantize", &SvdQuantize::NAMES, 0, spec)?],
     };
     p.check().map_err(|e| bad(spec, e.to_string()))
 }
@@ -234,6 +242,14 @@ fn matrix_rows() -> Vec<MatrixRow> {
     for plan in ["Y:40,I:1,Q:1", "Y:40,I:2,Q:2"] {
         rows.push(MatrixRow::new("svd:40x40:20%", &format!("plan={plan}")));
     }
+    // The compact form of the best rows.
+    for (spec, options) in [
+        ("svd:20x20:20%", "quantize=q8"),
+        ("svd:40x40:20%", "quantize=q8"),
+        ("svd:40x40:20%", "plan=Y:40,I:1,Q:1,quantize=q8"),
+    ] {
+        rows.push(MatrixRow::new(spec, options));
+    }
     rows
 }
 
@@ -245,6 +261,6 @@ pub const BACKEND: Backend = Backend {
     paper_options: "fill=delaunay",
     parse: parse_boxed,
     matrix_rows,
-    bench_specs: &["svd:40x40:20%"],
+    bench_specs: &["svd:40x40:20%", "svd:40x40:20% quantize=q8"],
     paper_ns_per_point: Some(6_000.0),
 };

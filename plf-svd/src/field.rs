@@ -2,13 +2,15 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, ViewLanes, for_each_view_block_ahead, mat3_lanes, prefetch};
+use plf_core::lanes::{
+    LANES, ViewLanes, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
+};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{MAX_GRID_SIDE, bilinear_cells, nearest_cell};
-use crate::params::{Lookup, Truncation};
+use crate::params::{Lookup, SvdQuantize, Truncation};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "svd";
@@ -39,10 +41,28 @@ pub struct SvdField {
     /// Channels whose SVD did not converge and kept the mean only (derived from the fit, stored
     /// so that `inspect` can show it).
     pub(crate) fallbacks: u32,
+    /// The 8-bit form (`quantize=q8`): then `data` holds only its padding, and the factors are
+    /// here.
+    pub(crate) q8: Option<Q8Factors>,
     rgb: [[f32; 3]; 3],
 }
 
-/// The serialised form of [`SvdField`]: what is stored, without derived data.
+/// The factors of a `quantize=q8` field: `codes` in the layout of [`SvdField`]'s `data` (one
+/// byte per value, the signed code q stored as q + 127, so 0..=254), and per point, per kept
+/// triplet t (in the block's order: R's, then G's, then B's), the weight w_t by which the
+/// product of the two codes is one term of the cell's value. Both padded with [`LANES`] values
+/// (not stored).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Q8Factors {
+    pub(crate) codes: Vec<u8>,
+    pub(crate) weights: Vec<f32>,
+}
+
+/// The zero of a stored code.
+const Q8_ZERO: u8 = 127;
+
+/// The serialised form of [`SvdField`] (format version 4 on): what is stored, without derived
+/// data.
 #[derive(Serialize, Deserialize)]
 pub(crate) struct SvdFieldData {
     rows: u32,
@@ -53,7 +73,36 @@ pub(crate) struct SvdFieldData {
     fallbacks: u32,
     means: Vec<[f32; 3]>,
     ranks: Vec<[u16; 3]>,
+    factors: StoredFactors,
+}
+
+/// How the factors are stored.
+#[derive(Serialize, Deserialize)]
+enum StoredFactors {
+    /// The values as f32.
+    F32(Vec<f32>),
+    /// The weights, then the codes (q + 127).
+    Q8 { weights: Vec<f32>, codes: Vec<u8> },
+}
+
+/// The serialised form of versions 1 to 3: f32 factors only.
+#[derive(Serialize, Deserialize)]
+pub(crate) struct SvdFieldDataV3 {
+    rows: u32,
+    cols: u32,
+    truncation: Truncation,
+    lookup: Lookup,
+    plan: ChannelPlan,
+    fallbacks: u32,
+    means: Vec<[f32; 3]>,
+    ranks: Vec<[u16; 3]>,
     data: Vec<f32>,
+}
+
+/// `v` without its last [`LANES`] values (the padding).
+fn unpadded<T>(mut v: Vec<T>) -> Vec<T> {
+    v.truncate(v.len() - LANES);
+    v
 }
 
 impl From<SvdField> for SvdFieldData {
@@ -67,10 +116,12 @@ impl From<SvdField> for SvdFieldData {
             fallbacks: f.fallbacks,
             means: f.means,
             ranks: f.ranks,
-            data: {
-                let mut d = f.data;
-                d.truncate(d.len() - LANES);
-                d
+            factors: match f.q8 {
+                None => StoredFactors::F32(unpadded(f.data)),
+                Some(q) => StoredFactors::Q8 {
+                    weights: unpadded(q.weights),
+                    codes: unpadded(q.codes),
+                },
             },
         }
     }
@@ -79,6 +130,36 @@ impl From<SvdField> for SvdFieldData {
 impl TryFrom<SvdFieldData> for SvdField {
     type Error = Error;
     fn try_from(d: SvdFieldData) -> Result<Self> {
+        match d.factors {
+            StoredFactors::F32(data) => SvdField::from_parts(
+                d.rows,
+                d.cols,
+                d.truncation,
+                d.lookup,
+                d.plan,
+                d.means,
+                d.ranks,
+                data,
+                d.fallbacks,
+            ),
+            StoredFactors::Q8 { weights, codes } => SvdField::from_q8_parts(
+                d.rows,
+                d.cols,
+                d.truncation,
+                d.lookup,
+                d.plan,
+                d.means,
+                d.ranks,
+                Q8Factors { codes, weights },
+                d.fallbacks,
+            ),
+        }
+    }
+}
+
+impl TryFrom<SvdFieldDataV3> for SvdField {
+    type Error = Error;
+    fn try_from(d: SvdFieldDataV3) -> Result<Self> {
         SvdField::from_parts(
             d.rows,
             d.cols,
@@ -112,6 +193,114 @@ impl SvdField {
         mut data: Vec<f32>,
         fallbacks: u32,
     ) -> Result<Self> {
+        let (offsets, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
+        if at != data.len() {
+            return Err(Error::Layout(format!(
+                "svd: ranks need {at} floats but the payload has {}",
+                data.len()
+            )));
+        }
+        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+            return Err(Error::Layout(format!(
+                "svd: payload float {i} is not finite"
+            )));
+        }
+        data.extend_from_slice(&[0.0; LANES]);
+        Ok(Self {
+            rows,
+            cols,
+            truncation,
+            lookup,
+            plan,
+            means,
+            ranks,
+            data,
+            offsets,
+            fallbacks,
+            q8: None,
+            rgb: plan.space().to_rgb_matrix(),
+        })
+    }
+
+    /// Assemble and validate a `quantize=q8` field from its stored arrays: as
+    /// [`SvdField::from_parts`], with the factors as codes and weights.
+    ///
+    /// # Errors
+    /// As [`SvdField::from_parts`], and [`Error::Layout`] when the codes or the weights
+    /// disagree with the ranks in length, a code is 255 (codes are 0..=254), or a weight is not
+    /// a finite value >= 0.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_q8_parts(
+        rows: u32,
+        cols: u32,
+        truncation: Truncation,
+        lookup: Lookup,
+        plan: ChannelPlan,
+        means: Vec<[f32; 3]>,
+        ranks: Vec<[u16; 3]>,
+        mut q8: Q8Factors,
+        fallbacks: u32,
+    ) -> Result<Self> {
+        let (offsets, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
+        let triplets: usize = ranks
+            .iter()
+            .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
+            .sum();
+        if at != q8.codes.len() {
+            return Err(Error::Layout(format!(
+                "svd: ranks need {at} codes but the payload has {}",
+                q8.codes.len()
+            )));
+        }
+        if triplets != q8.weights.len() {
+            return Err(Error::Layout(format!(
+                "svd: ranks need {triplets} weights but the payload has {}",
+                q8.weights.len()
+            )));
+        }
+        if let Some(i) = q8.codes.iter().position(|&c| c > 2 * Q8_ZERO) {
+            return Err(Error::Layout(format!(
+                "svd: code {i} is {} (codes are 0 to {})",
+                q8.codes[i],
+                2 * Q8_ZERO
+            )));
+        }
+        if let Some(i) = q8
+            .weights
+            .iter()
+            .position(|w| !(w.is_finite() && *w >= 0.0))
+        {
+            return Err(Error::Layout(format!(
+                "svd: weight {i} is {} (weights are finite and >= 0)",
+                q8.weights[i]
+            )));
+        }
+        q8.codes.extend_from_slice(&[Q8_ZERO; LANES]);
+        q8.weights.extend_from_slice(&[0.0; LANES]);
+        Ok(Self {
+            rows,
+            cols,
+            truncation,
+            lookup,
+            plan,
+            means,
+            ranks,
+            data: vec![0.0; LANES],
+            offsets,
+            fallbacks,
+            q8: Some(q8),
+            rgb: plan.space().to_rgb_matrix(),
+        })
+    }
+
+    /// The checks both forms share; the offset of each point's block and their total length.
+    fn check_layout(
+        rows: u32,
+        cols: u32,
+        truncation: Truncation,
+        means: &[[f32; 3]],
+        ranks: &[[u16; 3]],
+    ) -> Result<(Vec<usize>, usize)> {
         let (m, n) = (rows as usize, cols as usize);
         if m == 0 || n == 0 || m > MAX_GRID_SIDE || n > MAX_GRID_SIDE {
             return Err(Error::Layout(format!("svd grid {m}x{n} is out of range")));
@@ -145,20 +334,9 @@ impl SvdField {
                 at += (m + n) * k as usize;
             }
         }
-        if at != data.len() {
-            return Err(Error::Layout(format!(
-                "svd: ranks need {at} floats but the payload has {}",
-                data.len()
-            )));
-        }
         if let Some(p) = means.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
             return Err(Error::Layout(format!(
                 "svd: point {p} has a non-finite mean"
-            )));
-        }
-        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Layout(format!(
-                "svd: payload float {i} is not finite"
             )));
         }
         if let Truncation::Threshold { tau } = truncation
@@ -168,20 +346,71 @@ impl SvdField {
                 "svd: threshold {tau} is outside [0, 1]"
             )));
         }
-        data.extend_from_slice(&[0.0; LANES]);
-        Ok(Self {
-            rows,
-            cols,
-            truncation,
-            lookup,
-            plan,
-            means,
-            ranks,
-            data,
-            offsets,
-            fallbacks,
-            rgb: plan.space().to_rgb_matrix(),
-        })
+        Ok((offsets, at))
+    }
+
+    /// This field with its factors in 8-bit codes (`quantize=q8`, `docs/FORMAT.md`): per
+    /// point, channel and kept triplet t, the column u of U and the row v of Sigma V^T each
+    /// coded as q = round(127 x / max|x|) (half away from zero; 0 where max|x| = 0), and the
+    /// weight w_t = (max|u| / 127) (max|v| / 127) (in f64, rounded to f32): a cell's value is
+    /// the mean plus the sum over t of q_u q_v w_t, within (|u|max |v|max) / 127 (1 + 1/254) per
+    /// triplet of the f32 form. A field already in the form is returned as it is.
+    pub fn quantized(&self) -> SvdField {
+        if self.q8.is_some() {
+            return self.clone();
+        }
+        let m = self.rows as usize;
+        let n = self.cols as usize;
+        let data = self.data();
+        let mut codes = vec![Q8_ZERO; data.len()];
+        let mut weights = Vec::new();
+        for (p, &base) in self.offsets.iter().enumerate() {
+            let k = self.total(p);
+            for t in 0..k {
+                let u = |i: usize| base + i * k + t;
+                let v = |j: usize| base + (m + j) * k + t;
+                let peak = |at: &dyn Fn(usize) -> usize, len: usize| {
+                    (0..len).map(|i| data[at(i)].abs()).fold(0.0f32, f32::max)
+                };
+                let (pu, pv) = (peak(&u, m), peak(&v, n));
+                let mut code = |at: &dyn Fn(usize) -> usize, len: usize, top: f32| {
+                    for i in 0..len {
+                        let q = if top > 0.0 {
+                            (f64::from(data[at(i)]) / f64::from(top) * 127.0)
+                                .round()
+                                .clamp(-127.0, 127.0) as i32
+                        } else {
+                            0
+                        };
+                        codes[at(i)] = (q + i32::from(Q8_ZERO)) as u8;
+                    }
+                };
+                code(&u, m, pu);
+                code(&v, n, pv);
+                weights.push((f64::from(pu) / 127.0 * (f64::from(pv) / 127.0)) as f32);
+            }
+        }
+        Self::from_q8_parts(
+            self.rows,
+            self.cols,
+            self.truncation,
+            self.lookup,
+            self.plan,
+            self.means.clone(),
+            self.ranks.clone(),
+            Q8Factors { codes, weights },
+            self.fallbacks,
+        )
+        .expect("codes and weights of a valid field are valid")
+    }
+
+    /// How the factors are stored.
+    pub fn quantize(&self) -> SvdQuantize {
+        if self.q8.is_some() {
+            SvdQuantize::Q8
+        } else {
+            SvdQuantize::F32
+        }
     }
 
     /// Grid rows m.
@@ -216,7 +445,8 @@ impl SvdField {
     pub fn means(&self) -> &[[f32; 3]] {
         &self.means
     }
-    /// The per-point blocks of U_k and (Sigma V^T)_k, point after point (see the type's docs).
+    /// The per-point blocks of U_k and (Sigma V^T)_k, point after point (see the type's docs);
+    /// empty for a `quantize=q8` field, whose factors are codes.
     pub fn data(&self) -> &[f32] {
         &self.data[..self.data.len() - LANES]
     }
@@ -270,9 +500,22 @@ impl SvdField {
         let mut sum = [f32x8::ZERO; 3];
         let iota = f32x8::new([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
         let mut t = 0;
+        // The weights of a q8 point start at its block's offset over (m + n).
+        let weights_at = self.offsets[p] / (self.rows + self.cols) as usize;
         loop {
-            let a = lane_load(&self.data, row + t);
-            let b = lane_load(&self.data, col + t);
+            let (a, b) = match &self.q8 {
+                None => (
+                    lane_load(&self.data, row + t),
+                    lane_load(&self.data, col + t),
+                ),
+                Some(q) => {
+                    let z = f32x8::splat(f32::from(Q8_ZERO));
+                    let a = code_load(&q.codes, row + t) - z;
+                    let b = code_load(&q.codes, col + t) - z;
+                    // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
+                    (a * b, lane_load(&q.weights, weights_at + t))
+                }
+            };
             let at = iota + f32x8::splat(t as f32);
             let first = at.simd_lt(f32x8::splat(k0 as f32));
             let second = at.simd_lt(f32x8::splat((k0 + k1) as f32));
@@ -356,6 +599,15 @@ fn lane_load(data: &[f32], at: usize) -> f32x8 {
     f32x8::new(v)
 }
 
+/// Eight stored codes from `at` as floats (0 to 254), as [`lane_load`].
+#[inline(always)]
+fn code_load(codes: &[u8], at: usize) -> f32x8 {
+    let at = at.min(codes.len() - LANES);
+    let mut v = [0u8; LANES];
+    v.copy_from_slice(&codes[at..at + LANES]);
+    byte_lanes(v)
+}
+
 impl SvdField {
     /// The first stage of the nearest-lookup batch for block `b`: the lanes of non-zero rank
     /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
@@ -372,18 +624,30 @@ impl SvdField {
         let mut cells = [(0usize, 0usize); LANES];
         if ranked != 0 {
             let (i, j) = (nearest_cells(v.y, m), nearest_cells(v.x, n));
-            let last = self.data.len() - 1;
             let mut todo = ranked;
             while todo != 0 {
                 let k = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
                 let (row, col) = self.cell_offsets(base + k, i[k], j[k]);
-                // The first and the last float of each run (a run may straddle two lines).
+                // The first and the last value of each run (a run may straddle two lines).
                 let len = self.total(base + k).min(LANES) - 1;
-                prefetch(&self.data[row.min(last)]);
-                prefetch(&self.data[(row + len).min(last)]);
-                prefetch(&self.data[col.min(last)]);
-                prefetch(&self.data[(col + len).min(last)]);
+                match &self.q8 {
+                    None => {
+                        let last = self.data.len() - 1;
+                        for at in [row, row + len, col, col + len] {
+                            prefetch(&self.data[at.min(last)]);
+                        }
+                    }
+                    Some(q) => {
+                        // Eight codes and eight weights: one or two lines each.
+                        let last = q.codes.len() - 1;
+                        for at in [row, row + len, col, col + len] {
+                            prefetch(&q.codes[at.min(last)]);
+                        }
+                        let w = (self.offsets[base + k] / (m + n)).min(q.weights.len() - 1);
+                        prefetch(&q.weights[w]);
+                    }
+                }
                 cells[k] = (row, col);
             }
         }
@@ -476,8 +740,12 @@ impl Representation for SvdField {
             Truncation::Threshold { tau } => format!("tau={}%", tau * 100.0),
             Truncation::Fixed { k } => format!("k={k}"),
         };
+        let q = match self.quantize() {
+            SvdQuantize::F32 => "",
+            SvdQuantize::Q8 => " q8",
+        };
         format!(
-            "svd {}x{} {t} {} lookup, plan {}",
+            "svd {}x{} {t} {} lookup{q}, plan {}",
             self.rows, self.cols, self.lookup, self.plan
         )
     }
@@ -524,10 +792,6 @@ impl Representation for SvdField {
             let len: usize = r.iter().map(|&k| (m + cols) * k as usize).sum();
             starts.push(starts[starts.len() - 1] + len);
         }
-        let mut data = Vec::new();
-        for &p in order {
-            data.extend_from_slice(&self.data()[starts[p]..starts[p + 1]]);
-        }
         let means = order.iter().map(|&p| self.means()[p]).collect();
         let ranks = order.iter().map(|&p| self.ranks()[p]).collect();
         // The count of channels that kept their mean is the field's when every point is kept
@@ -537,17 +801,28 @@ impl Representation for SvdField {
             && order
                 .iter()
                 .all(|&p| !std::mem::replace(&mut seen[p], true));
-        let field = SvdField::from_parts(
-            m as u32,
-            cols as u32,
-            self.truncation(),
-            self.lookup(),
-            self.plan(),
-            means,
-            ranks,
-            data,
-            if permutation { self.fallbacks() } else { 0 },
-        )
+        let fallbacks = if permutation { self.fallbacks() } else { 0 };
+        let (t, lookup, plan) = (self.truncation(), self.lookup(), self.plan());
+        let (rows, n) = (m as u32, cols as u32);
+        let field = match &self.q8 {
+            None => {
+                let mut data = Vec::new();
+                for &p in order {
+                    data.extend_from_slice(&self.data()[starts[p]..starts[p + 1]]);
+                }
+                SvdField::from_parts(rows, n, t, lookup, plan, means, ranks, data, fallbacks)
+            }
+            Some(q) => {
+                let (mut codes, mut weights) = (Vec::new(), Vec::new());
+                let per = m + cols;
+                for &p in order {
+                    codes.extend_from_slice(&q.codes[starts[p]..starts[p + 1]]);
+                    weights.extend_from_slice(&q.weights[starts[p] / per..starts[p + 1] / per]);
+                }
+                let q = Q8Factors { codes, weights };
+                SvdField::from_q8_parts(rows, n, t, lookup, plan, means, ranks, q, fallbacks)
+            }
+        }
         .ok()?;
         Some(Box::new(field))
     }
@@ -561,8 +836,9 @@ impl Representation for SvdField {
             .sum::<f64>()
             / n;
         // The mean (12), the ranks (6), the block offset (8), and a row of U and a column of
-        // Sigma V^T per channel (2 K floats).
-        Some(12.0 + 6.0 + 8.0 + 8.0 * k)
+        // Sigma V^T per channel (2 K floats; in q8, 2 K codes and K weights).
+        let factors = if self.q8.is_some() { 6.0 * k } else { 8.0 * k };
+        Some(12.0 + 6.0 + 8.0 + factors)
     }
 }
 
@@ -647,6 +923,145 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_8_bit_form_keeps_the_kernels_bit_identical_and_each_cell_within_its_bound() {
+        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+            let (f32_field, cloud) = field(37, lookup);
+            let f = f32_field.quantized();
+            assert_eq!(f.quantize(), SvdQuantize::Q8);
+            assert!(f.describe().contains(" q8"), "{}", f.describe());
+            for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
+                let want: Vec<[u32; 3]> = (0..37)
+                    .map(|p| {
+                        let d = eye - cloud.positions()[p];
+                        f.reconstruct_direction(&cloud, p, d)
+                            .unwrap()
+                            .map(f32::to_bits)
+                    })
+                    .collect();
+                for (start, len) in [(0, 37), (3, 9), (13, 1), (30, 7)] {
+                    let mut out = vec![[0.0f32; 3]; len];
+                    f.reconstruct_range(&cloud, eye, start, &mut out).unwrap();
+                    for (k, c) in out.iter().enumerate() {
+                        assert_eq!(
+                            c.map(f32::to_bits),
+                            want[start + k],
+                            "{lookup:?} point {}",
+                            start + k
+                        );
+                    }
+                }
+            }
+            // Each cell within the sum over its triplets of (max|u| max|v|) / 127 (1 + 1/254),
+            // plus the rounding of the sums.
+            let (m, n) = (f.rows(), f.cols());
+            for p in 0..37 {
+                let k = f.total(p);
+                let base = f32_field.offsets[p];
+                let d = f32_field.data();
+                let ranks = f.ranks()[p];
+                for i in 0..m {
+                    for j in 0..n {
+                        let (a, b) = (f32_field.cell_value(p, i, j), f.cell_value(p, i, j));
+                        let mut bound = [0.0f64; 3];
+                        let mut scale = [0.0f64; 3];
+                        for t in 0..k {
+                            let c = if t < ranks[0] as usize {
+                                0
+                            } else if t < (ranks[0] + ranks[1]) as usize {
+                                1
+                            } else {
+                                2
+                            };
+                            let pu = (0..m)
+                                .map(|r| d[base + r * k + t].abs())
+                                .fold(0.0f32, f32::max);
+                            let pv = (0..n)
+                                .map(|r| d[base + (m + r) * k + t].abs())
+                                .fold(0.0f32, f32::max);
+                            bound[c] += f64::from(pu) * f64::from(pv) / 127.0 * (1.0 + 1.0 / 254.0);
+                            scale[c] += f64::from(pu) * f64::from(pv);
+                        }
+                        for c in 0..3 {
+                            let slack =
+                                16.0 * f64::from(f32::EPSILON) * (scale[c] + f64::from(a[c].abs()));
+                            let err = (f64::from(a[c]) - f64::from(b[c])).abs();
+                            assert!(
+                                err <= bound[c] + slack,
+                                "point {p} cell ({i}, {j}) channel {c}: {err} > {}",
+                                bound[c]
+                            );
+                        }
+                    }
+                }
+            }
+            // The stored form round trips, and quantising again changes nothing.
+            let back: SvdField = postcard::from_bytes(&postcard::to_allocvec(&f).unwrap()).unwrap();
+            assert_eq!(back, f);
+            assert_eq!(f.quantized(), f);
+            assert!(f.stored_bytes() * 2 < f32_field.stored_bytes());
+        }
+    }
+
+    #[test]
+    fn damaged_8_bit_factors_are_refused_by_name() {
+        let (f, _) = field(11, Lookup::Nearest);
+        let q = f.quantized();
+        let parts = |edit: &dyn Fn(&mut Q8Factors)| {
+            let mut factors = q.q8.clone().unwrap();
+            factors.codes.truncate(factors.codes.len() - LANES);
+            factors.weights.truncate(factors.weights.len() - LANES);
+            edit(&mut factors);
+            SvdField::from_q8_parts(
+                q.rows,
+                q.cols,
+                q.truncation,
+                q.lookup,
+                q.plan,
+                q.means.clone(),
+                q.ranks.clone(),
+                factors,
+                0,
+            )
+            .map(|_| ())
+            .unwrap_err()
+            .to_string()
+        };
+        assert!(parts(&|f| f.codes[3] = 255).contains("code 3 is 255"));
+        assert!(parts(&|f| f.weights[2] = f32::NAN).contains("weight 2 is NaN"));
+        assert!(parts(&|f| f.weights[0] = -1.0).contains("weight 0 is -1"));
+        assert!(
+            parts(&|f| {
+                f.codes.pop();
+            })
+            .contains("codes")
+        );
+        assert!(
+            parts(&|f| {
+                f.weights.push(0.0);
+            })
+            .contains("weights")
+        );
+        // A weight of 0 is a triplet that adds nothing: valid.
+        let mut factors = q.q8.clone().unwrap();
+        factors.codes.truncate(factors.codes.len() - LANES);
+        factors.weights.truncate(factors.weights.len() - LANES);
+        factors.weights.iter_mut().for_each(|w| *w = 0.0);
+        let zero = SvdField::from_q8_parts(
+            q.rows,
+            q.cols,
+            q.truncation,
+            q.lookup,
+            q.plan,
+            q.means.clone(),
+            q.ranks.clone(),
+            factors,
+            0,
+        )
+        .unwrap();
+        assert_eq!(zero.cell_value(1, 2, 3), zero.means()[1]);
     }
 
     #[test]

@@ -6,7 +6,7 @@ use plf_core::{Budget, Fitter, PointInput, Resampler, Result};
 use crate::field::SvdField;
 use crate::fill::{GridFill, LsqFill};
 use crate::grid::{GridResampler, nearest_cell};
-use crate::params::ValidSvdParams;
+use crate::params::{SvdQuantize, ValidSvdParams};
 use crate::truncated::{SvdWorkspace, TruncatedSvd};
 
 /// Fits an [`SvdField`] from resampled grids.
@@ -190,7 +190,7 @@ impl Fitter for SvdFitter {
             data.extend_from_slice(&f.data);
             fallbacks = fallbacks.saturating_add(f.fallbacks);
         }
-        SvdField::from_parts(
+        let field = SvdField::from_parts(
             self.params.rows() as u32,
             self.params.cols() as u32,
             self.params.truncation(),
@@ -200,6 +200,10 @@ impl Fitter for SvdFitter {
             ranks,
             data,
             fallbacks,
-        )
+        )?;
+        Ok(match self.params.quantize() {
+            SvdQuantize::F32 => field,
+            SvdQuantize::Q8 => field.quantized(),
+        })
     }
 }

@@ -29,7 +29,7 @@ pub use field::{KIND, SvdField};
 pub use fill::{GridFill, LsqFill};
 pub use fitter::{PointSvd, SvdFitter, SvdScratch};
 pub use grid::{GridResampler, MAX_GRID_SIDE, bilinear_cells, cell_centre, nearest_cell};
-pub use params::{Lookup, SvdParams, Truncation, ValidSvdParams};
+pub use params::{Lookup, SvdParams, SvdQuantize, Truncation, ValidSvdParams};
 pub use truncated::{SvdWorkspace, TruncatedSvd};
 
 use plf_core::Registration;
@@ -39,5 +39,8 @@ pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "truncated SVD of a tangent-plane grid (paper section 3.1)",
     deserialize: plf_core::deserialize_validated::<field::SvdFieldData, SvdField>,
-    legacy: &[],
+    legacy: &[plf_core::Legacy {
+        through_version: 3,
+        deserialize: plf_core::deserialize_validated::<field::SvdFieldDataV3, SvdField>,
+    }],
 };

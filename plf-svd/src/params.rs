@@ -43,6 +43,29 @@ impl std::fmt::Display for Lookup {
     }
 }
 
+/// How a field stores its rows of U and columns of Sigma V^T (`quantize=`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SvdQuantize {
+    /// 4 bytes a value (the paper).
+    #[default]
+    F32,
+    /// 1 byte a value, with one f32 weight per point, channel and kept triplet: the triplet's
+    /// column of U and row of Sigma V^T each as signed 8-bit codes of their largest magnitude
+    /// (`docs/FORMAT.md`).
+    Q8,
+}
+
+impl SvdQuantize {
+    /// The names `quantize=` takes.
+    pub const NAMES: [&'static str; 2] = ["f32", "q8"];
+
+    /// The form's name (`f32`, `q8`).
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+}
+
 /// Unchecked parameters of the SVD backend. Call [`SvdParams::check`] to use them.
 ///
 /// ```
@@ -72,6 +95,8 @@ pub struct SvdParams {
     /// rank within a loss of it on the point's own samples ([`Budget`]; the samples read the
     /// grid at their nearest cells).
     pub budget: Budget,
+    /// How the fitted rows of U and columns of Sigma V^T are stored.
+    pub quantize: SvdQuantize,
 }
 
 impl SvdParams {
@@ -90,6 +115,7 @@ impl SvdParams {
             plan: ChannelPlan::paper(space, ChannelPlan::UNLIMITED),
             fill: GridFill::Delaunay,
             budget: Budget::Full,
+            quantize: SvdQuantize::F32,
         }
     }
 
@@ -167,6 +193,10 @@ impl ValidSvdParams {
     /// The channel plan.
     pub fn plan(&self) -> ChannelPlan {
         self.0.plan
+    }
+    /// How the field stores its factors.
+    pub fn quantize(&self) -> SvdQuantize {
+        self.0.quantize
     }
     /// The effective rank cap of each channel: min(plan budget, k_max, min(m, n)).
     pub fn caps(&self) -> [usize; 3] {

@@ -335,7 +335,8 @@ fn version_1_files_still_read_and_mean_linear_light() {
 
 #[test]
 fn version_3_files_still_read_in_input_order() {
-    // A version 3 header is a version 4 one without the point order.
+    // A version 3 header is a version 4 one without the point order; its `svd` payload had
+    // f32 factors only, with no stored-form tag (its `sh` payload is today's).
     for f in fields() {
         let now = to_bytes(&f, "x.plf".as_ref()).unwrap();
         let hlen = u32::from_le_bytes(now[12..16].try_into().unwrap()) as usize;
@@ -344,7 +345,27 @@ fn version_3_files_still_read_in_input_order() {
         old.extend_from_slice(&3u32.to_le_bytes());
         old.extend_from_slice(&((hlen - cut) as u32).to_le_bytes());
         old.extend_from_slice(&now[16..16 + hlen - cut]);
-        old.extend_from_slice(&now[16 + hlen..now.len() - 4]);
+        let n = f.points.len();
+        let any: &dyn std::any::Any = f.representation.as_ref();
+        if let Some(svd) = any.downcast_ref::<plf_svd::SvdField>() {
+            let payload = postcard::to_allocvec(&(
+                svd.rows() as u32,
+                svd.cols() as u32,
+                svd.truncation(),
+                svd.lookup(),
+                svd.plan(),
+                svd.fallbacks(),
+                svd.means(),
+                svd.ranks(),
+                svd.data(),
+            ))
+            .unwrap();
+            old.extend_from_slice(&now[16 + hlen..16 + hlen + 24 * n]);
+            old.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+            old.extend_from_slice(&payload);
+        } else {
+            old.extend_from_slice(&now[16 + hlen..now.len() - 4]);
+        }
         let old = reseal([old, vec![0; 4]].concat());
         let head = header_from_bytes(&old).unwrap();
         assert_eq!((head.version, head.order), (3, plf_core::PointOrder::Input));
@@ -558,6 +579,12 @@ fn a_morton_ordered_file_holds_every_point_with_its_colours_bit_for_bit() {
     let mut p = ShParams::paper(3, 320, ColorSpace::Rgb);
     p.codebook = Some(16);
     all.push(field_of(&ShFitter::new(p.check().unwrap()).unwrap()));
+    for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+        let mut p = SvdParams::paper(12, 10, 10.0, ColorSpace::Yiq);
+        p.lookup = lookup;
+        p.quantize = plf_svd::SvdQuantize::Q8;
+        all.push(field_of(&SvdFitter::new(p.check().unwrap()).unwrap()));
+    }
     for quantize in [plf_sg::Quantize::F32, plf_sg::Quantize::Q8] {
         let mut p = plf_sg::SgParams::new(2, ColorSpace::Rgb);
         p.quantize = quantize;
