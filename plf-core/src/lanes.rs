@@ -74,15 +74,26 @@ impl ViewLanes {
         // The horizon rule: above it as is; below, the horizon direction of the same azimuth;
         // straight down, +x; the view along the normal when the eye is at the point.
         let above = z.simd_gt(zero);
-        let r = (x * x + y * y).sqrt();
-        let has_azimuth = r.simd_gt(zero);
-        let down = z.simd_lt(zero);
-        let hx = has_azimuth.select(x / r, down.select(one, zero));
-        let hy = has_azimuth.select(y / r, zero);
-        let hz = (has_azimuth | down).select(zero, one);
-        let x = above.select(x, hx);
-        let y = above.select(y, hy);
-        let z = above.select(z, hz);
+        // Most blocks face the eye whole: then the horizon rule selects nothing, and its
+        // square root and divisions are skipped (the same lanes either way).
+        let (x, y, z) = if above.all() {
+            (x, y, z)
+        } else {
+            let r = (x * x + y * y).sqrt();
+            let has_azimuth = r.simd_gt(zero);
+            let down = z.simd_lt(zero);
+            let hx = has_azimuth.select(x / r, down.select(one, zero));
+            let hy = has_azimuth.select(y / r, zero);
+            let hz = (has_azimuth | down).select(zero, one);
+            (
+                above.select(x, hx),
+                above.select(y, hy),
+                above.select(z, hz),
+            )
+        };
+        if valid.all() {
+            return Self { x, y, z };
+        }
         Self {
             x: valid.select(x, zero),
             y: valid.select(y, zero),
@@ -345,6 +356,23 @@ mod tests {
             Vec3::X,
             unit(Vec3::new(-0.0, 1e-7, -1.0)),
         ];
+        check(positions, normals, eye);
+    }
+
+    #[test]
+    fn a_block_facing_the_eye_whole_matches_the_scalar_path_bit_for_bit() {
+        // Every lane above its horizon (the horizon rule is skipped), then one lane below it.
+        let eye = Vec3::new(0.3, -0.2, 9.0);
+        let mut positions: [Vec3; LANES] =
+            std::array::from_fn(|k| Vec3::new(k as f32 * 0.1, 0.05 * k as f32, -0.01 * k as f32));
+        let mut normals: [Vec3; LANES] =
+            std::array::from_fn(|k| unit(Vec3::new(0.1 * k as f32 - 0.3, 0.2, 1.0)));
+        check(positions, normals, eye);
+        normals[5] = -Vec3::Z;
+        check(positions, normals, eye);
+        // And one lane with the eye at the point (not valid: the view along the normal).
+        normals[5] = Vec3::Z;
+        positions[2] = eye;
         check(positions, normals, eye);
     }
 

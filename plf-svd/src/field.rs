@@ -36,8 +36,10 @@ pub struct SvdField {
     /// The stored floats followed by [`LANES`] zeros (derived padding, not stored), so that a
     /// lookup reads a whole lane vector from any block start.
     pub(crate) data: Vec<f32>,
-    /// Start of each point's block in `data` (derived, not stored).
-    pub(crate) offsets: Vec<usize>,
+    /// Per point, the index of its first kept triplet over the field (the sum of K before
+    /// it; derived, not stored): its block starts at (m + n) times it in `data` (or the codes),
+    /// and its weights at it, with one multiply and no division per lookup.
+    pub(crate) firsts: Vec<usize>,
     /// Channels whose SVD did not converge and kept the mean only (derived from the fit, stored
     /// so that `inspect` can show it).
     pub(crate) fallbacks: u32,
@@ -193,7 +195,7 @@ impl SvdField {
         mut data: Vec<f32>,
         fallbacks: u32,
     ) -> Result<Self> {
-        let (offsets, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
+        let (firsts, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
         if at != data.len() {
             return Err(Error::Layout(format!(
                 "svd: ranks need {at} floats but the payload has {}",
@@ -215,7 +217,7 @@ impl SvdField {
             means,
             ranks,
             data,
-            offsets,
+            firsts,
             fallbacks,
             q8: None,
             rgb: plan.space().to_rgb_matrix(),
@@ -241,7 +243,7 @@ impl SvdField {
         mut q8: Q8Factors,
         fallbacks: u32,
     ) -> Result<Self> {
-        let (offsets, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
+        let (firsts, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
         let triplets: usize = ranks
             .iter()
             .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
@@ -286,7 +288,7 @@ impl SvdField {
             means,
             ranks,
             data: vec![0.0; LANES],
-            offsets,
+            firsts,
             fallbacks,
             q8: Some(q8),
             rgb: plan.space().to_rgb_matrix(),
@@ -321,10 +323,10 @@ impl SvdField {
             )));
         }
         let full = m.min(n);
-        let mut offsets = Vec::with_capacity(ranks.len());
+        let mut firsts = Vec::with_capacity(ranks.len());
         let mut at = 0usize;
         for (p, r) in ranks.iter().enumerate() {
-            offsets.push(at);
+            firsts.push(at / (m + n));
             for &k in r {
                 if k as usize > full {
                     return Err(Error::Layout(format!(
@@ -346,7 +348,7 @@ impl SvdField {
                 "svd: threshold {tau} is outside [0, 1]"
             )));
         }
-        Ok((offsets, at))
+        Ok((firsts, at))
     }
 
     /// This field with its factors in 8-bit codes (`quantize=q8`, `docs/FORMAT.md`): per
@@ -364,7 +366,8 @@ impl SvdField {
         let data = self.data();
         let mut codes = vec![Q8_ZERO; data.len()];
         let mut weights = Vec::new();
-        for (p, &base) in self.offsets.iter().enumerate() {
+        for (p, &first) in self.firsts.iter().enumerate() {
+            let base = first * (m + n);
             let k = self.total(p);
             for t in 0..k {
                 let u = |i: usize| base + i * k + t;
@@ -483,7 +486,7 @@ impl SvdField {
         let m = self.rows as usize;
         let r = self.ranks[p];
         let total = r[0] as usize + r[1] as usize + r[2] as usize;
-        let base = self.offsets[p];
+        let base = self.firsts[p] * (m + self.cols as usize);
         (base + i * total, base + (m + j) * total)
     }
 
@@ -500,8 +503,7 @@ impl SvdField {
         let mut sum = [f32x8::ZERO; 3];
         let iota = f32x8::new([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
         let mut t = 0;
-        // The weights of a q8 point start at its block's offset over (m + n).
-        let weights_at = self.offsets[p] / (self.rows + self.cols) as usize;
+        let weights_at = self.firsts[p];
         loop {
             let (a, b) = match &self.q8 {
                 None => (
@@ -644,7 +646,7 @@ impl SvdField {
                         for at in [row, row + len, col, col + len] {
                             prefetch(&q.codes[at.min(last)]);
                         }
-                        let w = (self.offsets[base + k] / (m + n)).min(q.weights.len() - 1);
+                        let w = self.firsts[base + k].min(q.weights.len() - 1);
                         prefetch(&q.weights[w]);
                     }
                 }
@@ -959,7 +961,7 @@ mod tests {
             let (m, n) = (f.rows(), f.cols());
             for p in 0..37 {
                 let k = f.total(p);
-                let base = f32_field.offsets[p];
+                let base = f32_field.firsts[p] * (m + n);
                 let d = f32_field.data();
                 let ranks = f.ranks()[p];
                 for i in 0..m {
