@@ -42,6 +42,10 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         options: vec!["lobes=auto:0.02".into()],
         color: None,
         plan: None,
+        // The compact-field flags set the backend's options as `-O` does.
+        quantize: Some("q8".into()),
+        codebook: None,
+        budget: Some("auto:0.5dB".into()),
         color_space: EncodingArg::Display,
         output: field.clone(),
         chunk_points: 128,
@@ -65,6 +69,7 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
             plf_io::plf::Compression::Zstd
         )
     );
+    assert!(head.parameters.contains("q8"), "{}", head.parameters);
     let f = plf_io::read_field(&field, &plf_eval::backends::registry()).unwrap();
     assert_eq!(f.representation.kind(), "sg");
     assert_eq!(f.points.len(), 300);

@@ -12,24 +12,20 @@ use crate::error::{Context, Error, Result};
 use crate::input::{CompressArg, DatasetArgs, EncodingArg, Input, LayoutArgs, PointsArg};
 
 /// The options of a specification from the command line: each `-O key=value,...` in order, then
-/// `--color` and `--plan` on top.
+/// the options given by their own flags (`--color`, `--plan`, `--quantize`, `--codebook`,
+/// `--budget`: `(option, value)`, unset ones `None`) on top.
 ///
 /// # Errors
 /// A usage error naming the malformed option.
-pub fn spec_options(
-    options: &[String],
-    color: Option<ColorSpace>,
-    plan: Option<&str>,
-) -> Result<SpecOptions> {
+pub fn spec_options(options: &[String], flags: &[(&str, Option<String>)]) -> Result<SpecOptions> {
     let mut o = SpecOptions::default();
     for text in options {
         o = o.with(&text.parse()?);
     }
-    if let Some(c) = color {
-        o.set("color", &c.to_string());
-    }
-    if let Some(p) = plan {
-        o.set("plan", p);
+    for (key, value) in flags {
+        if let Some(v) = value {
+            o.set(key, v);
+        }
     }
     Ok(o)
 }
@@ -58,6 +54,20 @@ pub struct Args {
     /// `R:3,G:3,B:3` (SVD rank caps under the threshold; SH orders, the largest being L).
     #[arg(long)]
     pub plan: Option<String>,
+    /// How the coefficients are stored (the `quantize` option): SH `f32|f16|q8|q6|q5|q4`, SVD
+    /// `f32|q8`, SG `f32|q8` (`docs/FORMAT.md`; q8 keeps the PSNR of the development capture
+    /// within 0.01 dB at a third to a quarter of the bytes).
+    #[arg(long, value_name = "FORM")]
+    pub quantize: Option<String>,
+    /// SH only (the `codebook` option): the bands above the mean of every point as the index of
+    /// one of N k-means entries.
+    #[arg(long, value_name = "N")]
+    pub codebook: Option<u32>,
+    /// Per-point budgets (the `budget` option): `full`, or `auto:0.5dB` (each point the smallest
+    /// order, rank or lobe count whose error on its own samples is within 0.5 dB of the full
+    /// budget's).
+    #[arg(long, value_name = "RULE")]
+    pub budget: Option<String>,
     /// Which values the field is fitted and stored in (recorded in the file).
     #[arg(long = "color-space", value_enum, default_value = "display")]
     pub color_space: EncodingArg,
@@ -116,7 +126,16 @@ pub fn parse_shard(text: &str) -> Result<(u32, u32)> {
 pub fn run(a: Args) -> Result<()> {
     let input = Input::new(Some(&a.input), &a.dataset_args);
     check_output_file(&a.output, &input.files())?;
-    let options = spec_options(&a.options, a.color, a.plan.as_deref())?;
+    let options = spec_options(
+        &a.options,
+        &[
+            ("color", a.color.map(|c| c.to_string())),
+            ("plan", a.plan.clone()),
+            ("quantize", a.quantize.clone()),
+            ("codebook", a.codebook.map(|n| n.to_string())),
+            ("budget", a.budget.clone()),
+        ],
+    )?;
     let encoder = parse_spec(&a.backend, &options)?;
     let t = Instant::now();
     let chunk = usize::try_from(a.chunk_points).unwrap_or(usize::MAX);
