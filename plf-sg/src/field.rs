@@ -6,7 +6,7 @@ use plf_core::lanes::{
     LANES, block_count, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
-use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
+use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit};
@@ -113,6 +113,9 @@ pub struct SgField {
     /// The quantised stored form, when the field is quantised (its `points` are what it reads
     /// back as).
     q8: Option<Q8Data>,
+    /// The per-point budget rule the lobe counts were chosen by (recorded for `inspect`; the
+    /// counts themselves are stored).
+    budget: Budget,
     // Derived.
     /// The f32 form: per block the means (three vectors); empty for a quantised field.
     block_means: Vec<f32x8>,
@@ -128,14 +131,42 @@ pub struct SgField {
     identity: bool,
 }
 
+/// The stored form (format version 4 on).
 #[derive(Serialize, Deserialize)]
 pub(crate) struct SgFieldData {
     plan: ChannelPlan,
     fit: SgFit,
     rule: LobeRule,
     max_sharpness: f32,
+    budget: Budget,
     counts: Vec<u8>,
     payload: Payload,
+}
+
+/// The stored form of versions 1 to 3: no budget (read as `full`).
+#[derive(Serialize, Deserialize)]
+pub(crate) struct SgFieldDataV3 {
+    plan: ChannelPlan,
+    fit: SgFit,
+    rule: LobeRule,
+    max_sharpness: f32,
+    counts: Vec<u8>,
+    payload: Payload,
+}
+
+impl TryFrom<SgFieldDataV3> for SgField {
+    type Error = Error;
+    fn try_from(d: SgFieldDataV3) -> Result<Self> {
+        SgField::try_from(SgFieldData {
+            plan: d.plan,
+            fit: d.fit,
+            rule: d.rule,
+            max_sharpness: d.max_sharpness,
+            budget: Budget::Full,
+            counts: d.counts,
+            payload: d.payload,
+        })
+    }
 }
 
 /// The stored numbers: f32, or the 8-bit form of [`crate::quant`].
@@ -174,6 +205,7 @@ impl From<SgField> for SgFieldData {
             fit: f.fit,
             rule: f.rule,
             max_sharpness: f.max_sharpness,
+            budget: f.budget,
             counts: f.counts,
             payload,
         }
@@ -278,7 +310,10 @@ impl TryFrom<SgFieldData> for SgField {
                 }
             }
         }
-        Ok(Self::assemble(d.plan, d.fit, d.rule, s_max, points, q8))
+        d.budget
+            .check()
+            .map_err(|e| bad(format!("stored budget: {e}")))?;
+        Ok(Self::assemble(d.plan, d.fit, d.rule, s_max, points, q8).with_budget(d.budget))
     }
 }
 
@@ -359,6 +394,7 @@ impl SgField {
             counts,
             points,
             q8,
+            budget: Budget::Full,
             block_means,
             block_start,
             block_lobes,
@@ -366,6 +402,17 @@ impl SgField {
             rgb: plan.space().to_rgb_matrix(),
             identity: plan.space() == plf_color::ColorSpace::Rgb,
         }
+    }
+
+    /// This field, recorded as fitted under `budget` (the rule its lobe counts were chosen by).
+    pub fn with_budget(mut self, budget: Budget) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// The per-point budget rule the lobe counts were chosen by.
+    pub fn budget(&self) -> Budget {
+        self.budget
     }
 
     /// The channel plan (colour space and lobes per channel).
@@ -548,8 +595,12 @@ impl Representation for SgField {
             LobeRule::Auto { margin } => format!(" lobes=auto:{margin}"),
         };
         let q = if self.q8.is_some() { " q8" } else { "" };
+        let budget = match self.budget {
+            Budget::Full => String::new(),
+            b => format!(" budget={}", b.name()),
+        };
         format!(
-            "sg K={} {} max_sharpness={}{rule}{q}, plan {}",
+            "sg K={} {} max_sharpness={}{rule}{q}{budget}, plan {}",
             self.budgets().into_iter().max().unwrap_or(0),
             self.fit.name(),
             self.max_sharpness,
@@ -583,14 +634,17 @@ impl Representation for SgField {
             .q8
             .as_ref()
             .map(|q| q.gathered(&self.counts, self.budgets(), order));
-        Some(Box::new(Self::assemble(
-            self.plan,
-            self.fit,
-            self.rule,
-            self.max_sharpness,
-            points,
-            q8,
-        )))
+        Some(Box::new(
+            Self::assemble(
+                self.plan,
+                self.fit,
+                self.rule,
+                self.max_sharpness,
+                points,
+                q8,
+            )
+            .with_budget(self.budget),
+        ))
     }
 
     fn bytes_read_per_point(&self) -> Option<f64> {
@@ -616,6 +670,7 @@ mod tests {
             fit: SgFit::Refined,
             rule: LobeRule::Fixed,
             max_sharpness: 256.0,
+            budget: Budget::Full,
             counts: vec![0, 2],
             payload: Payload::F32 {
                 means: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
@@ -665,7 +720,38 @@ mod tests {
             "5 means for 2 points",
         );
         refused(|d| d.max_sharpness = f32::NAN, "sharpness cap");
+        refused(|d| d.budget = Budget::Auto { db: -1.0 }, "stored budget");
         refused(|d| d.plan = ChannelPlan::rgb(5), "5 lobes exceed 4");
+    }
+
+    #[test]
+    fn the_budget_rule_is_recorded_and_version_3_payloads_read_as_full() {
+        let auto = Budget::Auto { db: 0.5 };
+        let f = SgField::try_from(data()).unwrap().with_budget(auto);
+        assert!(
+            f.describe().contains(" budget=auto:0.5dB"),
+            "{}",
+            f.describe()
+        );
+        let bytes = postcard::to_allocvec(&f).unwrap();
+        assert_eq!(postcard::from_bytes::<SgField>(&bytes).unwrap(), f);
+        let moved = f.reordered(&[1, 0]).unwrap();
+        assert!(moved.describe().contains(" budget=auto:0.5dB"));
+        // The stored form of versions 1 to 3 has no budget.
+        let d = SgFieldData::from(f.clone());
+        let v3 = SgFieldDataV3 {
+            plan: d.plan,
+            fit: d.fit,
+            rule: d.rule,
+            max_sharpness: d.max_sharpness,
+            counts: d.counts,
+            payload: d.payload,
+        };
+        let old: SgFieldDataV3 =
+            postcard::from_bytes(&postcard::to_allocvec(&v3).unwrap()).unwrap();
+        let g = SgField::try_from(old).unwrap();
+        assert_eq!(g.budget(), Budget::Full);
+        assert_eq!(g.with_budget(auto), f);
     }
 
     #[test]

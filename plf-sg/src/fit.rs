@@ -511,6 +511,7 @@ impl Fitter for SgFitter {
             max,
             points,
             q8,
-        ))
+        )
+        .with_budget(self.params.budget()))
     }
 }

@@ -35,5 +35,8 @@ pub const REGISTRATION: Registration = Registration {
     kind: KIND,
     description: "spherical Gaussian lobes fitted to the samples",
     deserialize: plf_core::deserialize_validated::<field::SgFieldData, SgField>,
-    legacy: &[],
+    legacy: &[plf_core::Legacy {
+        through_version: 3,
+        deserialize: plf_core::deserialize_validated::<field::SgFieldDataV3, SgField>,
+    }],
 };

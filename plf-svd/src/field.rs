@@ -6,7 +6,9 @@ use plf_core::lanes::{
     LANES, ViewLanes, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
-use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
+use plf_core::{
+    Budget, Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{MAX_GRID_SIDE, bilinear_cells, nearest_cell};
@@ -46,6 +48,9 @@ pub struct SvdField {
     /// The 8-bit form (`quantize=q8`): then `data` holds only its padding, and the factors are
     /// here.
     pub(crate) q8: Option<Q8Factors>,
+    /// The per-point budget rule the ranks were chosen by (recorded for `inspect`; the ranks
+    /// themselves are stored).
+    pub(crate) budget: Budget,
     rgb: [[f32; 3]; 3],
 }
 
@@ -75,6 +80,7 @@ pub(crate) struct SvdFieldData {
     fallbacks: u32,
     means: Vec<[f32; 3]>,
     ranks: Vec<[u16; 3]>,
+    budget: Budget,
     factors: StoredFactors,
 }
 
@@ -118,6 +124,7 @@ impl From<SvdField> for SvdFieldData {
             fallbacks: f.fallbacks,
             means: f.means,
             ranks: f.ranks,
+            budget: f.budget,
             factors: match f.q8 {
                 None => StoredFactors::F32(unpadded(f.data)),
                 Some(q) => StoredFactors::Q8 {
@@ -132,7 +139,11 @@ impl From<SvdField> for SvdFieldData {
 impl TryFrom<SvdFieldData> for SvdField {
     type Error = Error;
     fn try_from(d: SvdFieldData) -> Result<Self> {
-        match d.factors {
+        d.budget
+            .check()
+            .map_err(|e| Error::Layout(format!("svd: stored budget: {e}")))?;
+        let budget = d.budget;
+        let field = match d.factors {
             StoredFactors::F32(data) => SvdField::from_parts(
                 d.rows,
                 d.cols,
@@ -155,7 +166,8 @@ impl TryFrom<SvdFieldData> for SvdField {
                 Q8Factors { codes, weights },
                 d.fallbacks,
             ),
-        }
+        }?;
+        Ok(field.with_budget(budget))
     }
 }
 
@@ -220,6 +232,7 @@ impl SvdField {
             firsts,
             fallbacks,
             q8: None,
+            budget: Budget::Full,
             rgb: plan.space().to_rgb_matrix(),
         })
     }
@@ -291,6 +304,7 @@ impl SvdField {
             firsts,
             fallbacks,
             q8: Some(q8),
+            budget: Budget::Full,
             rgb: plan.space().to_rgb_matrix(),
         })
     }
@@ -405,6 +419,18 @@ impl SvdField {
             self.fallbacks,
         )
         .expect("codes and weights of a valid field are valid")
+        .with_budget(self.budget)
+    }
+
+    /// This field, recorded as fitted under `budget` (the rule its ranks were chosen by).
+    pub fn with_budget(mut self, budget: Budget) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// The per-point budget rule the ranks were chosen by.
+    pub fn budget(&self) -> Budget {
+        self.budget
     }
 
     /// How the factors are stored.
@@ -742,10 +768,13 @@ impl Representation for SvdField {
             Truncation::Threshold { tau } => format!("tau={}%", tau * 100.0),
             Truncation::Fixed { k } => format!("k={k}"),
         };
-        let q = match self.quantize() {
-            SvdQuantize::F32 => "",
-            SvdQuantize::Q8 => " q8",
+        let mut q = match self.quantize() {
+            SvdQuantize::F32 => String::new(),
+            SvdQuantize::Q8 => " q8".to_owned(),
         };
+        if self.budget != Budget::Full {
+            q += &format!(" budget={}", self.budget.name());
+        }
         format!(
             "svd {}x{} {t} {} lookup{q}, plan {}",
             self.rows, self.cols, self.lookup, self.plan
@@ -826,7 +855,7 @@ impl Representation for SvdField {
             }
         }
         .ok()?;
-        Some(Box::new(field))
+        Some(Box::new(field.with_budget(self.budget)))
     }
 
     fn bytes_read_per_point(&self) -> Option<f64> {
@@ -1064,6 +1093,36 @@ mod tests {
         )
         .unwrap();
         assert_eq!(zero.cell_value(1, 2, 3), zero.means()[1]);
+    }
+
+    #[test]
+    fn the_budget_rule_is_recorded_kept_and_validated() {
+        let (f, _) = field(11, Lookup::Nearest);
+        let auto = Budget::Auto { db: 0.5 };
+        let f = f.with_budget(auto);
+        assert!(
+            f.describe().contains("budget=auto:0.5dB"),
+            "{}",
+            f.describe()
+        );
+        let moved = f.reordered(&[3, 1, 2]).unwrap();
+        let any: &dyn std::any::Any = moved.as_ref();
+        for g in [
+            f.quantized(),
+            any.downcast_ref::<SvdField>().unwrap().clone(),
+        ] {
+            assert_eq!(g.budget(), auto);
+        }
+        let bytes = postcard::to_allocvec(&f).unwrap();
+        let back: SvdField = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back.budget(), auto);
+        // A stored loss of NaN is refused by name.
+        let mut bad = f.clone();
+        bad.budget = Budget::Auto { db: f64::NAN };
+        let e = SvdField::try_from(SvdFieldData::from(bad))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stored budget"), "{e}");
     }
 
     #[test]

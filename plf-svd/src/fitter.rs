@@ -200,7 +200,8 @@ impl Fitter for SvdFitter {
             ranks,
             data,
             fallbacks,
-        )?;
+        )?
+        .with_budget(self.params.budget());
         Ok(match self.params.quantize() {
             SvdQuantize::F32 => field,
             SvdQuantize::Q8 => field.quantized(),

@@ -70,6 +70,11 @@ fn every_command_serves_the_sg_backend_through_the_contract() {
         )
     );
     assert!(head.parameters.contains("q8"), "{}", head.parameters);
+    assert!(
+        head.parameters.contains("budget=auto:0.5dB"),
+        "{}",
+        head.parameters
+    );
     let f = plf_io::read_field(&field, &plf_eval::backends::registry()).unwrap();
     assert_eq!(f.representation.kind(), "sg");
     assert_eq!(f.points.len(), 300);
