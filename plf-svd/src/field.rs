@@ -142,39 +142,7 @@ impl TryFrom<SvdFieldData> for SvdField {
         d.budget
             .check()
             .map_err(|e| Error::Layout(format!("svd: stored budget: {e}")))?;
-        let budget = d.budget;
-        let field = match d.factors {
-            StoredFactors::F32(data) => SvdField::from_parts(
-                d.rows,
-                d.cols,
-                d.truncation,
-                d.lookup,
-                d.plan,
-                d.means,
-                d.ranks,
-                data,
-                d.fallbacks,
-            ),
-            StoredFactors::Q8 { weights, codes } => SvdField::from_q8_parts(
-                d.rows,
-                d.cols,
-                d.truncation,
-                d.lookup,
-                d.plan,
-                d.means,
-                d.ranks,
-                Q8Factors { codes, weights },
-                d.fallbacks,
-            ),
-        }?;
-        Ok(field.with_budget(budget))
-    }
-}
-
-impl TryFrom<SvdFieldDataV3> for SvdField {
-    type Error = Error;
-    fn try_from(d: SvdFieldDataV3) -> Result<Self> {
-        SvdField::from_parts(
+        let field = SvdField::from_factors(
             d.rows,
             d.cols,
             d.truncation,
@@ -182,9 +150,28 @@ impl TryFrom<SvdFieldDataV3> for SvdField {
             d.plan,
             d.means,
             d.ranks,
-            d.data,
+            d.factors,
             d.fallbacks,
-        )
+        )?;
+        Ok(field.with_budget(d.budget))
+    }
+}
+
+impl TryFrom<SvdFieldDataV3> for SvdField {
+    type Error = Error;
+    fn try_from(d: SvdFieldDataV3) -> Result<Self> {
+        SvdField::try_from(SvdFieldData {
+            rows: d.rows,
+            cols: d.cols,
+            truncation: d.truncation,
+            lookup: d.lookup,
+            plan: d.plan,
+            fallbacks: d.fallbacks,
+            means: d.means,
+            ranks: d.ranks,
+            budget: Budget::Full,
+            factors: StoredFactors::F32(d.data),
+        })
     }
 }
 
@@ -204,22 +191,87 @@ impl SvdField {
         plan: ChannelPlan,
         means: Vec<[f32; 3]>,
         ranks: Vec<[u16; 3]>,
-        mut data: Vec<f32>,
+        data: Vec<f32>,
+        fallbacks: u32,
+    ) -> Result<Self> {
+        let factors = StoredFactors::F32(data);
+        Self::from_factors(
+            rows, cols, truncation, lookup, plan, means, ranks, factors, fallbacks,
+        )
+    }
+
+    /// As [`SvdField::from_parts`], with the factors in either stored form.
+    ///
+    /// # Errors
+    /// As [`SvdField::from_parts`]; for the 8-bit form, [`Error::Layout`] when the codes or the
+    /// weights disagree with the ranks in length, a code is 255 (codes are 0..=254), or a
+    /// weight is not a finite value >= 0.
+    #[allow(clippy::too_many_arguments)]
+    fn from_factors(
+        rows: u32,
+        cols: u32,
+        truncation: Truncation,
+        lookup: Lookup,
+        plan: ChannelPlan,
+        means: Vec<[f32; 3]>,
+        ranks: Vec<[u16; 3]>,
+        factors: StoredFactors,
         fallbacks: u32,
     ) -> Result<Self> {
         let (firsts, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
-        if at != data.len() {
-            return Err(Error::Layout(format!(
-                "svd: ranks need {at} floats but the payload has {}",
-                data.len()
-            )));
-        }
-        if let Some(i) = data.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Layout(format!(
-                "svd: payload float {i} is not finite"
-            )));
-        }
-        data.extend_from_slice(&[0.0; LANES]);
+        let bad = |what: String| Err(Error::Layout(format!("svd: {what}")));
+        let (data, q8) = match factors {
+            StoredFactors::F32(mut data) => {
+                if at != data.len() {
+                    return bad(format!(
+                        "ranks need {at} floats but the payload has {}",
+                        data.len()
+                    ));
+                }
+                if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+                    return bad(format!("payload float {i} is not finite"));
+                }
+                data.extend_from_slice(&[0.0; LANES]);
+                (data, None)
+            }
+            StoredFactors::Q8 {
+                mut weights,
+                mut codes,
+            } => {
+                let triplets: usize = ranks
+                    .iter()
+                    .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
+                    .sum();
+                if at != codes.len() {
+                    return bad(format!(
+                        "ranks need {at} codes but the payload has {}",
+                        codes.len()
+                    ));
+                }
+                if triplets != weights.len() {
+                    return bad(format!(
+                        "ranks need {triplets} weights but the payload has {}",
+                        weights.len()
+                    ));
+                }
+                if let Some(i) = codes.iter().position(|&c| c > 2 * Q8_ZERO) {
+                    return bad(format!(
+                        "code {i} is {} (codes are 0 to {})",
+                        codes[i],
+                        2 * Q8_ZERO
+                    ));
+                }
+                if let Some(i) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+                    return bad(format!(
+                        "weight {i} is {} (weights are finite and >= 0)",
+                        weights[i]
+                    ));
+                }
+                codes.extend_from_slice(&[Q8_ZERO; LANES]);
+                weights.extend_from_slice(&[0.0; LANES]);
+                (vec![0.0; LANES], Some(Q8Factors { codes, weights }))
+            }
+        };
         Ok(Self {
             rows,
             cols,
@@ -231,79 +283,7 @@ impl SvdField {
             data,
             firsts,
             fallbacks,
-            q8: None,
-            budget: Budget::Full,
-            rgb: plan.space().to_rgb_matrix(),
-        })
-    }
-
-    /// Assemble and validate a `quantize=q8` field from its stored arrays: as
-    /// [`SvdField::from_parts`], with the factors as codes and weights.
-    ///
-    /// # Errors
-    /// As [`SvdField::from_parts`], and [`Error::Layout`] when the codes or the weights
-    /// disagree with the ranks in length, a code is 255 (codes are 0..=254), or a weight is not
-    /// a finite value >= 0.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn from_q8_parts(
-        rows: u32,
-        cols: u32,
-        truncation: Truncation,
-        lookup: Lookup,
-        plan: ChannelPlan,
-        means: Vec<[f32; 3]>,
-        ranks: Vec<[u16; 3]>,
-        mut q8: Q8Factors,
-        fallbacks: u32,
-    ) -> Result<Self> {
-        let (firsts, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
-        let triplets: usize = ranks
-            .iter()
-            .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
-            .sum();
-        if at != q8.codes.len() {
-            return Err(Error::Layout(format!(
-                "svd: ranks need {at} codes but the payload has {}",
-                q8.codes.len()
-            )));
-        }
-        if triplets != q8.weights.len() {
-            return Err(Error::Layout(format!(
-                "svd: ranks need {triplets} weights but the payload has {}",
-                q8.weights.len()
-            )));
-        }
-        if let Some(i) = q8.codes.iter().position(|&c| c > 2 * Q8_ZERO) {
-            return Err(Error::Layout(format!(
-                "svd: code {i} is {} (codes are 0 to {})",
-                q8.codes[i],
-                2 * Q8_ZERO
-            )));
-        }
-        if let Some(i) = q8
-            .weights
-            .iter()
-            .position(|w| !(w.is_finite() && *w >= 0.0))
-        {
-            return Err(Error::Layout(format!(
-                "svd: weight {i} is {} (weights are finite and >= 0)",
-                q8.weights[i]
-            )));
-        }
-        q8.codes.extend_from_slice(&[Q8_ZERO; LANES]);
-        q8.weights.extend_from_slice(&[0.0; LANES]);
-        Ok(Self {
-            rows,
-            cols,
-            truncation,
-            lookup,
-            plan,
-            means,
-            ranks,
-            data: vec![0.0; LANES],
-            firsts,
-            fallbacks,
-            q8: Some(q8),
+            q8,
             budget: Budget::Full,
             rgb: plan.space().to_rgb_matrix(),
         })
@@ -407,7 +387,7 @@ impl SvdField {
                 weights.push((f64::from(pu) / 127.0 * (f64::from(pv) / 127.0)) as f32);
             }
         }
-        Self::from_q8_parts(
+        Self::from_factors(
             self.rows,
             self.cols,
             self.truncation,
@@ -415,7 +395,7 @@ impl SvdField {
             self.plan,
             self.means.clone(),
             self.ranks.clone(),
-            Q8Factors { codes, weights },
+            StoredFactors::Q8 { weights, codes },
             self.fallbacks,
         )
         .expect("codes and weights of a valid field are valid")
@@ -850,8 +830,8 @@ impl Representation for SvdField {
                     codes.extend_from_slice(&q.codes[starts[p]..starts[p + 1]]);
                     weights.extend_from_slice(&q.weights[starts[p] / per..starts[p + 1] / per]);
                 }
-                let q = Q8Factors { codes, weights };
-                SvdField::from_q8_parts(rows, n, t, lookup, plan, means, ranks, q, fallbacks)
+                let q = StoredFactors::Q8 { weights, codes };
+                SvdField::from_factors(rows, n, t, lookup, plan, means, ranks, q, fallbacks)
             }
         }
         .ok()?;
@@ -1040,59 +1020,32 @@ mod tests {
     fn damaged_8_bit_factors_are_refused_by_name() {
         let (f, _) = field(11, Lookup::Nearest);
         let q = f.quantized();
-        let parts = |edit: &dyn Fn(&mut Q8Factors)| {
-            let mut factors = q.q8.clone().unwrap();
-            factors.codes.truncate(factors.codes.len() - LANES);
-            factors.weights.truncate(factors.weights.len() - LANES);
-            edit(&mut factors);
-            SvdField::from_q8_parts(
-                q.rows,
-                q.cols,
-                q.truncation,
-                q.lookup,
-                q.plan,
-                q.means.clone(),
-                q.ranks.clone(),
-                factors,
-                0,
-            )
-            .map(|_| ())
-            .unwrap_err()
-            .to_string()
+        // The stored form as a reader gets it, edited.
+        let read = |edit: &dyn Fn(&mut Vec<f32>, &mut Vec<u8>)| {
+            let mut d = SvdFieldData::from(q.clone());
+            let StoredFactors::Q8 { weights, codes } = &mut d.factors else {
+                panic!("an 8-bit field");
+            };
+            edit(weights, codes);
+            SvdField::try_from(d)
         };
-        assert!(parts(&|f| f.codes[3] = 255).contains("code 3 is 255"));
-        assert!(parts(&|f| f.weights[2] = f32::NAN).contains("weight 2 is NaN"));
-        assert!(parts(&|f| f.weights[0] = -1.0).contains("weight 0 is -1"));
+        let refused = |edit: &dyn Fn(&mut Vec<f32>, &mut Vec<u8>)| {
+            read(edit).map(|_| ()).unwrap_err().to_string()
+        };
+        assert!(refused(&|_, c| c[3] = 255).contains("code 3 is 255"));
+        assert!(refused(&|w, _| w[2] = f32::NAN).contains("weight 2 is NaN"));
+        assert!(refused(&|w, _| w[0] = -1.0).contains("weight 0 is -1"));
         assert!(
-            parts(&|f| {
-                f.codes.pop();
+            refused(&|_, c| {
+                c.pop();
             })
             .contains("codes")
         );
-        assert!(
-            parts(&|f| {
-                f.weights.push(0.0);
-            })
-            .contains("weights")
-        );
+        assert!(refused(&|w, _| w.push(0.0)).contains("weights"));
         // A weight of 0 is a triplet that adds nothing: valid.
-        let mut factors = q.q8.clone().unwrap();
-        factors.codes.truncate(factors.codes.len() - LANES);
-        factors.weights.truncate(factors.weights.len() - LANES);
-        factors.weights.iter_mut().for_each(|w| *w = 0.0);
-        let zero = SvdField::from_q8_parts(
-            q.rows,
-            q.cols,
-            q.truncation,
-            q.lookup,
-            q.plan,
-            q.means.clone(),
-            q.ranks.clone(),
-            factors,
-            0,
-        )
-        .unwrap();
+        let zero = read(&|w, _| w.iter_mut().for_each(|w| *w = 0.0)).unwrap();
         assert_eq!(zero.cell_value(1, 2, 3), zero.means()[1]);
+        assert_eq!(read(&|_, _| {}).unwrap(), q);
     }
 
     #[test]
