@@ -303,8 +303,19 @@ fn compact_points(bytes: &[u8], n: usize) -> std::result::Result<(Vec<Vec3>, Vec
 /// follows the header compressed as `options.compression`.
 ///
 /// # Errors
-/// [`IoError::Format`] when the representation fails to serialise or the compression fails.
+/// [`IoError::Format`] when the points and the representation disagree in number, the
+/// representation fails to serialise or cannot be reordered (`options.order`), or the
+/// compression fails.
 pub fn to_bytes_with(field: &Field, path: &Path, options: &WriteOptions) -> Result<Vec<u8>> {
+    let (n, m) = (field.points.len(), field.representation.point_count());
+    if n != m {
+        return Err(IoError::format(
+            path,
+            format!(
+                "the field has {n} points but its representation {m}: no reader would accept the file"
+            ),
+        ));
+    }
     let ordered;
     let field = match options.order.permutation(&field.points) {
         None => field,

@@ -334,6 +334,26 @@ fn version_1_files_still_read_and_mean_linear_light() {
 }
 
 #[test]
+fn a_field_whose_points_and_payload_disagree_is_not_written() {
+    let mut f = fields().remove(0);
+    let n = f.points.len();
+    f.points = f.points.reordered(&[0, 1, 2]);
+    for order in plf_core::PointOrder::ALL {
+        let options = WriteOptions {
+            order,
+            ..WriteOptions::default()
+        };
+        let e = to_bytes_with(&f, "x.plf".as_ref(), &options)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("3 points but its representation {n}")),
+            "{e}"
+        );
+    }
+}
+
+#[test]
 fn version_3_files_still_read_in_input_order() {
     // A version 3 header is a version 4 one without the point order; its `svd` payload had
     // f32 factors only, with no stored-form tag (its `sh` payload is today's).
