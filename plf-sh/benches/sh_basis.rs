@@ -11,7 +11,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
 use plf_core::{PointCloud, Reconstructor, SampleSetBuilder, encode};
-use plf_sh::{Real, ShBasis, ShFitter, ShParams, sh_count};
+use plf_sh::{Real, ShBasis, ShFitter, ShParams, ShQuantize, sh_count};
 
 const BATCH: usize = 4096;
 const ORDERS: [usize; 6] = [2, 3, 4, 8, 16, 32];
@@ -76,16 +76,19 @@ fn reconstruct(c: &mut Criterion) {
     let cloud: &PointCloud = set.points();
     let mut group = c.benchmark_group("sh_reconstruct_rgb");
     group.throughput(Throughput::Elements(BATCH as u64));
-    for order in [2u32, 4] {
-        let f = ShFitter::new(
-            ShParams::paper(order, 320, ColorSpace::Rgb)
-                .check()
-                .unwrap(),
-        )
-        .unwrap();
+    // The f32 coefficients and the 8-bit codes (`quantize=q8`) of each order.
+    for (order, quantize, id) in [
+        (2u32, ShQuantize::F32, "2"),
+        (2, ShQuantize::Q8, "2-q8"),
+        (4, ShQuantize::F32, "4"),
+        (4, ShQuantize::Q8, "4-q8"),
+    ] {
+        let mut p = ShParams::paper(order, 320, ColorSpace::Rgb);
+        p.quantize = quantize;
+        let f = ShFitter::new(p.check().unwrap()).unwrap();
         let (field, _) = encode(&set, &f, &|_| {}).unwrap();
         let mut out = vec![[0.0f32; 3]; BATCH];
-        group.bench_function(BenchmarkId::from_parameter(order), |bch| {
+        group.bench_function(BenchmarkId::from_parameter(id), |bch| {
             bch.iter(|| field.reconstruct_all(cloud, black_box(Vec3::new(3.0, 2.0, 1.0)), &mut out))
         });
     }

@@ -779,7 +779,15 @@ mod tests {
         // Mixed orders (recurrence and closed forms), a partial last block, every lane.
         // Each with every point at the plan's orders and with per-point orders (an adaptive
         // budget: blocks evaluated to their largest point's order).
-        let cases = [[0, 0, 0], [2, 2, 2], [4, 2, 1], [5, 3, 0], [17, 8, 2]];
+        let cases = [
+            [0, 0, 0],
+            [2, 2, 2],
+            [4, 4, 4],
+            [6, 6, 6],
+            [4, 2, 1],
+            [5, 3, 0],
+            [17, 8, 2],
+        ];
         for (orders, form, adaptive) in cases.into_iter().flat_map(|o| {
             ShQuantize::ALL
                 .into_iter()
