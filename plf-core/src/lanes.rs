@@ -12,7 +12,7 @@
 //! with the branches of the horizon rule turned into lane selects.
 
 use glam::Vec3;
-use wide::f32x8;
+use wide::{f32x4, f32x8};
 
 use crate::Result;
 use crate::points::PointCloud;
@@ -113,6 +113,21 @@ impl ViewLanes {
             self.z.as_array()[k],
         )
     }
+}
+
+/// The x, y and z coordinates of the eight vectors `v[base .. base + LANES]` as three lane
+/// vectors, by whole-vector loads and two 4x4 transposes instead of 24 scalar inserts; `None`
+/// when `v` holds no vector past them (a load reads one float past each vector).
+#[inline(always)]
+fn gather_block(v: &[Vec3], base: usize) -> Option<[f32x8; 3]> {
+    let c = wide::bytemuck::cast_slice::<Vec3, f32>(v)
+        .get(3 * base..)?
+        .first_chunk::<{ 3 * LANES + 1 }>()?;
+    let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
+    let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
+    let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
+    let join = |lo: f32x4, hi: f32x4| wide::bytemuck::cast::<[f32x4; 2], f32x8>([lo, hi]);
+    Some([join(x0, x1), join(y0, y1), join(z0, z1)])
 }
 
 /// The x, y and z coordinates of eight vectors as three lane vectors.
@@ -254,6 +269,12 @@ fn block_views(cloud: &PointCloud, eye: Vec3, start: usize, end: usize, block: u
     let normals = cloud.normals();
     let base = block * LANES;
     if base >= start && base + LANES <= end {
+        if let (Some([px, py, pz]), Some(n)) =
+            (gather_block(positions, base), gather_block(normals, base))
+        {
+            let e = |v: f32| f32x8::splat(v);
+            return ViewLanes::from_parts([e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz], n);
+        }
         let p = std::array::from_fn(|k| positions[base + k]);
         let q = std::array::from_fn(|k| normals[base + k]);
         ViewLanes::compute(p, q, eye)
@@ -282,8 +303,24 @@ fn block_views(cloud: &PointCloud, eye: Vec3, start: usize, end: usize, block: u
 /// Store the lanes of block `block` that fall in `out` (which starts at point `start`).
 #[inline(always)]
 fn store(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [f32x8; 3]) {
-    let (r, g, b) = (r.to_array(), g.to_array(), b.to_array());
     let base = block * LANES;
+    // A whole block with a slot after it: two 4x4 transposes and eight overlapping whole-vector
+    // stores (each writes one float into the next slot, which the next store overwrites).
+    if let Some(c) = base
+        .checked_sub(start)
+        .and_then(|at| wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(out).get_mut(3 * at..))
+        .and_then(|s| s.first_chunk_mut::<{ 3 * LANES + 1 }>())
+    {
+        let halves = |v: f32x8| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v);
+        let ([r0, r1], [g0, g1], [b0, b1]) = (halves(r), halves(g), halves(b));
+        let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
+        let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
+        for (k, v) in lo.iter().chain(&hi).enumerate() {
+            c[3 * k..3 * k + 4].copy_from_slice(v.as_array());
+        }
+        return;
+    }
+    let (r, g, b) = (r.to_array(), g.to_array(), b.to_array());
     let lo = start.max(base);
     let hi = (start + out.len()).min(base + LANES);
     for (i, slot) in (lo..hi).zip(&mut out[lo - start..hi - start]) {
@@ -374,6 +411,45 @@ mod tests {
         normals[5] = Vec3::Z;
         positions[2] = eye;
         check(positions, normals, eye);
+    }
+
+    #[test]
+    fn the_driver_gives_every_range_the_views_of_the_scalar_path() {
+        // 37 points: whole blocks with and without a point after them, a partial last block,
+        // ranges starting and ending inside blocks (the whole-vector loads and stores and
+        // their fallbacks).
+        let n = 37;
+        let positions: Vec<Vec3> = (0..n)
+            .map(|p| {
+                let t = p as f32;
+                Vec3::new((t * 0.7).cos(), (t * 0.7).sin(), 0.1 * t - 1.0)
+            })
+            .collect();
+        let normals: Vec<Vec3> = (0..n)
+            .map(|p| {
+                let t = p as f32 * 1.3;
+                unit(Vec3::new(t.sin(), 0.5, t.cos()))
+            })
+            .collect();
+        let cloud = PointCloud::new(positions.clone(), normals.clone()).unwrap();
+        let eye = Vec3::new(3.0, 2.0, 1.0);
+        for start in 0..n {
+            for len in 0..=n - start {
+                let mut out = vec![[f32::NAN; 3]; len];
+                for_each_view_block(&cloud, n, eye, start, &mut out, |_, v| [v.x, v.y, v.z])
+                    .unwrap();
+                for (k, got) in out.iter().enumerate() {
+                    let p = start + k;
+                    let want = scalar_view(positions[p], normals[p], eye).to_array();
+                    assert_eq!(
+                        got.map(f32::to_bits),
+                        want.map(f32::to_bits),
+                        "range {start}..{}, point {p}",
+                        start + len
+                    );
+                }
+            }
+        }
     }
 
     proptest! {

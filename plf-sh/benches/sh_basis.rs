@@ -76,9 +76,11 @@ fn reconstruct(c: &mut Criterion) {
     let cloud: &PointCloud = set.points();
     let mut group = c.benchmark_group("sh_reconstruct_rgb");
     group.throughput(Throughput::Elements(BATCH as u64));
-    // The f32 coefficients and the 8-bit codes (`quantize=q8`) of each order.
+    // The f32 coefficients and the 8-bit codes (`quantize=q8`) of each order; order 0 times the
+    // batch driver itself (view directions, colour conversion, stores).
     for (order, quantize, id) in [
-        (2u32, ShQuantize::F32, "2"),
+        (0u32, ShQuantize::F32, "0"),
+        (2, ShQuantize::F32, "2"),
         (2, ShQuantize::Q8, "2-q8"),
         (4, ShQuantize::F32, "4"),
         (4, ShQuantize::Q8, "4-q8"),

@@ -280,7 +280,7 @@ impl<T: Real> ShBasis<T> {
 ///
 /// # Panics
 /// When `order > 4` or `out` is too short.
-#[inline]
+#[inline(always)]
 pub(crate) fn closed_form<T: Real>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
     assert!(order <= CLOSED_FORM_MAX_ORDER);
     let k = |v: f64| T::from_f64(v);

@@ -7,7 +7,7 @@ use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
-use crate::basis::{Real, ShBasis, sh_count};
+use crate::basis::{Real, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::quant::{
     Ac, Lanes, ShQuantize, Store, StoredCoeffs, code_lanes, f16_lanes, nibble_lanes, u16_lanes,
@@ -74,7 +74,8 @@ pub struct ShField {
     /// The basis of every order up to the largest.
     bases: Vec<ShBasis<f32>>,
     lane_bases: Vec<ShBasis<f32x8>>,
-    rgb: [[f32; 3]; 3],
+    /// The conversion from the plan's space to RGB (none for an RGB plan).
+    rgb: Option<[[f32; 3]; 3]>,
 }
 
 /// What a field is besides its coefficients.
@@ -86,6 +87,46 @@ struct Meta {
     layout: SphereLayout,
     level: u32,
     budget: Budget,
+}
+
+/// The lane blocks of a field's stored form, borrowed for one batch.
+#[derive(Clone, Copy)]
+enum Form<'a> {
+    F32(&'a [f32x8]),
+    F16(&'a [[u16; LANES]]),
+    /// Band-0 codes, codebook indices, the codebook.
+    Codebook(
+        &'a [[u16; LANES]],
+        &'a [[u16; LANES]],
+        &'a crate::quant::Codebook,
+    ),
+    /// 8-bit (or narrower, in a byte) codes above band 0.
+    Bytes(Coded<'a, [u8; LANES]>),
+    /// 4-bit codes above band 0.
+    Nibbles(Coded<'a, [u8; LANES / 2]>),
+    /// A codebook form without its codebook (never built: the constructors refuse it).
+    Empty,
+}
+
+/// The codes of a code form: band 0's (three per block) and those above it (`stride - 3` per
+/// block, as `U`), with their [`CodePlan`].
+#[derive(Clone, Copy)]
+struct Coded<'a, U> {
+    dc: &'a [[u16; LANES]],
+    ac: &'a [U],
+    plan: CodePlan,
+}
+
+/// Per channel of a code form: its full order, the index of its band-0 step, and where its
+/// codes above band 0 start within a block's; the zero codes as lanes.
+#[derive(Clone, Copy)]
+struct CodePlan {
+    zero: [f32x8; 2],
+    full: [usize; 3],
+    slot: [usize; 3],
+    from: [usize; 3],
+    /// Codes above band 0 per point.
+    per_block: usize,
 }
 
 /// The stored form (format version 3 on).
@@ -252,7 +293,8 @@ impl ShField {
             block_orders,
             bases: (0..=max_order).map(ShBasis::new).collect(),
             lane_bases: (0..=max_order).map(ShBasis::new).collect(),
-            rgb: meta.plan.space().to_rgb_matrix(),
+            rgb: (meta.plan.space() != plf_color::ColorSpace::Rgb)
+                .then(|| meta.plan.space().to_rgb_matrix()),
         }
     }
 
@@ -420,7 +462,8 @@ impl ShField {
         // The order of the point's block, as the batch kernel evaluates it.
         let top = usize::from(self.block_orders[p / LANES]);
         let n = sh_count(top);
-        let (basis, sums) = buf[..2 * n].split_at_mut(n);
+        let (basis, rest) = buf[..3 * n].split_at_mut(n);
+        let (sums, codes) = rest.split_at_mut(n);
         self.bases[top].eval(local.to_array(), basis);
         let mut colour = [0.0f32; 3];
         let mut at = 0;
@@ -439,92 +482,268 @@ impl ShField {
                 let order = full.min(top);
                 let steps = &self.store.steps()[slot..];
                 let dc = self.store.code(p, at) as f32;
-                colour[c] = coded_dot(order, basis, sums, steps, zero, dc, |i| {
-                    self.store.code(p, at + 1 + i) as f32
-                });
+                let ac = &mut codes[..sh_count(order) - 1];
+                for (i, q) in ac.iter_mut().enumerate() {
+                    *q = self.store.code(p, at + 1 + i) as f32;
+                }
+                colour[c] = coded_dot(order, basis, sums, steps, zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }
         }
-        plf_color::apply3(&self.rgb, colour)
+        match &self.rgb {
+            Some(m) => plf_color::apply3(m, colour),
+            None => colour,
+        }
     }
 
     /// The batch kernel: the eight points of block `b` toward their local view directions.
-    #[inline]
+    #[cfg(test)]
     fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8, buf: &mut [f32x8]) -> [f32x8; 3] {
-        // No band above the block's largest order: its points hold zeros there.
         let top = usize::from(self.block_orders[b]);
         let n = sh_count(top);
         let (basis, sums) = buf[..2 * n].split_at_mut(n);
         self.lane_bases[top].eval([x, y, z], basis);
+        self.to_rgb_lanes(self.block_colour(self.form(), b, top, basis, sums))
+    }
+
+    /// The lane blocks of the stored form.
+    fn form(&self) -> Form<'_> {
+        match (&self.store.lanes, &self.store.codebook) {
+            (Lanes::F32(v), _) => Form::F32(v),
+            (Lanes::F16(v), _) => Form::F16(v),
+            (Lanes::Codebook { dc, index }, Some(cb)) => Form::Codebook(dc, index, cb),
+            (Lanes::Codebook { .. }, None) => Form::Empty,
+            (
+                Lanes::Q {
+                    dc,
+                    ac: Ac::Bytes(ac),
+                },
+                _,
+            ) => Form::Bytes(Coded {
+                dc,
+                ac,
+                plan: self.code_plan(),
+            }),
+            (
+                Lanes::Q {
+                    dc,
+                    ac: Ac::Nibbles(ac),
+                },
+                _,
+            ) => Form::Nibbles(Coded {
+                dc,
+                ac,
+                plan: self.code_plan(),
+            }),
+        }
+    }
+
+    /// The batch over `out` with the kernel of one stored form: per block, the basis up to the
+    /// block's largest order (no band above it: its points hold zeros there), then its colour
+    /// in the plan's space ([`ShField::block_colour`]), then the conversion to RGB. Inlined into
+    /// each caller with its form fixed, so that every form gets a loop of its own with nothing
+    /// of the others in it; blocks of order 4 or less take a copy of the kernel made for their
+    /// order (the basis in closed form, every loop over bands and coefficients of known length).
+    #[inline(always)]
+    fn batch(
+        &self,
+        form: Form<'_>,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
+        #[inline(always)]
+        fn fixed<const N: usize>(
+            field: &ShField,
+            form: Form<'_>,
+            top: usize,
+            b: usize,
+            dir: [f32x8; 3],
+        ) -> [f32x8; 3] {
+            let mut basis = [f32x8::ZERO; N];
+            let mut sums = [f32x8::ZERO; 5];
+            closed_form(top, dir, &mut basis);
+            field.block_colour(form, b, top, &basis, &mut sums)
+        }
+        let n = self.point_count();
+        self.with_lane_buffer(|buf| {
+            for_each_view_block(
+                cloud,
+                n,
+                eye,
+                start,
+                out,
+                #[inline(always)]
+                |b, v| {
+                    let top = usize::from(self.block_orders[b]);
+                    let dir = [v.x, v.y, v.z];
+                    let c = match top {
+                        0 => fixed::<1>(self, form, 0, b, dir),
+                        1 => fixed::<4>(self, form, 1, b, dir),
+                        2 => fixed::<9>(self, form, 2, b, dir),
+                        3 => fixed::<16>(self, form, 3, b, dir),
+                        4 => fixed::<25>(self, form, 4, b, dir),
+                        _ => {
+                            let n = sh_count(top);
+                            let (basis, sums) = buf[..2 * n].split_at_mut(n);
+                            self.lane_bases[top].eval(dir, basis);
+                            self.block_colour(form, b, top, basis, sums)
+                        }
+                    };
+                    self.to_rgb_lanes(c)
+                },
+            )
+        })
+    }
+
+    /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`
+    /// (`sums` is room for the band sums), from the coefficients in `form`.
+    #[inline(always)]
+    fn block_colour(
+        &self,
+        form: Form<'_>,
+        b: usize,
+        top: usize,
+        basis: &[f32x8],
+        sums: &mut [f32x8],
+    ) -> [f32x8; 3] {
+        let n = basis.len();
         let st = self.stride();
         let mut colour = [f32x8::ZERO; 3];
         let mut at = 0;
-        match &self.store.lanes {
-            Lanes::F32(v) => {
+        match form {
+            Form::Empty => {}
+            Form::F32(v) => {
                 for (c, &count) in self.counts.iter().enumerate() {
                     let v = &v[b * st + at..];
-                    colour[c] = channel_dot(count.min(n), basis, |k| v[k]);
-                    at += count;
-                }
-            }
-            Lanes::F16(v) => {
-                for (c, &count) in self.counts.iter().enumerate() {
-                    let v = &v[b * st + at..];
-                    colour[c] = channel_dot(count.min(n), basis, |k| f16_lanes(v[k]));
-                    at += count;
-                }
-            }
-            Lanes::Codebook { dc, index } => {
-                if let Some(cb) = &self.store.codebook {
-                    let idx = index[b].map(usize::from);
-                    let mut from = 0;
-                    for (c, &count) in self.counts.iter().enumerate() {
-                        // Band 0 as (q - z) step, the bands above it from the points' entries.
-                        let step = self.store.dc_step_lanes(c);
-                        let dc =
-                            (code_lanes(u16_lanes(dc[b * 3 + c])) - f32x8::splat(32767.0)) * step;
-                        colour[c] = channel_dot(count.min(n), basis, |k| match k {
-                            0 => dc,
-                            k => f32x8::new(std::array::from_fn(|l| {
-                                cb.entries[idx[l] * cb.dim + from + k - 1]
-                            })),
-                        });
-                        from += count - 1;
-                    }
-                }
-            }
-            Lanes::Q { dc, ac } => {
-                band_sums(top, basis, sums);
-                let form = self.store.form;
-                let zero = [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat);
-                let mut slot = 0;
-                for (c, &count) in self.counts.iter().enumerate() {
-                    let full = self.plan.budgets()[c] as usize;
-                    let order = full.min(top);
-                    let steps = &self.store.step_lanes[slot..];
-                    let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
-                    // Where the channel's codes above band 0 start.
-                    let from = b * (st - 3) + at - c;
-                    colour[c] = match ac {
-                        Ac::Bytes(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
-                            byte_lanes(a[from + i])
-                        }),
-                        Ac::Nibbles(a) => coded_dot(order, basis, sums, steps, zero, dc, |i| {
-                            code_lanes(nibble_lanes(a[from + i]))
-                        }),
+                    // A channel holding the block's whole order reads `n` (known to the
+                    // compiler in an order's own kernel) coefficients.
+                    colour[c] = if count >= n {
+                        let v = &v[..n];
+                        channel_dot(n, basis, |k| v[k])
+                    } else {
+                        channel_dot(count, basis, |k| v[k])
                     };
                     at += count;
-                    slot += full + 1;
                 }
             }
+            Form::F16(v) => {
+                for (c, &count) in self.counts.iter().enumerate() {
+                    let v = &v[b * st + at..];
+                    colour[c] = if count >= n {
+                        let v = &v[..n];
+                        channel_dot(n, basis, |k| f16_lanes(v[k]))
+                    } else {
+                        channel_dot(count, basis, |k| f16_lanes(v[k]))
+                    };
+                    at += count;
+                }
+            }
+            Form::Codebook(dc, index, cb) => {
+                let idx = index[b].map(usize::from);
+                let mut from = 0;
+                for (c, &count) in self.counts.iter().enumerate() {
+                    // Band 0 as (q - z) step, the bands above it from the points' entries.
+                    let step = self.store.dc_step_lanes(c);
+                    let dc = (code_lanes(u16_lanes(dc[b * 3 + c])) - f32x8::splat(32767.0)) * step;
+                    colour[c] = channel_dot(count.min(n), basis, |k| match k {
+                        0 => dc,
+                        k => f32x8::new(std::array::from_fn(|l| {
+                            cb.entries[idx[l] * cb.dim + from + k - 1]
+                        })),
+                    });
+                    from += count - 1;
+                }
+            }
+            Form::Bytes(codes) => {
+                colour = self.coded_block(b, top, basis, sums, codes, |&q| byte_lanes(q));
+            }
+            Form::Nibbles(codes) => {
+                colour =
+                    self.coded_block(b, top, basis, sums, codes, |&q| code_lanes(nibble_lanes(q)));
+            }
         }
-        mat3_lanes(&self.rgb, colour)
+        colour
+    }
+
+    /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
+    /// `ac` (`stride - 3` per block) by `decode`.
+    #[inline(always)]
+    fn coded_block<U>(
+        &self,
+        b: usize,
+        top: usize,
+        basis: &[f32x8],
+        sums: &mut [f32x8],
+        codes: Coded<'_, U>,
+        decode: impl Fn(&U) -> f32x8,
+    ) -> [f32x8; 3] {
+        band_sums(top, basis, sums);
+        let Coded { dc, ac, plan } = codes;
+        let block = b * plan.per_block;
+        let mut colour = [f32x8::ZERO; 3];
+        for (c, colour) in colour.iter_mut().enumerate() {
+            let full = plan.full[c];
+            let steps = &self.store.step_lanes[plan.slot[c]..];
+            let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
+            let from = block + plan.from[c];
+            // A channel holding the block's whole order runs `top` (known to the compiler in an
+            // order's own kernel) bands.
+            *colour = if full >= top {
+                let ac = &ac[from..from + sh_count(top) - 1];
+                coded_dot(top, basis, sums, steps, plan.zero, dc, ac, &decode)
+            } else {
+                coded_dot(
+                    full,
+                    basis,
+                    sums,
+                    steps,
+                    plan.zero,
+                    dc,
+                    &ac[from..],
+                    &decode,
+                )
+            };
+        }
+        colour
+    }
+
+    /// What the code forms' kernel needs besides the codes, worked out once per batch.
+    fn code_plan(&self) -> CodePlan {
+        let form = self.store.form;
+        let (mut full, mut slot, mut from) = ([0; 3], [0; 3], [0; 3]);
+        let (mut at, mut next) = (0, 0);
+        for (c, &count) in self.counts.iter().enumerate() {
+            full[c] = self.plan.budgets()[c] as usize;
+            slot[c] = next;
+            from[c] = at - c;
+            at += count;
+            next += full[c] + 1;
+        }
+        CodePlan {
+            zero: [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat),
+            full,
+            slot,
+            from,
+            per_block: self.stride() - 3,
+        }
+    }
+
+    /// The conversion of a block's colour from the plan's space to RGB (none for an RGB plan).
+    #[inline(always)]
+    fn to_rgb_lanes(&self, c: [f32x8; 3]) -> [f32x8; 3] {
+        match &self.rgb {
+            Some(m) => mat3_lanes(m, c),
+            None => c,
+        }
     }
 
     fn with_buffer<R>(&self, f: impl FnOnce(&mut [f32]) -> R) -> R {
-        // The basis values and their band sums.
-        let n = 2 * sh_count(self.max_order);
+        // The basis values, their band sums and one channel's codes.
+        let n = 3 * sh_count(self.max_order);
         if n <= STACK_BASIS {
             let mut stack = [0.0f32; STACK_BASIS];
             f(&mut stack)
@@ -577,28 +796,34 @@ fn band_sums<T: Real>(order: usize, basis: &[T], sums: &mut [T]) {
     }
 }
 
-/// One channel of order `order` stored as codes (as floats: `dc` for band 0, `ac(i)` for the
-/// i-th coefficient above it) with per-band steps `steps[l]` and zero codes `zero` (band 0,
-/// bands above): the sum over bands of step_l (sum_m q Y - z sum_m Y), which is sum (q - z)
-/// step Y with one multiply by the step per band instead of per coefficient. The scalar and the
-/// lane path run the same operations, so they agree bit for bit.
+/// One channel of order `order` stored as codes (`dc` for band 0 as a float, `ac[i]` decoded by
+/// `decode` for the i-th coefficient above it) with per-band steps `steps[l]` and zero codes
+/// `zero` (band 0, bands above): the sum over bands of step_l (sum_m q Y - z sum_m Y), which is
+/// sum (q - z) step Y with one multiply by the step per band instead of per coefficient. The
+/// scalar and the lane path run the same operations, so they agree bit for bit.
+///
+/// The codes of a band are read as one slice beside the band's basis values, so the loop over a
+/// band carries no bounds check.
 #[inline(always)]
-fn coded_dot<T: Real>(
+#[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
+fn coded_dot<T: Real, U>(
     order: usize,
     basis: &[T],
     sums: &[T],
     steps: &[T],
     zero: [T; 2],
     dc: T,
-    ac: impl Fn(usize) -> T,
+    ac: &[U],
+    decode: impl Fn(&U) -> T,
 ) -> T {
     let mut acc = steps[0] * (dc * basis[0] - zero[0] * sums[0]);
-    for (l, (&sum, &step)) in sums.iter().zip(steps).enumerate().take(order + 1).skip(1) {
+    for l in 1..=order {
+        let (lo, hi) = (l * l, (l + 1) * (l + 1));
         let mut band = T::ZERO;
-        for (k, &y) in basis.iter().enumerate().take((l + 1) * (l + 1)).skip(l * l) {
-            band = band + ac(k - 1) * y;
+        for (&y, q) in basis[lo..hi].iter().zip(&ac[lo - 1..hi - 1]) {
+            band = band + decode(q) * y;
         }
-        acc = acc + step * (band - zero[1] * sum);
+        acc = acc + steps[l] * (band - zero[1] * sums[l]);
     }
     acc
 }
@@ -619,12 +844,17 @@ impl Reconstructor for ShField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        let n = self.point_count();
-        self.with_lane_buffer(|buf| {
-            for_each_view_block(cloud, n, eye, start, out, |b, v| {
-                self.eval_block(b, v.x, v.y, v.z, buf)
-            })
-        })
+        // One loop per stored form, the form fixed inside it.
+        match self.form() {
+            Form::Empty => self.batch(Form::Empty, cloud, eye, start, out),
+            Form::F32(v) => self.batch(Form::F32(v), cloud, eye, start, out),
+            Form::F16(v) => self.batch(Form::F16(v), cloud, eye, start, out),
+            Form::Codebook(dc, index, cb) => {
+                self.batch(Form::Codebook(dc, index, cb), cloud, eye, start, out)
+            }
+            Form::Bytes(c) => self.batch(Form::Bytes(c), cloud, eye, start, out),
+            Form::Nibbles(c) => self.batch(Form::Nibbles(c), cloud, eye, start, out),
+        }
     }
 }
 
@@ -809,7 +1039,7 @@ mod tests {
                 f.quantized(form).unwrap()
             };
             let basis = ShBasis::<f32>::new(f.max_order());
-            let mut buf = vec![0.0f32; 2 * basis.len()];
+            let mut buf = vec![0.0f32; 3 * basis.len()];
             let mut lane_buf = vec![f32x8::ZERO; 2 * basis.len()];
             for b in 0..block_count(21) {
                 let dir = |k: usize| {
