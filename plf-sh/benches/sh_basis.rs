@@ -7,33 +7,19 @@
 
 use std::hint::black_box;
 
+mod common;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
-use plf_core::{PointCloud, Reconstructor, SampleSetBuilder, encode};
+use plf_core::{PointCloud, Reconstructor, encode};
 use plf_sh::{Real, ShBasis, ShFitter, ShParams, ShQuantize, sh_count};
 
 const BATCH: usize = 4096;
 const ORDERS: [usize; 6] = [2, 3, 4, 8, 16, 32];
 
-fn directions<T: Real>() -> Vec<[T; 3]> {
-    let golden = std::f64::consts::PI * (3.0 - 5.0f64.sqrt());
-    (0..BATCH)
-        .map(|i| {
-            let z = 1.0 - (2.0 * i as f64 + 1.0) / BATCH as f64;
-            let r = (1.0 - z * z).sqrt();
-            let a = golden * i as f64;
-            [
-                T::from_f64(r * a.cos()),
-                T::from_f64(r * a.sin()),
-                T::from_f64(z),
-            ]
-        })
-        .collect()
-}
-
 fn basis_group<T: Real + Default>(c: &mut Criterion, name: &str) {
-    let dirs = directions::<T>();
+    let dirs = common::directions::<T>(BATCH);
     let mut group = c.benchmark_group(name);
     group.throughput(Throughput::Elements(BATCH as u64));
     for order in ORDERS {
@@ -61,18 +47,7 @@ fn basis_f32(c: &mut Criterion) {
 }
 
 fn reconstruct(c: &mut Criterion) {
-    let dirs = directions::<f32>();
-    let mut b = SampleSetBuilder::new();
-    for d in &dirs {
-        let p = Vec3::from_array(*d);
-        b.push_point(p, p);
-        for s in 0..12 {
-            let a = s as f32 * 0.52;
-            let v = (p + 0.6 * Vec3::new(a.cos(), a.sin(), 0.2)).normalize();
-            b.push_sample(v, [0.4 + 0.3 * v.x, 0.5, 0.3 + 0.2 * v.y]);
-        }
-    }
-    let set = b.build().unwrap();
+    let set = common::sphere_samples(BATCH);
     let cloud: &PointCloud = set.points();
     let mut group = c.benchmark_group("sh_reconstruct_rgb");
     group.throughput(Throughput::Elements(BATCH as u64));

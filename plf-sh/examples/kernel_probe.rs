@@ -16,11 +16,14 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+#[path = "../benches/common/mod.rs"]
+mod common;
+
 use std::hint::black_box;
 
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
-use plf_core::{Reconstructor, SampleSetBuilder, encode};
+use plf_core::{Reconstructor, encode};
 use plf_sh::{ShFitter, ShParams, ShQuantize};
 
 const BATCH: usize = 4096;
@@ -37,22 +40,7 @@ fn main() {
         _ => panic!("{usage}"),
     };
     let rounds: usize = args.get(3).and_then(|a| a.parse().ok()).expect(usage);
-    // The points and samples of the criterion bench: a Fibonacci sphere, 12 samples a point.
-    let golden = std::f64::consts::PI * (3.0 - 5.0f64.sqrt());
-    let mut b = SampleSetBuilder::new();
-    for i in 0..BATCH {
-        let z = 1.0 - (2.0 * i as f64 + 1.0) / BATCH as f64;
-        let r = (1.0 - z * z).sqrt();
-        let a = golden * i as f64;
-        let p = Vec3::new((r * a.cos()) as f32, (r * a.sin()) as f32, z as f32);
-        b.push_point(p, p);
-        for s in 0..12 {
-            let a = s as f32 * 0.52;
-            let v = (p + 0.6 * Vec3::new(a.cos(), a.sin(), 0.2)).normalize();
-            b.push_sample(v, [0.4 + 0.3 * v.x, 0.5, 0.3 + 0.2 * v.y]);
-        }
-    }
-    let set = b.build().unwrap();
+    let set = common::sphere_samples(BATCH);
     let mut p = ShParams::paper(order, 320, ColorSpace::Rgb);
     p.quantize = quantize;
     let fitter = ShFitter::new(p.check().unwrap()).unwrap();
