@@ -545,20 +545,26 @@ impl ShField {
     /// each caller with its form fixed, so that every form gets a loop of its own with nothing
     /// of the others in it; blocks of order 4 or less take a copy of the kernel made for their
     /// order (the basis in closed form, every loop over bands and coefficients of known length).
+    ///
+    /// `colour(b, top, basis, sums)` is [`ShField::block_colour`] with the form fixed: a closure
+    /// of its own per form, so that each form is its own instance of this function and of the
+    /// driver (a form passed as a value would be one instance testing the form in every block).
     #[inline(always)]
-    fn batch(
+    fn batch<C>(
         &self,
-        form: Form<'_>,
+        colour: C,
         cloud: &PointCloud,
         eye: Vec3,
         start: usize,
         out: &mut [[f32; 3]],
-    ) -> Result<()> {
+    ) -> Result<()>
+    where
+        C: Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
+    {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[inline(always)]
         fn fixed<const N: usize>(
-            field: &ShField,
-            form: Form<'_>,
+            colour: &impl Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
             top: usize,
             b: usize,
             dir: [f32x8; 3],
@@ -566,7 +572,7 @@ impl ShField {
             let mut basis = [f32x8::ZERO; N];
             let mut sums = [f32x8::ZERO; 5];
             closed_form(top, dir, &mut basis);
-            field.block_colour(form, b, top, &basis, &mut sums)
+            colour(b, top, &basis, &mut sums)
         }
         let n = self.point_count();
         self.with_lane_buffer(|buf| {
@@ -581,16 +587,16 @@ impl ShField {
                     let top = usize::from(self.block_orders[b]);
                     let dir = [v.x, v.y, v.z];
                     let c = match top {
-                        0 => fixed::<1>(self, form, 0, b, dir),
-                        1 => fixed::<4>(self, form, 1, b, dir),
-                        2 => fixed::<9>(self, form, 2, b, dir),
-                        3 => fixed::<16>(self, form, 3, b, dir),
-                        4 => fixed::<25>(self, form, 4, b, dir),
+                        0 => fixed::<1>(&colour, 0, b, dir),
+                        1 => fixed::<4>(&colour, 1, b, dir),
+                        2 => fixed::<9>(&colour, 2, b, dir),
+                        3 => fixed::<16>(&colour, 3, b, dir),
+                        4 => fixed::<25>(&colour, 4, b, dir),
                         _ => {
                             let n = sh_count(top);
                             let (basis, sums) = buf[..2 * n].split_at_mut(n);
                             self.lane_bases[top].eval(dir, basis);
-                            self.block_colour(form, b, top, basis, sums)
+                            colour(b, top, basis, sums)
                         }
                     };
                     self.to_rgb_lanes(c)
@@ -844,16 +850,28 @@ impl Reconstructor for ShField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        // One loop per stored form, the form fixed inside it.
+        // One loop per stored form, the form fixed inside it (a closure type per form).
+        macro_rules! with_form {
+            ($form:expr) => {
+                self.batch(
+                    #[inline(always)]
+                    |b, top, basis: &[f32x8], sums: &mut [f32x8]| {
+                        self.block_colour($form, b, top, basis, sums)
+                    },
+                    cloud,
+                    eye,
+                    start,
+                    out,
+                )
+            };
+        }
         match self.form() {
-            Form::Empty => self.batch(Form::Empty, cloud, eye, start, out),
-            Form::F32(v) => self.batch(Form::F32(v), cloud, eye, start, out),
-            Form::F16(v) => self.batch(Form::F16(v), cloud, eye, start, out),
-            Form::Codebook(dc, index, cb) => {
-                self.batch(Form::Codebook(dc, index, cb), cloud, eye, start, out)
-            }
-            Form::Bytes(c) => self.batch(Form::Bytes(c), cloud, eye, start, out),
-            Form::Nibbles(c) => self.batch(Form::Nibbles(c), cloud, eye, start, out),
+            Form::Empty => with_form!(Form::Empty),
+            Form::F32(v) => with_form!(Form::F32(v)),
+            Form::F16(v) => with_form!(Form::F16(v)),
+            Form::Codebook(dc, index, cb) => with_form!(Form::Codebook(dc, index, cb)),
+            Form::Bytes(c) => with_form!(Form::Bytes(c)),
+            Form::Nibbles(c) => with_form!(Form::Nibbles(c)),
         }
     }
 }
