@@ -11,8 +11,6 @@
 //! bit-identical to the scalar path ([`crate::frame`]): the same IEEE operations in the same order,
 //! with the branches of the horizon rule turned into lane selects.
 
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
-
 use glam::Vec3;
 use wide::{f32x4, f32x8};
 
@@ -28,345 +26,26 @@ pub const fn block_count(n: usize) -> usize {
     n.div_ceil(LANES)
 }
 
-/// The arithmetic of eight lanes that the batch kernels are written in, so that each kernel is
-/// built twice: on [`wide::f32x8`] (portable) and on [`Lanes8`] inside a function compiled for
-/// AVX2 ([`dispatch`]). Every operation is the IEEE operation of `f32` per lane, so both agree
-/// bit for bit with the scalar path. Masks are lanes of all ones or all zeros.
-pub trait Lane:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + BitAnd<Output = Self>
-    + BitOr<Output = Self>
-    + Send
-    + Sync
-    + 'static
-{
-    /// Zero in every lane.
-    const ZERO: Self;
-    /// One in every lane.
-    const ONE: Self;
-    /// `v` in every lane.
-    fn splat(v: f32) -> Self;
-    /// The lanes from an array.
-    fn new(v: [f32; LANES]) -> Self;
-    /// The lanes as an array.
-    fn to_array(self) -> [f32; LANES];
-    /// The same lanes from a [`wide::f32x8`] (how fields store their lane blocks).
-    fn from_wide(v: f32x8) -> Self;
-    /// The same lanes as a [`wide::f32x8`].
-    fn to_wide(self) -> f32x8;
-    /// Correctly rounded square root per lane.
-    fn sqrt(self) -> Self;
-    /// The mask of `self > other`.
-    fn simd_gt(self, other: Self) -> Self;
-    /// The mask of `self < other`.
-    fn simd_lt(self, other: Self) -> Self;
-    /// With `self` a mask: `if_true` where it is set, `if_false` elsewhere.
-    fn select(self, if_true: Self, if_false: Self) -> Self;
-    /// With `self` a mask: whether every lane is set.
-    fn all(self) -> bool;
-    /// The magnitude of `self` with the sign of `sign`.
-    fn copysign(self, sign: Self) -> Self;
-    /// The mask of the finite lanes.
-    fn is_finite(self) -> Self;
-    /// Integers as floats (exact below 2^24).
-    fn from_i32s(v: [i32; LANES]) -> Self;
-    /// Bytes as floats (0 to 255), the decoding of 8-bit codes.
-    fn from_bytes(q: [u8; LANES]) -> Self;
-}
-
-impl Lane for f32x8 {
-    const ZERO: Self = f32x8::ZERO;
-    const ONE: Self = f32x8::ONE;
-    #[inline(always)]
-    fn splat(v: f32) -> Self {
-        f32x8::splat(v)
-    }
-    #[inline(always)]
-    fn new(v: [f32; LANES]) -> Self {
-        f32x8::new(v)
-    }
-    #[inline(always)]
-    fn to_array(self) -> [f32; LANES] {
-        f32x8::to_array(self)
-    }
-    #[inline(always)]
-    fn from_wide(v: f32x8) -> Self {
-        v
-    }
-    #[inline(always)]
-    fn to_wide(self) -> f32x8 {
-        self
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        f32x8::sqrt(self)
-    }
-    #[inline(always)]
-    fn simd_gt(self, other: Self) -> Self {
-        f32x8::simd_gt(self, other)
-    }
-    #[inline(always)]
-    fn simd_lt(self, other: Self) -> Self {
-        f32x8::simd_lt(self, other)
-    }
-    #[inline(always)]
-    fn select(self, if_true: Self, if_false: Self) -> Self {
-        f32x8::select(self, if_true, if_false)
-    }
-    #[inline(always)]
-    fn all(self) -> bool {
-        f32x8::all(self)
-    }
-    #[inline(always)]
-    fn copysign(self, sign: Self) -> Self {
-        f32x8::copysign(self, sign)
-    }
-    #[inline(always)]
-    fn is_finite(self) -> Self {
-        f32x8::is_finite(self)
-    }
-    #[inline(always)]
-    fn from_i32s(v: [i32; LANES]) -> Self {
-        f32x8::from_i32x8(wide::i32x8::new(v))
-    }
-    #[inline(always)]
-    fn from_bytes(q: [u8; LANES]) -> Self {
-        byte_lanes(q)
-    }
-}
-
-/// Eight lanes as a plain array, every operation a loop over them: what [`dispatch`] runs the
-/// kernels on inside a function compiled for AVX2, where the compiler turns each loop into one
-/// 256-bit instruction (and, built for any other target, into what that target has).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[repr(C, align(32))]
-pub struct Lanes8(pub [f32; LANES]);
-
-// Every operation is a plain loop over the lanes (not `array::from_fn` or `map`, which are
-// calls the compiler may leave in a large kernel): loops it unrolls and vectorises.
-impl Lanes8 {
-    #[inline(always)]
-    fn map(self, f: impl Fn(f32) -> f32) -> Self {
-        Self::from_lanes(|k| f(self.0[k]))
-    }
-    #[inline(always)]
-    fn zip(self, o: Self, f: impl Fn(f32, f32) -> f32) -> Self {
-        Self::from_lanes(|k| f(self.0[k], o.0[k]))
-    }
-    #[inline(always)]
-    fn bits(self, o: Self, f: impl Fn(u32, u32) -> u32) -> Self {
-        self.zip(o, |a, b| f32::from_bits(f(a.to_bits(), b.to_bits())))
-    }
-    #[inline(always)]
-    fn mask(set: bool) -> f32 {
-        f32::from_bits(if set { u32::MAX } else { 0 })
-    }
-    /// Lanes from a function of the lane index, by a plain loop.
-    #[inline(always)]
-    pub fn from_lanes(f: impl Fn(usize) -> f32) -> Self {
-        let mut r = [0.0; LANES];
-        for (k, v) in r.iter_mut().enumerate() {
-            *v = f(k);
-        }
-        Self(r)
-    }
-}
-
-macro_rules! lanes8_op {
-    ($tr:ident, $f:ident, $op:tt) => {
-        impl $tr for Lanes8 {
-            type Output = Self;
-            #[inline(always)]
-            fn $f(self, o: Self) -> Self {
-                self.zip(o, |a, b| a $op b)
-            }
-        }
-    };
-}
-lanes8_op!(Add, add, +);
-lanes8_op!(Sub, sub, -);
-lanes8_op!(Mul, mul, *);
-lanes8_op!(Div, div, /);
-
-impl Neg for Lanes8 {
-    type Output = Self;
-    #[inline(always)]
-    fn neg(self) -> Self {
-        self.map(|a| -a)
-    }
-}
-
-impl BitAnd for Lanes8 {
-    type Output = Self;
-    #[inline(always)]
-    fn bitand(self, o: Self) -> Self {
-        self.bits(o, |a, b| a & b)
-    }
-}
-
-impl BitOr for Lanes8 {
-    type Output = Self;
-    #[inline(always)]
-    fn bitor(self, o: Self) -> Self {
-        self.bits(o, |a, b| a | b)
-    }
-}
-
-impl Lane for Lanes8 {
-    const ZERO: Self = Self([0.0; LANES]);
-    const ONE: Self = Self([1.0; LANES]);
-    #[inline(always)]
-    fn splat(v: f32) -> Self {
-        Self([v; LANES])
-    }
-    #[inline(always)]
-    fn new(v: [f32; LANES]) -> Self {
-        Self(v)
-    }
-    #[inline(always)]
-    fn to_array(self) -> [f32; LANES] {
-        self.0
-    }
-    #[inline(always)]
-    fn from_wide(v: f32x8) -> Self {
-        Self(v.to_array())
-    }
-    #[inline(always)]
-    fn to_wide(self) -> f32x8 {
-        f32x8::new(self.0)
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        self.map(f32::sqrt)
-    }
-    #[inline(always)]
-    fn simd_gt(self, other: Self) -> Self {
-        self.zip(other, |a, b| Self::mask(a > b))
-    }
-    #[inline(always)]
-    fn simd_lt(self, other: Self) -> Self {
-        self.zip(other, |a, b| Self::mask(a < b))
-    }
-    #[inline(always)]
-    fn select(self, if_true: Self, if_false: Self) -> Self {
-        Self::from_lanes(|k| {
-            let m = self.0[k].to_bits();
-            f32::from_bits((m & if_true.0[k].to_bits()) | (!m & if_false.0[k].to_bits()))
-        })
-    }
-    #[inline(always)]
-    fn all(self) -> bool {
-        self.0
-            .iter()
-            .fold(true, |all, v| all & ((v.to_bits() as i32) < 0))
-    }
-    #[inline(always)]
-    fn copysign(self, sign: Self) -> Self {
-        self.zip(sign, f32::copysign)
-    }
-    #[inline(always)]
-    fn is_finite(self) -> Self {
-        self.map(|a| Self::mask(a.is_finite()))
-    }
-    #[inline(always)]
-    fn from_i32s(v: [i32; LANES]) -> Self {
-        Self::from_lanes(|k| v[k] as f32)
-    }
-    #[inline(always)]
-    fn from_bytes(q: [u8; LANES]) -> Self {
-        // The unpacks of the portable lanes (a loop of byte conversions is not vectorised).
-        Self::from_wide(byte_lanes(q))
-    }
-}
-
-/// A batch written once over [`Lane`], that [`dispatch`] runs on the best lanes the CPU has:
-/// each method runs it on one kind of lanes (`self.run::<f32x8>()` and
-/// `self.run::<Lanes8>()` of the task's own generic function, which may ask more of its lanes
-/// than [`Lane`]).
-pub trait LaneTask {
-    /// What the batch returns.
-    type Output;
-    /// The batch on [`wide::f32x8`].
-    fn run_wide(self) -> Self::Output;
-    /// The batch on [`Lanes8`] (called inside a function compiled for the CPU's vector unit).
-    fn run_lanes8(self) -> Self::Output;
-}
-
-/// The lane arithmetic [`dispatch`] chose for this process.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LaneIsa {
-    /// [`wide::f32x8`] as this build compiled it (SSE2 halves on a baseline x86-64 build).
-    Portable,
-    /// [`Lanes8`] in functions compiled for x86-64-v3 (AVX2), found on this CPU at run time.
-    X86V3,
-}
-
-/// The lane arithmetic of this process: [`LaneIsa::X86V3`] when the CPU has AVX2 (and FMA,
-/// BMI and the rest of x86-64-v3), unless the environment variable `PLF_SIMD` is `portable`;
-/// otherwise [`LaneIsa::Portable`]. Decided once.
-pub fn lane_isa() -> LaneIsa {
-    static ISA: std::sync::OnceLock<LaneIsa> = std::sync::OnceLock::new();
-    *ISA.get_or_init(|| {
-        let portable = std::env::var_os("PLF_SIMD").is_some_and(|v| v == "portable");
-        #[cfg(target_arch = "x86_64")]
-        if !portable && pulp::x86::V3::is_available() {
-            return LaneIsa::X86V3;
-        }
-        let _ = portable;
-        LaneIsa::Portable
-    })
-}
-
-/// Runs `task` on the lanes of [`lane_isa`]: on x86-64-v3, as [`Lanes8`] inside a function
-/// compiled for it (the CPU's features detected at run time, so one build serves every x86-64
-/// machine at its best); elsewhere on [`wide::f32x8`]. The results are the same bits either way.
-#[inline(always)]
-pub fn dispatch<T: LaneTask>(task: T) -> T::Output {
-    dispatch_on(lane_isa(), task)
-}
-
-/// [`dispatch`] on lanes of `isa` (for tests and benchmarks that compare the two): portable
-/// where `isa` is not available on this CPU.
-#[inline(always)]
-pub fn dispatch_on<T: LaneTask>(isa: LaneIsa, task: T) -> T::Output {
-    #[cfg(target_arch = "x86_64")]
-    if isa == LaneIsa::X86V3
-        && let Some(simd) = pulp::x86::V3::try_new()
-    {
-        return simd.vectorize(
-            #[inline(always)]
-            || task.run_lanes8(),
-        );
-    }
-    let _ = isa;
-    task.run_wide()
-}
-
 /// Local view directions (unit, z >= 0, as [`view_direction`] returns) of the points of one
 /// block, one lane per point.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ViewLanes<L = f32x8> {
+pub struct ViewLanes {
     /// Tangent coordinate.
-    pub x: L,
+    pub x: f32x8,
     /// Bitangent coordinate.
-    pub y: L,
+    pub y: f32x8,
     /// Normal coordinate.
-    pub z: L,
+    pub z: f32x8,
 }
 
-impl<L: Lane> ViewLanes<L> {
+impl ViewLanes {
     /// The local view directions of eight points (positions and unit normals, one per lane)
     /// toward `eye`: per lane exactly what the scalar path computes (direction to the eye, the
     /// point's frame, the horizon rule; the view along the normal when the eye is at the point).
     #[inline(always)]
     pub fn compute(positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) -> Self {
         let [px, py, pz] = gather(&positions);
-        let e = |v: f32| L::splat(v);
+        let e = |v: f32| f32x8::splat(v);
         Self::from_parts(
             [e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz],
             gather(&normals),
@@ -376,9 +55,9 @@ impl<L: Lane> ViewLanes<L> {
     /// As [`ViewLanes::compute`], from the unnormalised eye directions `eye - position` and the
     /// unit normals, as lanes.
     #[inline(always)]
-    pub fn from_parts([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
-        let one = L::ONE;
-        let zero = L::ZERO;
+    pub fn from_parts([dx, dy, dz]: [f32x8; 3], [nx, ny, nz]: [f32x8; 3]) -> Self {
+        let one = f32x8::ONE;
+        let zero = f32x8::ZERO;
         // glam's try_normalize: rcp = 1 / sqrt(d.d); valid when finite and positive.
         let rcp = one / (dx * dx + dy * dy + dz * dz).sqrt();
         let valid = rcp.is_finite() & rcp.simd_gt(zero);
@@ -429,9 +108,9 @@ impl<L: Lane> ViewLanes<L> {
     #[inline]
     pub fn lane(&self, k: usize) -> Vec3 {
         Vec3::new(
-            self.x.to_array()[k],
-            self.y.to_array()[k],
-            self.z.to_array()[k],
+            self.x.as_array()[k],
+            self.y.as_array()[k],
+            self.z.as_array()[k],
         )
     }
 }
@@ -440,25 +119,24 @@ impl<L: Lane> ViewLanes<L> {
 /// vectors, by whole-vector loads and two 4x4 transposes instead of 24 scalar inserts; `None`
 /// when `v` holds no vector past them (a load reads one float past each vector).
 #[inline(always)]
-fn gather_block<L: Lane>(v: &[Vec3], base: usize) -> Option<[L; 3]> {
+fn gather_block(v: &[Vec3], base: usize) -> Option<[f32x8; 3]> {
     let c = wide::bytemuck::cast_slice::<Vec3, f32>(v)
         .get(3 * base..)?
         .first_chunk::<{ 3 * LANES + 1 }>()?;
     let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
     let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
     let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
-    let join =
-        |lo: f32x4, hi: f32x4| L::from_wide(wide::bytemuck::cast::<[f32x4; 2], f32x8>([lo, hi]));
+    let join = |lo: f32x4, hi: f32x4| wide::bytemuck::cast::<[f32x4; 2], f32x8>([lo, hi]);
     Some([join(x0, x1), join(y0, y1), join(z0, z1)])
 }
 
 /// The x, y and z coordinates of eight vectors as three lane vectors.
 #[inline(always)]
-fn gather<L: Lane>(v: &[Vec3; LANES]) -> [L; 3] {
+fn gather(v: &[Vec3; LANES]) -> [f32x8; 3] {
     [
-        L::new(std::array::from_fn(|k| v[k].x)),
-        L::new(std::array::from_fn(|k| v[k].y)),
-        L::new(std::array::from_fn(|k| v[k].z)),
+        f32x8::new(std::array::from_fn(|k| v[k].x)),
+        f32x8::new(std::array::from_fn(|k| v[k].y)),
+        f32x8::new(std::array::from_fn(|k| v[k].z)),
     ]
 }
 
@@ -476,8 +154,8 @@ pub fn byte_lanes(q: [u8; LANES]) -> f32x8 {
 /// `m c` for a 3x3 matrix (rows) and a colour of lanes: the colour-space conversion of a block,
 /// with the operations of `plf_color::apply3` per lane.
 #[inline(always)]
-pub fn mat3_lanes<L: Lane>(m: &[[f32; 3]; 3], c: [L; 3]) -> [L; 3] {
-    let s = |v: f32| L::splat(v);
+pub fn mat3_lanes(m: &[[f32; 3]; 3], c: [f32x8; 3]) -> [f32x8; 3] {
+    let s = |v: f32| f32x8::splat(v);
     let row = |r: &[f32; 3]| s(r[0]) * c[0] + s(r[1]) * c[1] + s(r[2]) * c[2];
     [row(&m[0]), row(&m[1]), row(&m[2])]
 }
@@ -494,8 +172,8 @@ pub fn mat3_lanes<L: Lane>(m: &[[f32; 3]; 3], c: [L; 3]) -> [L; 3] {
 /// # Errors
 /// [`crate::Error::NonFiniteQuery`] for a non-finite eye; [`crate::Error::IndexOutOfRange`] when the range
 /// passes `n` (the field's point count) or the cloud's end.
-#[inline(always)]
-pub fn for_each_view_block<L: Lane, K>(
+#[inline]
+pub fn for_each_view_block<K>(
     cloud: &PointCloud,
     n: usize,
     eye: Vec3,
@@ -504,7 +182,7 @@ pub fn for_each_view_block<L: Lane, K>(
     mut kernel: K,
 ) -> Result<()>
 where
-    K: FnMut(usize, ViewLanes<L>) -> [L; 3],
+    K: FnMut(usize, ViewLanes) -> [f32x8; 3],
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
@@ -529,8 +207,8 @@ pub const AHEAD: usize = 2;
 ///
 /// # Errors
 /// As [`for_each_view_block`].
-#[inline(always)]
-pub fn for_each_view_block_ahead<L: Lane, S, P, K>(
+#[inline]
+pub fn for_each_view_block_ahead<S, P, K>(
     cloud: &PointCloud,
     n: usize,
     eye: Vec3,
@@ -540,8 +218,8 @@ pub fn for_each_view_block_ahead<L: Lane, S, P, K>(
     mut kernel: K,
 ) -> Result<()>
 where
-    P: FnMut(usize, ViewLanes<L>) -> S,
-    K: FnMut(usize, &S) -> [L; 3],
+    P: FnMut(usize, ViewLanes) -> S,
+    K: FnMut(usize, &S) -> [f32x8; 3],
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
@@ -586,13 +264,7 @@ pub fn prefetch<T>(value: &T) {
 
 /// The views of block `block`, lanes outside `start .. end` looking along the normal.
 #[inline(always)]
-fn block_views<L: Lane>(
-    cloud: &PointCloud,
-    eye: Vec3,
-    start: usize,
-    end: usize,
-    block: usize,
-) -> ViewLanes<L> {
+fn block_views(cloud: &PointCloud, eye: Vec3, start: usize, end: usize, block: usize) -> ViewLanes {
     let positions = cloud.positions();
     let normals = cloud.normals();
     let base = block * LANES;
@@ -600,7 +272,7 @@ fn block_views<L: Lane>(
         if let (Some([px, py, pz]), Some(n)) =
             (gather_block(positions, base), gather_block(normals, base))
         {
-            let e = |v: f32| L::splat(v);
+            let e = |v: f32| f32x8::splat(v);
             return ViewLanes::from_parts([e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz], n);
         }
         let p = std::array::from_fn(|k| positions[base + k]);
@@ -630,7 +302,7 @@ fn block_views<L: Lane>(
 
 /// Store the lanes of block `block` that fall in `out` (which starts at point `start`).
 #[inline(always)]
-fn store<L: Lane>(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [L; 3]) {
+fn store(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [f32x8; 3]) {
     let base = block * LANES;
     // A whole block with a slot after it: two 4x4 transposes and eight overlapping whole-vector
     // stores (each writes one float into the next slot, which the next store overwrites).
@@ -639,7 +311,7 @@ fn store<L: Lane>(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [
         .and_then(|at| wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(out).get_mut(3 * at..))
         .and_then(|s| s.first_chunk_mut::<{ 3 * LANES + 1 }>())
     {
-        let halves = |v: L| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v.to_wide());
+        let halves = |v: f32x8| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v);
         let ([r0, r1], [g0, g1], [b0, b1]) = (halves(r), halves(g), halves(b));
         let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
         let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
@@ -673,14 +345,8 @@ mod tests {
         v.try_normalize().unwrap_or(Vec3::Z)
     }
 
-    /// Both kinds of lanes against the scalar path.
     fn check(positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) {
-        check_on::<f32x8>(positions, normals, eye);
-        check_on::<Lanes8>(positions, normals, eye);
-    }
-
-    fn check_on<L: Lane>(positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) {
-        let v = ViewLanes::<L>::compute(positions, normals, eye);
+        let v = ViewLanes::compute(positions, normals, eye);
         for k in 0..LANES {
             let want = scalar_view(positions[k], normals[k], eye);
             let got = v.lane(k);
@@ -770,28 +436,8 @@ mod tests {
         for start in 0..n {
             for len in 0..=n - start {
                 let mut out = vec![[f32::NAN; 3]; len];
-                for_each_view_block::<f32x8, _>(&cloud, n, eye, start, &mut out, |_, v| {
-                    [v.x, v.y, v.z]
-                })
-                .unwrap();
-                let mut again = vec![[f32::NAN; 3]; len];
-                for_each_view_block::<Lanes8, _>(&cloud, n, eye, start, &mut again, |_, v| {
-                    [v.x, v.y, v.z]
-                })
-                .unwrap();
-                assert_eq!(
-                    out.iter()
-                        .flatten()
-                        .map(|v| v.to_bits())
-                        .collect::<Vec<_>>(),
-                    again
-                        .iter()
-                        .flatten()
-                        .map(|v| v.to_bits())
-                        .collect::<Vec<_>>(),
-                    "range {start}..{}: the two kinds of lanes",
-                    start + len
-                );
+                for_each_view_block(&cloud, n, eye, start, &mut out, |_, v| [v.x, v.y, v.z])
+                    .unwrap();
                 for (k, got) in out.iter().enumerate() {
                     let p = start + k;
                     let want = scalar_view(positions[p], normals[p], eye).to_array();

@@ -52,15 +52,6 @@ impl Real for plf_core::wide::f32x8 {
     }
 }
 
-/// The same for the lanes of the kernels compiled for AVX2 ([`plf_core::lanes::dispatch`]).
-impl Real for plf_core::lanes::Lanes8 {
-    const ZERO: Self = <Self as plf_core::lanes::Lane>::ZERO;
-    #[inline]
-    fn from_f64(x: f64) -> Self {
-        <Self as plf_core::lanes::Lane>::splat(x as f32)
-    }
-}
-
 /// Number of coefficients of order L: (L + 1)^2.
 #[inline]
 pub const fn sh_count(order: usize) -> usize {

@@ -2,14 +2,16 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, Lane, LaneTask, Lanes8, block_count, mat3_lanes};
+use plf_core::lanes::{LANES, block_count, byte_lanes, mat3_lanes};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
 use serde::{Deserialize, Serialize};
 
 use crate::basis::{Real, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
-use crate::quant::{Ac, Lanes, ShLane, ShQuantize, Store, StoredCoeffs};
+use crate::quant::{
+    Ac, Lanes, ShQuantize, Store, StoredCoeffs, code_lanes, f16_lanes, nibble_lanes, u16_lanes,
+};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 use plf_core::Budget;
 
@@ -119,7 +121,7 @@ struct Coded<'a, U> {
 /// codes above band 0 start within a block's; the zero codes as lanes.
 #[derive(Clone, Copy)]
 struct CodePlan {
-    zero: [f32; 2],
+    zero: [f32x8; 2],
     full: [usize; 3],
     slot: [usize; 3],
     from: [usize; 3],
@@ -484,7 +486,7 @@ impl ShField {
                 for (i, q) in ac.iter_mut().enumerate() {
                     *q = self.store.code(p, at + 1 + i) as f32;
                 }
-                colour[c] = coded_dot(order, basis, sums, |l| steps[l], zero, dc, ac, |&q| q);
+                colour[c] = coded_dot(order, basis, sums, steps, zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }
@@ -502,7 +504,7 @@ impl ShField {
         let n = sh_count(top);
         let (basis, sums) = buf[..2 * n].split_at_mut(n);
         self.lane_bases[top].eval([x, y, z], basis);
-        self.to_rgb_lanes(self.block_colour::<f32x8>(self.form(), b, top, basis, sums))
+        self.to_rgb_lanes(self.block_colour(self.form(), b, top, basis, sums))
     }
 
     /// The lane blocks of the stored form.
@@ -548,7 +550,7 @@ impl ShField {
     /// of its own per form, so that each form is its own instance of this function and of the
     /// driver (a form passed as a value would be one instance testing the form in every block).
     #[inline(always)]
-    fn batch<L: ShLane, C>(
+    fn batch<C>(
         &self,
         colour: C,
         cloud: &PointCloud,
@@ -557,75 +559,66 @@ impl ShField {
         out: &mut [[f32; 3]],
     ) -> Result<()>
     where
-        C: Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
+        C: Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
     {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[inline(always)]
-        fn fixed<L: ShLane, const N: usize>(
-            colour: &impl Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
+        fn fixed<const N: usize>(
+            colour: &impl Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
             top: usize,
             b: usize,
-            dir: [L; 3],
-        ) -> [L; 3] {
-            let mut basis = [<L as Lane>::ZERO; N];
-            let mut sums = [<L as Lane>::ZERO; 5];
+            dir: [f32x8; 3],
+        ) -> [f32x8; 3] {
+            let mut basis = [f32x8::ZERO; N];
+            let mut sums = [f32x8::ZERO; 5];
             closed_form(top, dir, &mut basis);
             colour(b, top, &basis, &mut sums)
         }
         let n = self.point_count();
-        self.with_lane_buffer(
-            #[inline(always)]
-            |buf: &mut [L], wide: &mut [f32x8]| {
-                for_each_view_block(
-                    cloud,
-                    n,
-                    eye,
-                    start,
-                    out,
-                    #[inline(always)]
-                    |b, v| {
-                        let top = usize::from(self.block_orders[b]);
-                        let dir = [v.x, v.y, v.z];
-                        let c = match top {
-                            0 => fixed::<L, 1>(&colour, 0, b, dir),
-                            1 => fixed::<L, 4>(&colour, 1, b, dir),
-                            2 => fixed::<L, 9>(&colour, 2, b, dir),
-                            3 => fixed::<L, 16>(&colour, 3, b, dir),
-                            4 => fixed::<L, 25>(&colour, 4, b, dir),
-                            _ => {
-                                // Above the closed forms, the recurrence on the portable lanes
-                                // (the same operations, so the same bits), its values moved over.
-                                let n = sh_count(top);
-                                let (basis, sums) = buf[..2 * n].split_at_mut(n);
-                                let wide = &mut wide[..n];
-                                self.lane_bases[top].eval(dir.map(L::to_wide), wide);
-                                for (y, w) in basis.iter_mut().zip(wide.iter()) {
-                                    *y = L::from_wide(*w);
-                                }
-                                colour(b, top, basis, sums)
-                            }
-                        };
-                        self.to_rgb_lanes(c)
-                    },
-                )
-            },
-        )
+        self.with_lane_buffer(|buf| {
+            for_each_view_block(
+                cloud,
+                n,
+                eye,
+                start,
+                out,
+                #[inline(always)]
+                |b, v| {
+                    let top = usize::from(self.block_orders[b]);
+                    let dir = [v.x, v.y, v.z];
+                    let c = match top {
+                        0 => fixed::<1>(&colour, 0, b, dir),
+                        1 => fixed::<4>(&colour, 1, b, dir),
+                        2 => fixed::<9>(&colour, 2, b, dir),
+                        3 => fixed::<16>(&colour, 3, b, dir),
+                        4 => fixed::<25>(&colour, 4, b, dir),
+                        _ => {
+                            let n = sh_count(top);
+                            let (basis, sums) = buf[..2 * n].split_at_mut(n);
+                            self.lane_bases[top].eval(dir, basis);
+                            colour(b, top, basis, sums)
+                        }
+                    };
+                    self.to_rgb_lanes(c)
+                },
+            )
+        })
     }
 
     /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`
     /// (`sums` is room for the band sums), from the coefficients in `form`.
     #[inline(always)]
-    fn block_colour<L: ShLane>(
+    fn block_colour(
         &self,
         form: Form<'_>,
         b: usize,
         top: usize,
-        basis: &[L],
-        sums: &mut [L],
-    ) -> [L; 3] {
+        basis: &[f32x8],
+        sums: &mut [f32x8],
+    ) -> [f32x8; 3] {
         let n = basis.len();
         let st = self.stride();
-        let mut colour = [<L as Lane>::ZERO; 3];
+        let mut colour = [f32x8::ZERO; 3];
         let mut at = 0;
         match form {
             Form::Empty => {}
@@ -636,19 +629,9 @@ impl ShField {
                     // compiler in an order's own kernel) coefficients.
                     colour[c] = if count >= n {
                         let v = &v[..n];
-                        channel_dot(
-                            n,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_wide(v[k]),
-                        )
+                        channel_dot(n, basis, |k| v[k])
                     } else {
-                        channel_dot(
-                            count,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_wide(v[k]),
-                        )
+                        channel_dot(count, basis, |k| v[k])
                     };
                     at += count;
                 }
@@ -658,19 +641,9 @@ impl ShField {
                     let v = &v[b * st + at..];
                     colour[c] = if count >= n {
                         let v = &v[..n];
-                        channel_dot(
-                            n,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_f16(v[k]),
-                        )
+                        channel_dot(n, basis, |k| f16_lanes(v[k]))
                     } else {
-                        channel_dot(
-                            count,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_f16(v[k]),
-                        )
+                        channel_dot(count, basis, |k| f16_lanes(v[k]))
                     };
                     at += count;
                 }
@@ -680,43 +653,23 @@ impl ShField {
                 let mut from = 0;
                 for (c, &count) in self.counts.iter().enumerate() {
                     // Band 0 as (q - z) step, the bands above it from the points' entries.
-                    let step = L::from_wide(self.store.dc_step_lanes(c));
-                    let dc = (L::from_u16s(dc[b * 3 + c]) - L::splat(32767.0)) * step;
-                    colour[c] = channel_dot(
-                        count.min(n),
-                        basis,
-                        #[inline(always)]
-                        |k| match k {
-                            0 => dc,
-                            k => L::new(std::array::from_fn(|l| {
-                                cb.entries[idx[l] * cb.dim + from + k - 1]
-                            })),
-                        },
-                    );
+                    let step = self.store.dc_step_lanes(c);
+                    let dc = (code_lanes(u16_lanes(dc[b * 3 + c])) - f32x8::splat(32767.0)) * step;
+                    colour[c] = channel_dot(count.min(n), basis, |k| match k {
+                        0 => dc,
+                        k => f32x8::new(std::array::from_fn(|l| {
+                            cb.entries[idx[l] * cb.dim + from + k - 1]
+                        })),
+                    });
                     from += count - 1;
                 }
             }
             Form::Bytes(codes) => {
-                colour = self.coded_block(
-                    b,
-                    top,
-                    basis,
-                    sums,
-                    codes,
-                    #[inline(always)]
-                    |&q| L::from_bytes(q),
-                );
+                colour = self.coded_block(b, top, basis, sums, codes, |&q| byte_lanes(q));
             }
             Form::Nibbles(codes) => {
-                colour = self.coded_block(
-                    b,
-                    top,
-                    basis,
-                    sums,
-                    codes,
-                    #[inline(always)]
-                    |&q| L::from_nibbles(q),
-                );
+                colour =
+                    self.coded_block(b, top, basis, sums, codes, |&q| code_lanes(nibble_lanes(q)));
             }
         }
         colour
@@ -725,33 +678,40 @@ impl ShField {
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
     /// `ac` (`stride - 3` per block) by `decode`.
     #[inline(always)]
-    fn coded_block<L: ShLane, U>(
+    fn coded_block<U>(
         &self,
         b: usize,
         top: usize,
-        basis: &[L],
-        sums: &mut [L],
+        basis: &[f32x8],
+        sums: &mut [f32x8],
         codes: Coded<'_, U>,
-        decode: impl Fn(&U) -> L,
-    ) -> [L; 3] {
+        decode: impl Fn(&U) -> f32x8,
+    ) -> [f32x8; 3] {
         band_sums(top, basis, sums);
         let Coded { dc, ac, plan } = codes;
         let block = b * plan.per_block;
-        let zero = plan.zero.map(L::splat);
-        let mut colour = [<L as Lane>::ZERO; 3];
+        let mut colour = [f32x8::ZERO; 3];
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
-            let step = |l: usize| L::from_wide(steps[l]);
-            let dc = L::from_u16s(dc[b * 3 + c]);
+            let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
             let from = block + plan.from[c];
             // A channel holding the block's whole order runs `top` (known to the compiler in an
             // order's own kernel) bands.
             *colour = if full >= top {
                 let ac = &ac[from..from + sh_count(top) - 1];
-                coded_dot(top, basis, sums, step, zero, dc, ac, &decode)
+                coded_dot(top, basis, sums, steps, plan.zero, dc, ac, &decode)
             } else {
-                coded_dot(full, basis, sums, step, zero, dc, &ac[from..], &decode)
+                coded_dot(
+                    full,
+                    basis,
+                    sums,
+                    steps,
+                    plan.zero,
+                    dc,
+                    &ac[from..],
+                    &decode,
+                )
             };
         }
         colour
@@ -770,7 +730,7 @@ impl ShField {
             next += full[c] + 1;
         }
         CodePlan {
-            zero: [form.zero(0) as f32, form.zero(1) as f32],
+            zero: [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat),
             full,
             slot,
             from,
@@ -780,7 +740,7 @@ impl ShField {
 
     /// The conversion of a block's colour from the plan's space to RGB (none for an RGB plan).
     #[inline(always)]
-    fn to_rgb_lanes<L: Lane>(&self, c: [L; 3]) -> [L; 3] {
+    fn to_rgb_lanes(&self, c: [f32x8; 3]) -> [f32x8; 3] {
         match &self.rgb {
             Some(m) => mat3_lanes(m, c),
             None => c,
@@ -799,19 +759,14 @@ impl ShField {
         }
     }
 
-    /// Room for the basis values and band sums of the largest order as lanes `L`, and for the
-    /// basis values on the portable lanes (the recurrence's, above the closed forms).
-    #[inline(always)]
-    fn with_lane_buffer<L: Lane, R>(&self, f: impl FnOnce(&mut [L], &mut [f32x8]) -> R) -> R {
+    fn with_lane_buffer<R>(&self, f: impl FnOnce(&mut [f32x8]) -> R) -> R {
         let n = 2 * sh_count(self.max_order);
         if n <= STACK_LANE_BASIS {
-            let mut stack = [<L as Lane>::ZERO; STACK_LANE_BASIS];
-            let mut wide = [f32x8::ZERO; STACK_LANE_BASIS / 2];
-            f(&mut stack, &mut wide)
+            let mut stack = [f32x8::ZERO; STACK_LANE_BASIS];
+            f(&mut stack)
         } else {
-            let mut heap = vec![<L as Lane>::ZERO; n];
-            let mut wide = vec![f32x8::ZERO; n / 2];
-            f(&mut heap, &mut wide)
+            let mut heap = vec![f32x8::ZERO; n];
+            f(&mut heap)
         }
     }
 }
@@ -861,20 +816,20 @@ fn coded_dot<T: Real, U>(
     order: usize,
     basis: &[T],
     sums: &[T],
-    steps: impl Fn(usize) -> T,
+    steps: &[T],
     zero: [T; 2],
     dc: T,
     ac: &[U],
     decode: impl Fn(&U) -> T,
 ) -> T {
-    let mut acc = steps(0) * (dc * basis[0] - zero[0] * sums[0]);
-    for (l, &sum) in sums.iter().enumerate().take(order + 1).skip(1) {
+    let mut acc = steps[0] * (dc * basis[0] - zero[0] * sums[0]);
+    for l in 1..=order {
         let (lo, hi) = (l * l, (l + 1) * (l + 1));
         let mut band = T::ZERO;
         for (&y, q) in basis[lo..hi].iter().zip(&ac[lo - 1..hi - 1]) {
             band = band + decode(q) * y;
         }
-        acc = acc + steps(l) * (band - zero[1] * sum);
+        acc = acc + steps[l] * (band - zero[1] * sums[l]);
     }
     acc
 }
@@ -895,58 +850,13 @@ impl Reconstructor for ShField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        plf_core::lanes::dispatch(Batch {
-            field: self,
-            cloud,
-            eye,
-            start,
-            out,
-        })
-    }
-}
-
-/// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
-/// best lanes of the CPU.
-struct Batch<'a> {
-    field: &'a ShField,
-    cloud: &'a PointCloud,
-    eye: Vec3,
-    start: usize,
-    out: &'a mut [[f32; 3]],
-}
-
-impl LaneTask for Batch<'_> {
-    type Output = Result<()>;
-
-    #[inline(always)]
-    fn run_wide(self) -> Result<()> {
-        self.run_on::<f32x8>()
-    }
-
-    #[inline(always)]
-    fn run_lanes8(self) -> Result<()> {
-        self.run_on::<Lanes8>()
-    }
-}
-
-impl Batch<'_> {
-    /// The batch on lanes `L`: one loop per stored form, the form fixed inside it (a closure
-    /// type per form).
-    #[inline(always)]
-    fn run_on<L: ShLane>(self) -> Result<()> {
-        let Self {
-            field,
-            cloud,
-            eye,
-            start,
-            out,
-        } = self;
+        // One loop per stored form, the form fixed inside it (a closure type per form).
         macro_rules! with_form {
             ($form:expr) => {
-                field.batch::<L, _>(
+                self.batch(
                     #[inline(always)]
-                    |b, top, basis: &[L], sums: &mut [L]| {
-                        field.block_colour($form, b, top, basis, sums)
+                    |b, top, basis: &[f32x8], sums: &mut [f32x8]| {
+                        self.block_colour($form, b, top, basis, sums)
                     },
                     cloud,
                     eye,
@@ -955,7 +865,7 @@ impl Batch<'_> {
                 )
             };
         }
-        match field.form() {
+        match self.form() {
             Form::Empty => with_form!(Form::Empty),
             Form::F32(v) => with_form!(Form::F32(v)),
             Form::F16(v) => with_form!(Form::F16(v)),

@@ -15,11 +15,9 @@
 //! with the lanes' own arithmetic, the single-point path with the same IEEE operations on one
 //! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
 
-use plf_core::lanes::{LANES, Lane, Lanes8, block_count};
+use plf_core::lanes::{LANES, block_count};
 use plf_core::wide::{bytemuck::cast, f32x8, i16x8, i32x8, u8x16, u16x8, u64x2};
 use plf_core::{Error, Result};
-
-use crate::basis::Real;
 use serde::{Deserialize, Serialize};
 
 /// How an SH field stores its coefficients.
@@ -238,49 +236,6 @@ pub(crate) fn nibble_lanes(n: [u8; LANES / 2]) -> i32x8 {
     let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
     let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
     ((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even)
-}
-
-/// The lanes the SH kernels run on ([`plf_core::lanes::dispatch`]), with the decodings of the
-/// stored forms: the same values from either kind of lanes.
-pub(crate) trait ShLane: Lane + Real {
-    /// f16 bits as floats ([`f16_lanes`]).
-    fn from_f16(h: [u16; LANES]) -> Self;
-    /// 16-bit codes as floats.
-    fn from_u16s(q: [u16; LANES]) -> Self;
-    /// Nibble codes as floats ([`nibble_lanes`]).
-    fn from_nibbles(n: [u8; LANES / 2]) -> Self;
-}
-
-impl ShLane for f32x8 {
-    #[inline(always)]
-    fn from_f16(h: [u16; LANES]) -> Self {
-        f16_lanes(h)
-    }
-    #[inline(always)]
-    fn from_u16s(q: [u16; LANES]) -> Self {
-        code_lanes(u16_lanes(q))
-    }
-    #[inline(always)]
-    fn from_nibbles(n: [u8; LANES / 2]) -> Self {
-        code_lanes(nibble_lanes(n))
-    }
-}
-
-impl ShLane for Lanes8 {
-    #[inline(always)]
-    fn from_f16(h: [u16; LANES]) -> Self {
-        Lanes8::from_lanes(|k| f16_scalar(h[k]))
-    }
-    #[inline(always)]
-    fn from_u16s(q: [u16; LANES]) -> Self {
-        Lanes8::from_lanes(|k| f32::from(q[k]))
-    }
-    #[inline(always)]
-    fn from_nibbles(n: [u8; LANES / 2]) -> Self {
-        Lanes8(std::array::from_fn(|k| {
-            f32::from((n[k / 2] >> (4 * (k % 2))) & 15)
-        }))
-    }
 }
 
 impl Store {
