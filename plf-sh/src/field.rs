@@ -541,14 +541,12 @@ impl ShField {
 
     /// The batch over `out` with the kernel of one stored form: per block, the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
-    /// in the plan's space ([`ShField::block_colour`]), then the conversion to RGB. Inlined into
-    /// each caller with its form fixed, so that every form gets a loop of its own with nothing
-    /// of the others in it; blocks of order 4 or less take a copy of the kernel made for their
-    /// order (the basis in closed form, every loop over bands and coefficients of known length).
-    ///
-    /// `colour(b, top, basis, sums)` is [`ShField::block_colour`] with the form fixed: a closure
-    /// of its own per form, so that each form is its own instance of this function and of the
-    /// driver (a form passed as a value would be one instance testing the form in every block).
+    /// in the plan's space, `colour(b, top, basis, sums)`, then the conversion to RGB. `colour`
+    /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
+    /// that every form gets its own instance of this loop and of the driver with nothing of the
+    /// others in it (a form passed as a value made one instance that tested it in every block).
+    /// Blocks of order 4 or less take a copy of the kernel made for their order (the basis in
+    /// closed form, every loop over bands and coefficients of known length).
     #[inline(always)]
     fn batch<C>(
         &self,
