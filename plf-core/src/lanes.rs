@@ -6,13 +6,19 @@
 //! `j` of the eight points of a block side by side), so that a batch reads each block as one
 //! contiguous run and evaluates eight points with one vector instruction per step.
 //!
-//! The lane arithmetic is [`wide::f32x8`]: portable, compiled to AVX when the build enables it
-//! (`-C target-cpu=native`) and to two SSE halves otherwise. The view directions it computes are
-//! bit-identical to the scalar path ([`crate::frame`]): the same IEEE operations in the same order,
-//! with the branches of the horizon rule turned into lane selects.
+//! The lane arithmetic is the trait [`Lane`], with two kinds: [`wide::f32x8`], portable (compiled
+//! to AVX when the build enables it, `-C target-cpu=native`, and to two SSE halves otherwise), and
+//! on x86-64 [`V3Lanes`], one AVX register per operation, which [`dispatch`] picks at run time
+//! when the CPU has AVX2 (`PLF_SIMD=portable` turns that off). A kernel written over [`Lane`] is
+//! built for both. The view directions either computes are bit-identical to the scalar path
+//! ([`crate::frame`]): the same IEEE operations in the same order (no fused multiply-adds), with
+//! the branches of the horizon rule turned into lane selects.
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
 use glam::Vec3;
-use wide::{f32x4, f32x8};
+use wide::bytemuck::cast;
+use wide::{f32x4, f32x8, i16x8, i32x8, u8x16, u16x8, u64x2};
 
 use crate::Result;
 use crate::points::PointCloud;
@@ -26,16 +32,428 @@ pub const fn block_count(n: usize) -> usize {
     n.div_ceil(LANES)
 }
 
+/// The arithmetic of eight lanes that the batch kernels are written in, so that each kernel is
+/// built once per kind of lanes: on [`wide::f32x8`] (portable) and, on x86-64, on [`V3Lanes`]
+/// (AVX2, chosen at run time by [`dispatch`]). Every operation is the IEEE operation of `f32`
+/// per lane, so every kind agrees bit for bit with the scalar path. Masks are lanes of all ones
+/// or all zeros.
+///
+/// Lanes are made from an [`Lane::Isa`]: nothing for the portable lanes, the proof that the CPU
+/// has the instructions for lanes that need them (so no value of such lanes exists on a CPU
+/// without them). [`Lane::isa`] gives it back from any lanes at hand.
+pub trait Lane:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + BitAnd<Output = Self>
+    + BitOr<Output = Self>
+    + Send
+    + Sync
+    + 'static
+{
+    /// What making lanes of this kind takes.
+    type Isa: Copy + Send + Sync;
+    /// The [`Lane::Isa`] these lanes were made with.
+    fn isa(self) -> Self::Isa;
+    /// `v` in every lane.
+    fn splat(isa: Self::Isa, v: f32) -> Self;
+    /// Zero in every lane.
+    #[inline(always)]
+    fn zero(isa: Self::Isa) -> Self {
+        Self::splat(isa, 0.0)
+    }
+    /// One in every lane.
+    #[inline(always)]
+    fn one(isa: Self::Isa) -> Self {
+        Self::splat(isa, 1.0)
+    }
+    /// The lanes from an array.
+    fn new(isa: Self::Isa, v: [f32; LANES]) -> Self;
+    /// The lanes as an array.
+    fn to_array(self) -> [f32; LANES];
+    /// The same lanes from a [`wide::f32x8`] (how fields store their lane blocks).
+    fn from_wide(isa: Self::Isa, v: f32x8) -> Self;
+    /// The same lanes as a [`wide::f32x8`].
+    fn to_wide(self) -> f32x8;
+    /// Correctly rounded square root per lane.
+    fn sqrt(self) -> Self;
+    /// The mask of `self > other`.
+    fn simd_gt(self, other: Self) -> Self;
+    /// The mask of `self < other`.
+    fn simd_lt(self, other: Self) -> Self;
+    /// With `self` a mask: `if_true` where it is set, `if_false` elsewhere.
+    fn select(self, if_true: Self, if_false: Self) -> Self;
+    /// With `self` a mask: whether every lane is set.
+    fn all(self) -> bool;
+    /// The magnitude of `self` with the sign of `sign`.
+    fn copysign(self, sign: Self) -> Self;
+    /// The mask of the finite lanes.
+    fn is_finite(self) -> Self;
+    /// Bytes as floats (0 to 255), the decoding of 8-bit codes.
+    fn from_bytes(isa: Self::Isa, q: [u8; LANES]) -> Self;
+    /// 16-bit codes as floats (0 to 65535).
+    fn from_u16s(isa: Self::Isa, q: [u16; LANES]) -> Self;
+    /// Nibbles as floats (0 to 15): lane 2i from the low half of byte i, lane 2i + 1 from its
+    /// high half.
+    fn from_nibbles(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
+    /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
+    /// fields store; see [`f16_scalar`]).
+    fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
+}
+
+/// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
+const F16_SCALE: f32 = 5.192_297e33;
+
+/// One lane of [`Lane::from_f16s`], by the same operations: the magnitude bits moved into an
+/// f32's place and scaled by 2^112 (exact for normal numbers and zeros), the sign put back.
+#[inline]
+pub fn f16_scalar(h: u16) -> f32 {
+    let h = u32::from(h);
+    let magnitude = f32::from_bits((h & 0x7fff) << 13) * F16_SCALE;
+    f32::from_bits(magnitude.to_bits() | ((h & 0x8000) << 16))
+}
+
+impl Lane for f32x8 {
+    type Isa = ();
+    #[inline(always)]
+    fn isa(self) {}
+    #[inline(always)]
+    fn splat((): (), v: f32) -> Self {
+        f32x8::splat(v)
+    }
+    #[inline(always)]
+    fn new((): (), v: [f32; LANES]) -> Self {
+        f32x8::new(v)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; LANES] {
+        f32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn from_wide((): (), v: f32x8) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn to_wide(self) -> f32x8 {
+        self
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32x8::sqrt(self)
+    }
+    #[inline(always)]
+    fn simd_gt(self, other: Self) -> Self {
+        f32x8::simd_gt(self, other)
+    }
+    #[inline(always)]
+    fn simd_lt(self, other: Self) -> Self {
+        f32x8::simd_lt(self, other)
+    }
+    #[inline(always)]
+    fn select(self, if_true: Self, if_false: Self) -> Self {
+        f32x8::select(self, if_true, if_false)
+    }
+    #[inline(always)]
+    fn all(self) -> bool {
+        f32x8::all(self)
+    }
+    #[inline(always)]
+    fn copysign(self, sign: Self) -> Self {
+        f32x8::copysign(self, sign)
+    }
+    #[inline(always)]
+    fn is_finite(self) -> Self {
+        f32x8::is_finite(self)
+    }
+    #[inline(always)]
+    fn from_bytes((): (), q: [u8; LANES]) -> Self {
+        byte_lanes(q)
+    }
+    #[inline(always)]
+    fn from_u16s((): (), q: [u16; LANES]) -> Self {
+        f32x8::from_i32x8(i32x8::from_u16x8(u16x8::new(q)))
+    }
+    #[inline(always)]
+    fn from_nibbles((): (), n: [u8; LANES / 2]) -> Self {
+        let b = cast::<_, u8x16>(u64x2::new([u64::from(u32::from_le_bytes(n)), 0]));
+        // Every byte twice (lanes 2i and 2i + 1 both hold byte i), then the low nibble in the
+        // even lanes and the high nibble in the odd ones.
+        let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
+        let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
+        f32x8::from_i32x8(((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even))
+    }
+    #[inline(always)]
+    fn from_f16s((): (), h: [u16; LANES]) -> Self {
+        let h = i32x8::from_u16x8(u16x8::new(h));
+        let magnitude =
+            cast::<_, f32x8>((h & i32x8::splat(0x7fff)) << 13) * f32x8::splat(F16_SCALE);
+        let sign = (h & i32x8::splat(0x8000)) << 16;
+        cast(cast::<_, i32x8>(magnitude) | sign)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use v3::V3Lanes;
+
+#[cfg(target_arch = "x86_64")]
+mod v3 {
+    use std::arch::x86_64::{__m128i, __m256, __m256i};
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
+
+    use pulp::x86::V3;
+    use wide::bytemuck::cast;
+    use wide::f32x8;
+
+    use super::{F16_SCALE, LANES, Lane};
+
+    /// Eight lanes in one AVX register, every operation one AVX or AVX2 instruction through
+    /// the token of x86-64-v3 it carries ([`pulp::x86::V3`], which exists only on a CPU that
+    /// has those instructions, so no `unsafe` is needed here). The kernels run on these inside
+    /// the function compiled for that level that [`super::dispatch`] calls, where every
+    /// operation inlines to its instruction.
+    #[derive(Debug, Clone, Copy)]
+    pub struct V3Lanes {
+        v: __m256,
+        simd: V3,
+    }
+
+    impl V3Lanes {
+        #[inline(always)]
+        fn of(&self, v: __m256) -> Self {
+            Self { v, simd: self.simd }
+        }
+        #[inline(always)]
+        fn ints(simd: V3, v: __m256i) -> Self {
+            Self {
+                v: simd.avx._mm256_cvtepi32_ps(v),
+                simd,
+            }
+        }
+        #[inline(always)]
+        fn bits(&self) -> __m256i {
+            self.simd.avx._mm256_castps_si256(self.v)
+        }
+        #[inline(always)]
+        fn from_bits(simd: V3, v: __m256i) -> Self {
+            Self {
+                v: simd.avx._mm256_castsi256_ps(v),
+                simd,
+            }
+        }
+    }
+
+    macro_rules! v3_op {
+        ($tr:ident, $f:ident, $op:ident) => {
+            impl $tr for V3Lanes {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: Self) -> Self {
+                    self.of(self.simd.avx.$op(self.v, o.v))
+                }
+            }
+        };
+    }
+    v3_op!(Add, add, _mm256_add_ps);
+    v3_op!(Sub, sub, _mm256_sub_ps);
+    v3_op!(Mul, mul, _mm256_mul_ps);
+    v3_op!(Div, div, _mm256_div_ps);
+    v3_op!(BitAnd, bitand, _mm256_and_ps);
+    v3_op!(BitOr, bitor, _mm256_or_ps);
+
+    impl Neg for V3Lanes {
+        type Output = Self;
+        #[inline(always)]
+        fn neg(self) -> Self {
+            let sign = self.simd.avx._mm256_set1_ps(-0.0);
+            self.of(self.simd.avx._mm256_xor_ps(self.v, sign))
+        }
+    }
+
+    impl Lane for V3Lanes {
+        type Isa = V3;
+        #[inline(always)]
+        fn isa(self) -> V3 {
+            self.simd
+        }
+        #[inline(always)]
+        fn splat(simd: V3, v: f32) -> Self {
+            Self {
+                v: simd.avx._mm256_set1_ps(v),
+                simd,
+            }
+        }
+        #[inline(always)]
+        fn new(simd: V3, v: [f32; LANES]) -> Self {
+            Self { v: cast(v), simd }
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; LANES] {
+            cast(self.v)
+        }
+        #[inline(always)]
+        fn from_wide(simd: V3, v: f32x8) -> Self {
+            Self { v: cast(v), simd }
+        }
+        #[inline(always)]
+        fn to_wide(self) -> f32x8 {
+            cast(self.v)
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            self.of(self.simd.avx._mm256_sqrt_ps(self.v))
+        }
+        #[inline(always)]
+        fn simd_gt(self, other: Self) -> Self {
+            // Ordered, quiet: false where either is NaN, as `>` per lane.
+            self.of(self.simd.avx._mm256_cmp_ps::<30>(self.v, other.v))
+        }
+        #[inline(always)]
+        fn simd_lt(self, other: Self) -> Self {
+            self.of(self.simd.avx._mm256_cmp_ps::<17>(self.v, other.v))
+        }
+        #[inline(always)]
+        fn select(self, if_true: Self, if_false: Self) -> Self {
+            self.of(self
+                .simd
+                .avx
+                ._mm256_blendv_ps(if_false.v, if_true.v, self.v))
+        }
+        #[inline(always)]
+        fn all(self) -> bool {
+            self.simd.avx._mm256_movemask_ps(self.v) == 0xff
+        }
+        #[inline(always)]
+        fn copysign(self, sign: Self) -> Self {
+            let avx = self.simd.avx;
+            let s = avx._mm256_set1_ps(-0.0);
+            self.of(avx._mm256_or_ps(
+                avx._mm256_andnot_ps(s, self.v),
+                avx._mm256_and_ps(s, sign.v),
+            ))
+        }
+        #[inline(always)]
+        fn is_finite(self) -> Self {
+            // |x| < infinity: false for the infinities and (ordered) for NaN.
+            let avx = self.simd.avx;
+            let magnitude = avx._mm256_andnot_ps(avx._mm256_set1_ps(-0.0), self.v);
+            self.of(avx._mm256_cmp_ps::<17>(magnitude, avx._mm256_set1_ps(f32::INFINITY)))
+        }
+        #[inline(always)]
+        fn from_bytes(simd: V3, q: [u8; LANES]) -> Self {
+            let q: __m128i = cast([u64::from_le_bytes(q), 0]);
+            Self::ints(simd, simd.avx2._mm256_cvtepu8_epi32(q))
+        }
+        #[inline(always)]
+        fn from_u16s(simd: V3, q: [u16; LANES]) -> Self {
+            Self::ints(simd, simd.avx2._mm256_cvtepu16_epi32(cast(q)))
+        }
+        #[inline(always)]
+        fn from_nibbles(simd: V3, n: [u8; LANES / 2]) -> Self {
+            let b: __m128i = cast([u64::from(u32::from_le_bytes(n)), 0]);
+            // Every byte twice, then per lane a shift by 0 (even lanes) or 4 (odd) and the
+            // low four bits.
+            let x = simd
+                .avx2
+                ._mm256_cvtepu8_epi32(simd.sse2._mm_unpacklo_epi8(b, b));
+            let shift = simd.avx._mm256_setr_epi32(0, 4, 0, 4, 0, 4, 0, 4);
+            let x = simd.avx2._mm256_srlv_epi32(x, shift);
+            Self::ints(
+                simd,
+                simd.avx2
+                    ._mm256_and_si256(x, simd.avx._mm256_set1_epi32(15)),
+            )
+        }
+        #[inline(always)]
+        fn from_f16s(simd: V3, h: [u16; LANES]) -> Self {
+            let (avx, avx2) = (simd.avx, simd.avx2);
+            let h = avx2._mm256_cvtepu16_epi32(cast(h));
+            let bits = avx2
+                ._mm256_slli_epi32::<13>(avx2._mm256_and_si256(h, avx._mm256_set1_epi32(0x7fff)));
+            let magnitude = Self::from_bits(simd, bits) * Self::splat(simd, F16_SCALE);
+            let sign = avx2
+                ._mm256_slli_epi32::<16>(avx2._mm256_and_si256(h, avx._mm256_set1_epi32(0x8000)));
+            Self::from_bits(simd, avx2._mm256_or_si256(magnitude.bits(), sign))
+        }
+    }
+}
+
+/// A batch written once over [`Lane`], that [`dispatch`] runs on the best lanes the CPU has:
+/// each method runs it on one kind of lanes (typically `self.run::<f32x8>(())` and
+/// `self.run::<V3Lanes>(simd)` of the task's own generic function, which may ask more of its
+/// lanes than [`Lane`]).
+pub trait LaneTask {
+    /// What the batch returns.
+    type Output;
+    /// The batch on [`wide::f32x8`].
+    fn run_wide(self) -> Self::Output;
+    /// The batch on [`V3Lanes`] (called inside a function compiled for x86-64-v3).
+    #[cfg(target_arch = "x86_64")]
+    fn run_v3(self, simd: pulp::x86::V3) -> Self::Output;
+}
+
+/// The lane arithmetic [`dispatch`] chose for this process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LaneIsa {
+    /// [`wide::f32x8`] as this build compiled it (SSE2 halves on a baseline x86-64 build).
+    Portable,
+    /// [`V3Lanes`] in functions compiled for x86-64-v3 (AVX2), found on this CPU at run time.
+    X86V3,
+}
+
+/// The lane arithmetic of this process: [`LaneIsa::X86V3`] when the CPU has AVX2 (and FMA,
+/// BMI and the rest of x86-64-v3), unless the environment variable `PLF_SIMD` is `portable`;
+/// otherwise [`LaneIsa::Portable`]. Decided once.
+pub fn lane_isa() -> LaneIsa {
+    static ISA: std::sync::OnceLock<LaneIsa> = std::sync::OnceLock::new();
+    *ISA.get_or_init(|| {
+        let portable = std::env::var_os("PLF_SIMD").is_some_and(|v| v == "portable");
+        #[cfg(target_arch = "x86_64")]
+        if !portable && pulp::x86::V3::is_available() {
+            return LaneIsa::X86V3;
+        }
+        let _ = portable;
+        LaneIsa::Portable
+    })
+}
+
+/// Runs `task` on the lanes of [`lane_isa`]: on x86-64-v3, as [`V3Lanes`] inside a function
+/// compiled for it (the CPU's features detected at run time, so one build serves every x86-64
+/// machine at its best); elsewhere on [`wide::f32x8`]. The results are the same bits either way.
+#[inline(always)]
+pub fn dispatch<T: LaneTask>(task: T) -> T::Output {
+    dispatch_on(lane_isa(), task)
+}
+
+/// [`dispatch`] on lanes of `isa` (for tests and benchmarks that compare the kinds): portable
+/// where `isa` is not available on this CPU.
+#[inline(always)]
+pub fn dispatch_on<T: LaneTask>(isa: LaneIsa, task: T) -> T::Output {
+    #[cfg(target_arch = "x86_64")]
+    if isa == LaneIsa::X86V3
+        && let Some(simd) = pulp::x86::V3::try_new()
+    {
+        return simd.vectorize(
+            #[inline(always)]
+            || task.run_v3(simd),
+        );
+    }
+    let _ = isa;
+    task.run_wide()
+}
+
 /// Local view directions (unit, z >= 0, as [`view_direction`] returns) of the points of one
 /// block, one lane per point.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ViewLanes {
+pub struct ViewLanes<L = f32x8> {
     /// Tangent coordinate.
-    pub x: f32x8,
+    pub x: L,
     /// Bitangent coordinate.
-    pub y: f32x8,
+    pub y: L,
     /// Normal coordinate.
-    pub z: f32x8,
+    pub z: L,
 }
 
 impl ViewLanes {
@@ -44,20 +462,33 @@ impl ViewLanes {
     /// point's frame, the horizon rule; the view along the normal when the eye is at the point).
     #[inline(always)]
     pub fn compute(positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) -> Self {
-        let [px, py, pz] = gather(&positions);
-        let e = |v: f32| f32x8::splat(v);
+        Self::compute_on((), positions, normals, eye)
+    }
+}
+
+impl<L: Lane> ViewLanes<L> {
+    /// [`ViewLanes::compute`] on lanes `L`.
+    #[inline(always)]
+    pub fn compute_on(
+        isa: L::Isa,
+        positions: [Vec3; LANES],
+        normals: [Vec3; LANES],
+        eye: Vec3,
+    ) -> Self {
+        let [px, py, pz] = gather(isa, &positions);
+        let e = |v: f32| L::splat(isa, v);
         Self::from_parts(
             [e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz],
-            gather(&normals),
+            gather(isa, &normals),
         )
     }
 
     /// As [`ViewLanes::compute`], from the unnormalised eye directions `eye - position` and the
     /// unit normals, as lanes.
     #[inline(always)]
-    pub fn from_parts([dx, dy, dz]: [f32x8; 3], [nx, ny, nz]: [f32x8; 3]) -> Self {
-        let one = f32x8::ONE;
-        let zero = f32x8::ZERO;
+    pub fn from_parts([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
+        let one = L::one(dx.isa());
+        let zero = L::zero(dx.isa());
         // glam's try_normalize: rcp = 1 / sqrt(d.d); valid when finite and positive.
         let rcp = one / (dx * dx + dy * dy + dz * dz).sqrt();
         let valid = rcp.is_finite() & rcp.simd_gt(zero);
@@ -108,9 +539,9 @@ impl ViewLanes {
     #[inline]
     pub fn lane(&self, k: usize) -> Vec3 {
         Vec3::new(
-            self.x.as_array()[k],
-            self.y.as_array()[k],
-            self.z.as_array()[k],
+            self.x.to_array()[k],
+            self.y.to_array()[k],
+            self.z.to_array()[k],
         )
     }
 }
@@ -119,24 +550,24 @@ impl ViewLanes {
 /// vectors, by whole-vector loads and two 4x4 transposes instead of 24 scalar inserts; `None`
 /// when `v` holds no vector past them (a load reads one float past each vector).
 #[inline(always)]
-fn gather_block(v: &[Vec3], base: usize) -> Option<[f32x8; 3]> {
+fn gather_block<L: Lane>(isa: L::Isa, v: &[Vec3], base: usize) -> Option<[L; 3]> {
     let c = wide::bytemuck::cast_slice::<Vec3, f32>(v)
         .get(3 * base..)?
         .first_chunk::<{ 3 * LANES + 1 }>()?;
     let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
     let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
     let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
-    let join = |lo: f32x4, hi: f32x4| wide::bytemuck::cast::<[f32x4; 2], f32x8>([lo, hi]);
+    let join = |lo: f32x4, hi: f32x4| L::from_wide(isa, cast::<[f32x4; 2], f32x8>([lo, hi]));
     Some([join(x0, x1), join(y0, y1), join(z0, z1)])
 }
 
 /// The x, y and z coordinates of eight vectors as three lane vectors.
 #[inline(always)]
-fn gather(v: &[Vec3; LANES]) -> [f32x8; 3] {
+fn gather<L: Lane>(isa: L::Isa, v: &[Vec3; LANES]) -> [L; 3] {
     [
-        f32x8::new(std::array::from_fn(|k| v[k].x)),
-        f32x8::new(std::array::from_fn(|k| v[k].y)),
-        f32x8::new(std::array::from_fn(|k| v[k].z)),
+        L::new(isa, std::array::from_fn(|k| v[k].x)),
+        L::new(isa, std::array::from_fn(|k| v[k].y)),
+        L::new(isa, std::array::from_fn(|k| v[k].z)),
     ]
 }
 
@@ -154,8 +585,8 @@ pub fn byte_lanes(q: [u8; LANES]) -> f32x8 {
 /// `m c` for a 3x3 matrix (rows) and a colour of lanes: the colour-space conversion of a block,
 /// with the operations of `plf_color::apply3` per lane.
 #[inline(always)]
-pub fn mat3_lanes(m: &[[f32; 3]; 3], c: [f32x8; 3]) -> [f32x8; 3] {
-    let s = |v: f32| f32x8::splat(v);
+pub fn mat3_lanes<L: Lane>(m: &[[f32; 3]; 3], c: [L; 3]) -> [L; 3] {
+    let s = |v: f32| L::splat(c[0].isa(), v);
     let row = |r: &[f32; 3]| s(r[0]) * c[0] + s(r[1]) * c[1] + s(r[2]) * c[2];
     [row(&m[0]), row(&m[1]), row(&m[2])]
 }
@@ -179,10 +610,30 @@ pub fn for_each_view_block<K>(
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
-    mut kernel: K,
+    kernel: K,
 ) -> Result<()>
 where
     K: FnMut(usize, ViewLanes) -> [f32x8; 3],
+{
+    for_each_view_block_on((), cloud, n, eye, start, out, kernel)
+}
+
+/// [`for_each_view_block`] on lanes `L` (made with `isa`).
+///
+/// # Errors
+/// As [`for_each_view_block`].
+#[inline(always)]
+pub fn for_each_view_block_on<L: Lane, K>(
+    isa: L::Isa,
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    out: &mut [[f32; 3]],
+    mut kernel: K,
+) -> Result<()>
+where
+    K: FnMut(usize, ViewLanes<L>) -> [L; 3],
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
@@ -190,7 +641,7 @@ where
         return Ok(());
     }
     for block in start / LANES..block_count(end) {
-        let views = block_views(cloud, eye, start, end, block);
+        let views = block_views(isa, cloud, eye, start, end, block);
         store(out, start, block, kernel(block, views));
     }
     Ok(())
@@ -227,7 +678,7 @@ where
         return Ok(());
     }
     let (first, last) = (start / LANES, block_count(end));
-    let mut stage = |block: usize| prepare(block, block_views(cloud, eye, start, end, block));
+    let mut stage = |block: usize| prepare(block, block_views((), cloud, eye, start, end, block));
     let mut ring: [Option<S>; AHEAD] = std::array::from_fn(|_| None);
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
@@ -264,23 +715,32 @@ pub fn prefetch<T>(value: &T) {
 
 /// The views of block `block`, lanes outside `start .. end` looking along the normal.
 #[inline(always)]
-fn block_views(cloud: &PointCloud, eye: Vec3, start: usize, end: usize, block: usize) -> ViewLanes {
+fn block_views<L: Lane>(
+    isa: L::Isa,
+    cloud: &PointCloud,
+    eye: Vec3,
+    start: usize,
+    end: usize,
+    block: usize,
+) -> ViewLanes<L> {
     let positions = cloud.positions();
     let normals = cloud.normals();
     let base = block * LANES;
     if base >= start && base + LANES <= end {
-        if let (Some([px, py, pz]), Some(n)) =
-            (gather_block(positions, base), gather_block(normals, base))
-        {
-            let e = |v: f32| f32x8::splat(v);
+        if let (Some([px, py, pz]), Some(n)) = (
+            gather_block(isa, positions, base),
+            gather_block(isa, normals, base),
+        ) {
+            let e = |v: f32| L::splat(isa, v);
             return ViewLanes::from_parts([e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz], n);
         }
         let p = std::array::from_fn(|k| positions[base + k]);
         let q = std::array::from_fn(|k| normals[base + k]);
-        ViewLanes::compute(p, q, eye)
+        ViewLanes::compute_on(isa, p, q, eye)
     } else {
         let inside = |k: usize| (start..end).contains(&(base + k));
-        ViewLanes::compute(
+        ViewLanes::compute_on(
+            isa,
             std::array::from_fn(|k| {
                 if inside(k) {
                     positions[base + k]
@@ -302,7 +762,7 @@ fn block_views(cloud: &PointCloud, eye: Vec3, start: usize, end: usize, block: u
 
 /// Store the lanes of block `block` that fall in `out` (which starts at point `start`).
 #[inline(always)]
-fn store(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [f32x8; 3]) {
+fn store<L: Lane>(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [L; 3]) {
     let base = block * LANES;
     // A whole block with a slot after it: two 4x4 transposes and eight overlapping whole-vector
     // stores (each writes one float into the next slot, which the next store overwrites).
@@ -311,7 +771,7 @@ fn store(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [f32x8; 3]
         .and_then(|at| wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(out).get_mut(3 * at..))
         .and_then(|s| s.first_chunk_mut::<{ 3 * LANES + 1 }>())
     {
-        let halves = |v: f32x8| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v);
+        let halves = |v: L| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v.to_wide());
         let ([r0, r1], [g0, g1], [b0, b1]) = (halves(r), halves(g), halves(b));
         let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
         let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
@@ -345,8 +805,17 @@ mod tests {
         v.try_normalize().unwrap_or(Vec3::Z)
     }
 
+    /// Every kind of lanes this CPU has against the scalar path.
     fn check(positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) {
-        let v = ViewLanes::compute(positions, normals, eye);
+        check_on::<f32x8>((), positions, normals, eye);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            check_on::<V3Lanes>(simd, positions, normals, eye);
+        }
+    }
+
+    fn check_on<L: Lane>(isa: L::Isa, positions: [Vec3; LANES], normals: [Vec3; LANES], eye: Vec3) {
+        let v = ViewLanes::<L>::compute_on(isa, positions, normals, eye);
         for k in 0..LANES {
             let want = scalar_view(positions[k], normals[k], eye);
             let got = v.lane(k);
@@ -438,6 +907,35 @@ mod tests {
                 let mut out = vec![[f32::NAN; 3]; len];
                 for_each_view_block(&cloud, n, eye, start, &mut out, |_, v| [v.x, v.y, v.z])
                     .unwrap();
+                #[allow(unused_mut)]
+                let mut again = out.clone();
+                #[cfg(target_arch = "x86_64")]
+                if let Some(simd) = pulp::x86::V3::try_new() {
+                    again.fill([f32::NAN; 3]);
+                    for_each_view_block_on::<V3Lanes, _>(
+                        simd,
+                        &cloud,
+                        n,
+                        eye,
+                        start,
+                        &mut again,
+                        |_, v| [v.x, v.y, v.z],
+                    )
+                    .unwrap();
+                }
+                assert_eq!(
+                    out.iter()
+                        .flatten()
+                        .map(|v| v.to_bits())
+                        .collect::<Vec<_>>(),
+                    again
+                        .iter()
+                        .flatten()
+                        .map(|v| v.to_bits())
+                        .collect::<Vec<_>>(),
+                    "range {start}..{}: the two kinds of lanes",
+                    start + len
+                );
                 for (k, got) in out.iter().enumerate() {
                     let p = start + k;
                     let want = scalar_view(positions[p], normals[p], eye).to_array();
@@ -463,6 +961,41 @@ mod tests {
             let positions = std::array::from_fn(|k| Vec3::from(p[k]));
             let normals = std::array::from_fn(|k| unit(Vec3::from(n[k])));
             check(positions, normals, Vec3::from(eye));
+        }
+    }
+
+    /// The decodings of stored codes, every kind of lanes against the scalar reading, over
+    /// every value a lane can hold.
+    #[test]
+    fn code_decodings_agree_on_every_kind_of_lanes() {
+        fn on<L: Lane>(isa: L::Isa) {
+            for base in (0..=u16::MAX).step_by(LANES) {
+                let q: [u16; LANES] = std::array::from_fn(|k| base + k as u16);
+                let bits = |v: L| v.to_array().map(f32::to_bits);
+                assert_eq!(
+                    bits(L::from_u16s(isa, q)),
+                    q.map(|q| f32::from(q).to_bits())
+                );
+                // Half floats: the normal numbers and zeros (the only ones a field stores).
+                let h = q.map(|h| if h & 0x7c00 == 0 { h & 0x8000 } else { h });
+                let want = h.map(|h| f16_scalar(h).to_bits());
+                assert_eq!(bits(L::from_f16s(isa, h)), want, "f16 from {base:#x}");
+                let b: [u8; LANES] =
+                    std::array::from_fn(|k| (base as u8).wrapping_add(k as u8 * 31));
+                assert_eq!(
+                    bits(L::from_bytes(isa, b)),
+                    b.map(|b| f32::from(b).to_bits())
+                );
+                let n = [b[0], b[1], b[2], b[3]];
+                let want: [u32; LANES] =
+                    std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
+                assert_eq!(bits(L::from_nibbles(isa, n)), want);
+            }
+        }
+        on::<f32x8>(());
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            on::<V3Lanes>(simd);
         }
     }
 }

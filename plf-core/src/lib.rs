@@ -58,5 +58,7 @@ pub use samples::{MAX_VALUE_MAGNITUDE, SampleSet, SampleSetBuilder};
 pub use erased_serde;
 /// Re-exported so backends and callers use the same version.
 pub use glam;
+/// Re-exported so backends use the same version (the CPU-feature tokens of [`lanes::dispatch`]).
+pub use pulp;
 /// Re-exported so backends and callers use the same version (the lane type of [`lanes`]).
 pub use wide;

@@ -52,6 +52,32 @@ impl Real for plf_core::wide::f32x8 {
     }
 }
 
+/// The arithmetic the closed-form basis and the kernels' dot products are written in: every
+/// [`Real`], and lanes that exist only with a CPU feature's token ([`plf_core::lanes::V3Lanes`]),
+/// so whose constants are made from a value at hand rather than from nothing.
+pub(crate) trait Arith:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self>
+{
+    /// The constant `x` as a value of the kind of `self` (rounded as [`Real::from_f64`]).
+    fn konst(self, x: f64) -> Self;
+}
+
+impl<T: Real> Arith for T {
+    #[inline(always)]
+    fn konst(self, x: f64) -> Self {
+        T::from_f64(x)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Arith for plf_core::lanes::V3Lanes {
+    #[inline(always)]
+    fn konst(self, x: f64) -> Self {
+        use plf_core::lanes::Lane;
+        Self::splat(self.isa(), x as f32)
+    }
+}
+
 /// Number of coefficients of order L: (L + 1)^2.
 #[inline]
 pub const fn sh_count(order: usize) -> usize {
@@ -281,9 +307,9 @@ impl<T: Real> ShBasis<T> {
 /// # Panics
 /// When `order > 4` or `out` is too short.
 #[inline(always)]
-pub(crate) fn closed_form<T: Real>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
+pub(crate) fn closed_form<T: Arith>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
     assert!(order <= CLOSED_FORM_MAX_ORDER);
-    let k = |v: f64| T::from_f64(v);
+    let k = |v: f64| x.konst(v);
     out[0] = k(0.282_094_791_773_878_14);
     if order == 0 {
         return;

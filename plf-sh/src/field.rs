@@ -2,16 +2,14 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, block_count, byte_lanes, mat3_lanes};
+use plf_core::lanes::{LANES, Lane, LaneTask, block_count, for_each_view_block_on, mat3_lanes};
 use plf_core::wide::f32x8;
-use plf_core::{Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block};
+use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::basis::{Real, ShBasis, closed_form, sh_count};
+use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
-use crate::quant::{
-    Ac, Lanes, ShQuantize, Store, StoredCoeffs, code_lanes, f16_lanes, nibble_lanes, u16_lanes,
-};
+use crate::quant::{Ac, Lanes, ShLane, ShQuantize, Store, StoredCoeffs};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 use plf_core::Budget;
 
@@ -121,7 +119,7 @@ struct Coded<'a, U> {
 /// codes above band 0 start within a block's; the zero codes as lanes.
 #[derive(Clone, Copy)]
 struct CodePlan {
-    zero: [f32x8; 2],
+    zero: [f32; 2],
     full: [usize; 3],
     slot: [usize; 3],
     from: [usize; 3],
@@ -486,7 +484,7 @@ impl ShField {
                 for (i, q) in ac.iter_mut().enumerate() {
                     *q = self.store.code(p, at + 1 + i) as f32;
                 }
-                colour[c] = coded_dot(order, basis, sums, steps, zero, dc, ac, |&q| q);
+                colour[c] = coded_dot(order, basis, sums, |l| steps[l], zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }
@@ -504,7 +502,7 @@ impl ShField {
         let n = sh_count(top);
         let (basis, sums) = buf[..2 * n].split_at_mut(n);
         self.lane_bases[top].eval([x, y, z], basis);
-        self.to_rgb_lanes(self.block_colour(self.form(), b, top, basis, sums))
+        self.to_rgb_lanes(self.block_colour::<f32x8>(self.form(), b, top, basis, sums))
     }
 
     /// The lane blocks of the stored form.
@@ -548,8 +546,9 @@ impl ShField {
     /// Blocks of order 4 or less take a copy of the kernel made for their order (the basis in
     /// closed form, every loop over bands and coefficients of known length).
     #[inline(always)]
-    fn batch<C>(
+    fn batch<L: ShLane, C>(
         &self,
+        isa: L::Isa,
         colour: C,
         cloud: &PointCloud,
         eye: Vec3,
@@ -557,66 +556,79 @@ impl ShField {
         out: &mut [[f32; 3]],
     ) -> Result<()>
     where
-        C: Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
+        C: Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
     {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[inline(always)]
-        fn fixed<const N: usize>(
-            colour: &impl Fn(usize, usize, &[f32x8], &mut [f32x8]) -> [f32x8; 3],
+        fn fixed<L: ShLane, const N: usize>(
+            colour: &impl Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
             top: usize,
             b: usize,
-            dir: [f32x8; 3],
-        ) -> [f32x8; 3] {
-            let mut basis = [f32x8::ZERO; N];
-            let mut sums = [f32x8::ZERO; 5];
+            dir: [L; 3],
+        ) -> [L; 3] {
+            let zero = L::zero(dir[0].isa());
+            let mut basis = [zero; N];
+            let mut sums = [zero; 5];
             closed_form(top, dir, &mut basis);
             colour(b, top, &basis, &mut sums)
         }
         let n = self.point_count();
-        self.with_lane_buffer(|buf| {
-            for_each_view_block(
-                cloud,
-                n,
-                eye,
-                start,
-                out,
-                #[inline(always)]
-                |b, v| {
-                    let top = usize::from(self.block_orders[b]);
-                    let dir = [v.x, v.y, v.z];
-                    let c = match top {
-                        0 => fixed::<1>(&colour, 0, b, dir),
-                        1 => fixed::<4>(&colour, 1, b, dir),
-                        2 => fixed::<9>(&colour, 2, b, dir),
-                        3 => fixed::<16>(&colour, 3, b, dir),
-                        4 => fixed::<25>(&colour, 4, b, dir),
-                        _ => {
-                            let n = sh_count(top);
-                            let (basis, sums) = buf[..2 * n].split_at_mut(n);
-                            self.lane_bases[top].eval(dir, basis);
-                            colour(b, top, basis, sums)
-                        }
-                    };
-                    self.to_rgb_lanes(c)
-                },
-            )
-        })
+        self.with_lane_buffer(
+            isa,
+            #[inline(always)]
+            |buf: &mut [L], wide: &mut [f32x8]| {
+                for_each_view_block_on(
+                    isa,
+                    cloud,
+                    n,
+                    eye,
+                    start,
+                    out,
+                    #[inline(always)]
+                    |b, v| {
+                        let top = usize::from(self.block_orders[b]);
+                        let dir = [v.x, v.y, v.z];
+                        let c = match top {
+                            0 => fixed::<L, 1>(&colour, 0, b, dir),
+                            1 => fixed::<L, 4>(&colour, 1, b, dir),
+                            2 => fixed::<L, 9>(&colour, 2, b, dir),
+                            3 => fixed::<L, 16>(&colour, 3, b, dir),
+                            4 => fixed::<L, 25>(&colour, 4, b, dir),
+                            _ => {
+                                // Above the closed forms, the recurrence on the portable lanes
+                                // (the same operations, so the same bits), its values moved over.
+                                let n = sh_count(top);
+                                let (basis, sums) = buf[..2 * n].split_at_mut(n);
+                                let wide = &mut wide[..n];
+                                self.lane_bases[top].eval(dir.map(L::to_wide), wide);
+                                for (y, w) in basis.iter_mut().zip(wide.iter()) {
+                                    *y = L::from_wide(isa, *w);
+                                }
+                                colour(b, top, basis, sums)
+                            }
+                        };
+                        self.to_rgb_lanes(c)
+                    },
+                )
+            },
+        )
     }
 
     /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`
     /// (`sums` is room for the band sums), from the coefficients in `form`.
     #[inline(always)]
-    fn block_colour(
+    fn block_colour<L: ShLane>(
         &self,
         form: Form<'_>,
         b: usize,
         top: usize,
-        basis: &[f32x8],
-        sums: &mut [f32x8],
-    ) -> [f32x8; 3] {
+        basis: &[L],
+        sums: &mut [L],
+    ) -> [L; 3] {
         let n = basis.len();
         let st = self.stride();
-        let mut colour = [f32x8::ZERO; 3];
+        let isa = basis[0].isa();
+        let mut colour = [L::zero(isa); 3];
         let mut at = 0;
         match form {
             Form::Empty => {}
@@ -627,9 +639,19 @@ impl ShField {
                     // compiler in an order's own kernel) coefficients.
                     colour[c] = if count >= n {
                         let v = &v[..n];
-                        channel_dot(n, basis, |k| v[k])
+                        channel_dot(
+                            n,
+                            basis,
+                            #[inline(always)]
+                            |k| L::from_wide(isa, v[k]),
+                        )
                     } else {
-                        channel_dot(count, basis, |k| v[k])
+                        channel_dot(
+                            count,
+                            basis,
+                            #[inline(always)]
+                            |k| L::from_wide(isa, v[k]),
+                        )
                     };
                     at += count;
                 }
@@ -639,9 +661,19 @@ impl ShField {
                     let v = &v[b * st + at..];
                     colour[c] = if count >= n {
                         let v = &v[..n];
-                        channel_dot(n, basis, |k| f16_lanes(v[k]))
+                        channel_dot(
+                            n,
+                            basis,
+                            #[inline(always)]
+                            |k| L::from_f16s(isa, v[k]),
+                        )
                     } else {
-                        channel_dot(count, basis, |k| f16_lanes(v[k]))
+                        channel_dot(
+                            count,
+                            basis,
+                            #[inline(always)]
+                            |k| L::from_f16s(isa, v[k]),
+                        )
                     };
                     at += count;
                 }
@@ -651,23 +683,44 @@ impl ShField {
                 let mut from = 0;
                 for (c, &count) in self.counts.iter().enumerate() {
                     // Band 0 as (q - z) step, the bands above it from the points' entries.
-                    let step = self.store.dc_step_lanes(c);
-                    let dc = (code_lanes(u16_lanes(dc[b * 3 + c])) - f32x8::splat(32767.0)) * step;
-                    colour[c] = channel_dot(count.min(n), basis, |k| match k {
-                        0 => dc,
-                        k => f32x8::new(std::array::from_fn(|l| {
-                            cb.entries[idx[l] * cb.dim + from + k - 1]
-                        })),
-                    });
+                    let step = L::from_wide(isa, self.store.dc_step_lanes(c));
+                    let dc = (L::from_u16s(isa, dc[b * 3 + c]) - L::splat(isa, 32767.0)) * step;
+                    colour[c] = channel_dot(
+                        count.min(n),
+                        basis,
+                        #[inline(always)]
+                        |k| match k {
+                            0 => dc,
+                            k => L::new(
+                                isa,
+                                std::array::from_fn(|l| cb.entries[idx[l] * cb.dim + from + k - 1]),
+                            ),
+                        },
+                    );
                     from += count - 1;
                 }
             }
             Form::Bytes(codes) => {
-                colour = self.coded_block(b, top, basis, sums, codes, |&q| byte_lanes(q));
+                colour = self.coded_block(
+                    b,
+                    top,
+                    basis,
+                    sums,
+                    codes,
+                    #[inline(always)]
+                    |&q| L::from_bytes(isa, q),
+                );
             }
             Form::Nibbles(codes) => {
-                colour =
-                    self.coded_block(b, top, basis, sums, codes, |&q| code_lanes(nibble_lanes(q)));
+                colour = self.coded_block(
+                    b,
+                    top,
+                    basis,
+                    sums,
+                    codes,
+                    #[inline(always)]
+                    |&q| L::from_nibbles(isa, q),
+                );
             }
         }
         colour
@@ -676,36 +729,50 @@ impl ShField {
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
     /// `ac` (`stride - 3` per block) by `decode`.
     #[inline(always)]
-    fn coded_block<U>(
+    fn coded_block<L: ShLane, U>(
         &self,
         b: usize,
         top: usize,
-        basis: &[f32x8],
-        sums: &mut [f32x8],
+        basis: &[L],
+        sums: &mut [L],
         codes: Coded<'_, U>,
-        decode: impl Fn(&U) -> f32x8,
-    ) -> [f32x8; 3] {
+        decode: impl Fn(&U) -> L,
+    ) -> [L; 3] {
         band_sums(top, basis, sums);
         let Coded { dc, ac, plan } = codes;
         let block = b * plan.per_block;
-        let mut colour = [f32x8::ZERO; 3];
+        let isa = basis[0].isa();
+        // (Not `map`: a call the compiler may leave in the kernel.)
+        let zero = [L::splat(isa, plan.zero[0]), L::splat(isa, plan.zero[1])];
+        let mut colour = [L::zero(isa); 3];
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
-            let dc = code_lanes(u16_lanes(dc[b * 3 + c]));
+            let dc = L::from_u16s(isa, dc[b * 3 + c]);
             let from = block + plan.from[c];
             // A channel holding the block's whole order runs `top` (known to the compiler in an
             // order's own kernel) bands.
             *colour = if full >= top {
                 let ac = &ac[from..from + sh_count(top) - 1];
-                coded_dot(top, basis, sums, steps, plan.zero, dc, ac, &decode)
+                coded_dot(
+                    top,
+                    basis,
+                    sums,
+                    #[inline(always)]
+                    |l| L::from_wide(isa, steps[l]),
+                    zero,
+                    dc,
+                    ac,
+                    &decode,
+                )
             } else {
                 coded_dot(
                     full,
                     basis,
                     sums,
-                    steps,
-                    plan.zero,
+                    #[inline(always)]
+                    |l| L::from_wide(isa, steps[l]),
+                    zero,
                     dc,
                     &ac[from..],
                     &decode,
@@ -728,7 +795,7 @@ impl ShField {
             next += full[c] + 1;
         }
         CodePlan {
-            zero: [form.zero(0) as f32, form.zero(1) as f32].map(f32x8::splat),
+            zero: [form.zero(0) as f32, form.zero(1) as f32],
             full,
             slot,
             from,
@@ -738,7 +805,7 @@ impl ShField {
 
     /// The conversion of a block's colour from the plan's space to RGB (none for an RGB plan).
     #[inline(always)]
-    fn to_rgb_lanes(&self, c: [f32x8; 3]) -> [f32x8; 3] {
+    fn to_rgb_lanes<L: Lane>(&self, c: [L; 3]) -> [L; 3] {
         match &self.rgb {
             Some(m) => mat3_lanes(m, c),
             None => c,
@@ -757,14 +824,26 @@ impl ShField {
         }
     }
 
-    fn with_lane_buffer<R>(&self, f: impl FnOnce(&mut [f32x8]) -> R) -> R {
+    /// Room for the basis values and band sums of the largest order as lanes `L`, and for the
+    /// basis values on the portable lanes (the recurrence's, above the closed forms).
+    #[inline(always)]
+    fn with_lane_buffer<L: Lane, R>(
+        &self,
+        isa: L::Isa,
+        f: impl FnOnce(&mut [L], &mut [f32x8]) -> R,
+    ) -> R {
         let n = 2 * sh_count(self.max_order);
-        if n <= STACK_LANE_BASIS {
-            let mut stack = [f32x8::ZERO; STACK_LANE_BASIS];
-            f(&mut stack)
+        if self.max_order <= CLOSED_FORM_MAX_ORDER {
+            // Every block's basis is in closed form, on the kernel's own stack.
+            f(&mut [], &mut [])
+        } else if n <= STACK_LANE_BASIS {
+            let mut stack = [L::zero(isa); STACK_LANE_BASIS];
+            let mut wide = [f32x8::ZERO; STACK_LANE_BASIS / 2];
+            f(&mut stack, &mut wide)
         } else {
-            let mut heap = vec![f32x8::ZERO; n];
-            f(&mut heap)
+            let mut heap = vec![L::zero(isa); n];
+            let mut wide = vec![f32x8::ZERO; n / 2];
+            f(&mut heap, &mut wide)
         }
     }
 }
@@ -775,9 +854,10 @@ impl ShField {
 /// dependent chain. The scalar and the lane path add in the same order, so they agree bit for
 /// bit.
 #[inline(always)]
-fn channel_dot<T: Real>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
+fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
     let n = count.min(basis.len());
-    let (mut even, mut odd) = (T::ZERO, T::ZERO);
+    let zero = basis[0].konst(0.0);
+    let (mut even, mut odd) = (zero, zero);
     for k in (0..n - n % 2).step_by(2) {
         even = even + coef(k) * basis[k];
         odd = odd + coef(k + 1) * basis[k + 1];
@@ -790,9 +870,10 @@ fn channel_dot<T: Real>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) ->
 
 /// Per band l <= `order`, the sum of the band's basis values (in index order), into `sums[l]`.
 #[inline(always)]
-fn band_sums<T: Real>(order: usize, basis: &[T], sums: &mut [T]) {
+fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
+    let zero = basis[0].konst(0.0);
     for (l, sum) in sums.iter_mut().enumerate().take(order + 1) {
-        let mut s = T::ZERO;
+        let mut s = zero;
         for &y in &basis[l * l..(l + 1) * (l + 1)] {
             s = s + y;
         }
@@ -810,24 +891,25 @@ fn band_sums<T: Real>(order: usize, basis: &[T], sums: &mut [T]) {
 /// band carries no bounds check.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
-fn coded_dot<T: Real, U>(
+fn coded_dot<T: Arith, U>(
     order: usize,
     basis: &[T],
     sums: &[T],
-    steps: &[T],
+    steps: impl Fn(usize) -> T,
     zero: [T; 2],
     dc: T,
     ac: &[U],
     decode: impl Fn(&U) -> T,
 ) -> T {
-    let mut acc = steps[0] * (dc * basis[0] - zero[0] * sums[0]);
-    for l in 1..=order {
+    let mut acc = steps(0) * (dc * basis[0] - zero[0] * sums[0]);
+    // (Not `skip`, a call the compiler may leave in the kernel.)
+    for (&sum, l) in sums[1..=order].iter().zip(1..) {
         let (lo, hi) = (l * l, (l + 1) * (l + 1));
-        let mut band = T::ZERO;
+        let mut band = basis[0].konst(0.0);
         for (&y, q) in basis[lo..hi].iter().zip(&ac[lo - 1..hi - 1]) {
             band = band + decode(q) * y;
         }
-        acc = acc + steps[l] * (band - zero[1] * sums[l]);
+        acc = acc + steps(l) * (band - zero[1] * sum);
     }
     acc
 }
@@ -848,13 +930,60 @@ impl Reconstructor for ShField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        // One loop per stored form, the form fixed inside it (a closure type per form).
+        plf_core::lanes::dispatch(Batch {
+            field: self,
+            cloud,
+            eye,
+            start,
+            out,
+        })
+    }
+}
+
+/// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
+/// best lanes of the CPU.
+struct Batch<'a> {
+    field: &'a ShField,
+    cloud: &'a PointCloud,
+    eye: Vec3,
+    start: usize,
+    out: &'a mut [[f32; 3]],
+}
+
+impl LaneTask for Batch<'_> {
+    type Output = Result<()>;
+
+    #[inline(always)]
+    fn run_wide(self) -> Result<()> {
+        self.run_on::<f32x8>(())
+    }
+
+    #[inline(always)]
+    #[cfg(target_arch = "x86_64")]
+    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
+        self.run_on::<plf_core::lanes::V3Lanes>(simd)
+    }
+}
+
+impl Batch<'_> {
+    /// The batch on lanes `L`: one loop per stored form, the form fixed inside it (a closure
+    /// type per form).
+    #[inline(always)]
+    fn run_on<L: ShLane>(self, isa: L::Isa) -> Result<()> {
+        let Self {
+            field,
+            cloud,
+            eye,
+            start,
+            out,
+        } = self;
         macro_rules! with_form {
             ($form:expr) => {
-                self.batch(
+                field.batch::<L, _>(
+                    isa,
                     #[inline(always)]
-                    |b, top, basis: &[f32x8], sums: &mut [f32x8]| {
-                        self.block_colour($form, b, top, basis, sums)
+                    |b, top, basis: &[L], sums: &mut [L]| {
+                        field.block_colour($form, b, top, basis, sums)
                     },
                     cloud,
                     eye,
@@ -863,7 +992,7 @@ impl Reconstructor for ShField {
                 )
             };
         }
-        match self.form() {
+        match field.form() {
             Form::Empty => with_form!(Form::Empty),
             Form::F32(v) => with_form!(Form::F32(v)),
             Form::F16(v) => with_form!(Form::F16(v)),
@@ -1079,6 +1208,74 @@ mod tests {
                         "orders {orders:?}, {form:?}, point {}",
                         b * LANES + k
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_stored_form_gives_the_same_bits_on_every_kind_of_lanes() {
+        use plf_core::lanes::{LaneIsa, dispatch_on};
+        let n = 37;
+        let positions = (0..n)
+            .map(|p| Vec3::new((p as f32 * 0.7).cos(), (p as f32 * 0.7).sin(), 0.1))
+            .collect();
+        let normals = (0..n)
+            .map(|p| Vec3::new((p as f32 * 1.3).sin(), 0.5, (p as f32 * 1.3).cos()))
+            .collect();
+        let cloud = PointCloud::new(positions, normals).unwrap();
+        // Orders in closed form and above it (the recurrence), every stored form, a codebook,
+        // and points truncated to their own orders.
+        for orders in [[4, 2, 1], [2, 2, 2], [6, 3, 0]] {
+            let f32_field = field(orders, n);
+            let mut fields: Vec<ShField> = ShQuantize::ALL
+                .iter()
+                .map(|&q| f32_field.quantized(q).unwrap())
+                .collect();
+            fields.push(f32_field.with_codebook(5).unwrap());
+            let own = (0..n)
+                .map(|p| (p % 7).min(orders[0] as usize) as u8)
+                .collect();
+            fields.push(
+                f32_field
+                    .quantized(ShQuantize::Q5)
+                    .unwrap()
+                    .with_orders(Budget::Auto { db: 0.5 }, own)
+                    .unwrap(),
+            );
+            for f in &fields {
+                for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(0.1, -0.3, -5.0)] {
+                    let run = |isa| {
+                        let mut out = vec![[f32::NAN; 3]; n - 3];
+                        dispatch_on(
+                            isa,
+                            Batch {
+                                field: f,
+                                cloud: &cloud,
+                                eye,
+                                start: 3,
+                                out: &mut out,
+                            },
+                        )
+                        .unwrap();
+                        out.iter()
+                            .flatten()
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    let portable = run(LaneIsa::Portable);
+                    assert_eq!(
+                        portable,
+                        run(LaneIsa::X86V3),
+                        "orders {orders:?}, {}",
+                        f.describe()
+                    );
+                    for (k, c) in portable.chunks(3).enumerate() {
+                        let p = 3 + k;
+                        let d = eye - cloud.positions()[p];
+                        let want = f.reconstruct_direction(&cloud, p, d).unwrap();
+                        assert_eq!(c, want.map(f32::to_bits), "point {p}, {}", f.describe());
+                    }
                 }
             }
         }

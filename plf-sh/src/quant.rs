@@ -15,9 +15,11 @@
 //! with the lanes' own arithmetic, the single-point path with the same IEEE operations on one
 //! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
 
-use plf_core::lanes::{LANES, block_count};
-use plf_core::wide::{bytemuck::cast, f32x8, i16x8, i32x8, u8x16, u16x8, u64x2};
+use plf_core::lanes::{LANES, Lane, block_count, f16_scalar};
+use plf_core::wide::f32x8;
 use plf_core::{Error, Result};
+
+use crate::basis::Arith;
 use serde::{Deserialize, Serialize};
 
 /// How an SH field stores its coefficients.
@@ -193,50 +195,11 @@ fn band_slots(counts: [usize; 3]) -> Vec<usize> {
     out
 }
 
-/// f16 bits as f32 for normal numbers and zeros (the only ones a field holds): the magnitude
-/// bits moved into an f32's place and scaled by 2^112 (exact), the sign put back.
-#[inline(always)]
-pub(crate) fn f16_lanes(h: [u16; LANES]) -> f32x8 {
-    let h = i32x8::new(h.map(i32::from));
-    let magnitude = cast::<_, f32x8>((h & i32x8::splat(0x7fff)) << 13) * f32x8::splat(F16_SCALE);
-    let sign = (h & i32x8::splat(0x8000)) << 16;
-    cast(cast::<_, i32x8>(magnitude) | sign)
-}
+/// The lanes the SH kernels run on ([`plf_core::lanes::dispatch`]): the arithmetic and the
+/// decodings of the stored forms of [`Lane`], with the arithmetic of the basis ([`Arith`]).
+pub(crate) trait ShLane: Lane + Arith {}
 
-/// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
-const F16_SCALE: f32 = 5.192_297e33;
-
-/// One lane of [`f16_lanes`], by the same operations.
-#[inline]
-fn f16_scalar(h: u16) -> f32 {
-    let h = u32::from(h);
-    let magnitude = f32::from_bits((h & 0x7fff) << 13) * F16_SCALE;
-    f32::from_bits(magnitude.to_bits() | ((h & 0x8000) << 16))
-}
-
-/// Eight codes (as lane integers) as floats.
-#[inline(always)]
-pub(crate) fn code_lanes(q: i32x8) -> f32x8 {
-    f32x8::from_i32x8(q)
-}
-
-/// Eight 16-bit codes as lane integers.
-#[inline(always)]
-pub(crate) fn u16_lanes(q: [u16; LANES]) -> i32x8 {
-    i32x8::from_u16x8(u16x8::new(q))
-}
-
-/// Nibble lanes (lane 2i in the low half of byte i, lane 2i + 1 in its high half) as lane
-/// integers.
-#[inline(always)]
-pub(crate) fn nibble_lanes(n: [u8; LANES / 2]) -> i32x8 {
-    let b = cast::<_, u8x16>(u64x2::new([u64::from(u32::from_le_bytes(n)), 0]));
-    // Every byte twice (lanes 2i and 2i + 1 both hold byte i), then the low nibble in the even
-    // lanes and the high nibble in the odd ones.
-    let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
-    let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
-    ((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even)
-}
+impl<L: Lane + Arith> ShLane for L {}
 
 impl Store {
     /// f32 coefficients, point after point (`stride` each), in lane blocks.
@@ -1207,7 +1170,7 @@ mod tests {
                 continue;
             }
             let want = half::f16::from_bits(h).to_f32();
-            let lanes = f16_lanes([h; LANES]);
+            let lanes = <f32x8 as Lane>::from_f16s((), [h; LANES]);
             assert_eq!(lanes.as_array()[3].to_bits(), want.to_bits(), "0x{h:04x}");
             assert_eq!(f16_scalar(h).to_bits(), want.to_bits(), "0x{h:04x}");
         }
