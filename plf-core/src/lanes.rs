@@ -102,6 +102,30 @@ pub trait Lane:
     /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
     /// fields store; see [`f16_scalar`]).
     fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
+    /// The x, y and z coordinates of the eight vectors `c[..24]` (x, y, z, x, ...) as three
+    /// lanes (`c[24]` may be read, never used): whole-vector loads and shuffles, not 24 inserts.
+    #[inline(always)]
+    fn from_xyz(isa: Self::Isa, c: &[f32; 3 * LANES + 1]) -> [Self; 3] {
+        let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
+        let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
+        let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
+        let join = |lo: f32x4, hi: f32x4| Self::from_wide(isa, cast::<[f32x4; 2], f32x8>([lo, hi]));
+        [join(x0, x1), join(y0, y1), join(z0, z1)]
+    }
+    /// The inverse of [`Lane::from_xyz`]: `v` as eight vectors into `c[..24]` (`c[24]` may be
+    /// overwritten).
+    #[inline(always)]
+    fn to_xyz(v: [Self; 3], c: &mut [f32; 3 * LANES + 1]) {
+        let halves = |v: Self| cast::<f32x8, [f32x4; 2]>(v.to_wide());
+        let ([r0, r1], [g0, g1], [b0, b1]) = (halves(v[0]), halves(v[1]), halves(v[2]));
+        let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
+        let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
+        // Eight overlapping whole-vector stores, each writing one float into the next
+        // vector's place, which the next store overwrites.
+        for (k, v) in lo.iter().chain(&hi).enumerate() {
+            c[3 * k..3 * k + 4].copy_from_slice(v.as_array());
+        }
+    }
 }
 
 /// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
@@ -367,6 +391,48 @@ mod v3 {
             )
         }
         #[inline(always)]
+        fn from_xyz(simd: V3, c: &[f32; 3 * LANES + 1]) -> [Self; 3] {
+            let avx = simd.avx;
+            let load = |o: usize| -> __m256 {
+                let mut v = [0.0f32; LANES];
+                v.copy_from_slice(&c[o..o + LANES]);
+                cast(v)
+            };
+            let (a, b, c) = (load(0), load(8), load(16));
+            // Each coordinate's eight values sit in the three loads at positions k = 0..8,
+            // one per position: two blends gather them into one register (in the order
+            // [0, 3, 6, 1, 4, 7, 2, 5] of the points for x, and likewise for y and z), one
+            // permute puts them in point order.
+            let x = avx._mm256_blend_ps::<0x24>(avx._mm256_blend_ps::<0x92>(a, b), c);
+            let y = avx._mm256_blend_ps::<0x49>(avx._mm256_blend_ps::<0x24>(a, b), c);
+            let z = avx._mm256_blend_ps::<0x92>(avx._mm256_blend_ps::<0x49>(a, b), c);
+            let p = |v: __m256, i: [i32; LANES]| Self {
+                v: simd.avx2._mm256_permutevar8x32_ps(v, cast(i)),
+                simd,
+            };
+            [
+                p(x, [0, 3, 6, 1, 4, 7, 2, 5]),
+                p(y, [1, 4, 7, 2, 5, 0, 3, 6]),
+                p(z, [2, 5, 0, 3, 6, 1, 4, 7]),
+            ]
+        }
+        #[inline(always)]
+        fn to_xyz([x, y, z]: [Self; 3], c: &mut [f32; 3 * LANES + 1]) {
+            let (avx, avx2) = (x.simd.avx, x.simd.avx2);
+            // The inverse of from_xyz: each coordinate permuted to its places in the three
+            // stores, then two blends per store.
+            let p = |v: Self, i: [i32; LANES]| avx2._mm256_permutevar8x32_ps(v.v, cast(i));
+            let tx = p(x, [0, 3, 6, 1, 4, 7, 2, 5]);
+            let ty = p(y, [5, 0, 3, 6, 1, 4, 7, 2]);
+            let tz = p(z, [2, 5, 0, 3, 6, 1, 4, 7]);
+            let a = avx._mm256_blend_ps::<0x24>(avx._mm256_blend_ps::<0x92>(tx, ty), tz);
+            let b = avx._mm256_blend_ps::<0x49>(avx._mm256_blend_ps::<0x24>(tx, ty), tz);
+            let d = avx._mm256_blend_ps::<0x92>(avx._mm256_blend_ps::<0x49>(tx, ty), tz);
+            for (k, v) in [a, b, d].into_iter().enumerate() {
+                c[8 * k..8 * k + 8].copy_from_slice(&cast::<__m256, [f32; LANES]>(v));
+            }
+        }
+        #[inline(always)]
         fn from_f16s(simd: V3, h: [u16; LANES]) -> Self {
             let (avx, avx2) = (simd.avx, simd.avx2);
             let h = avx2._mm256_cvtepu16_epi32(cast(h));
@@ -554,11 +620,7 @@ fn gather_block<L: Lane>(isa: L::Isa, v: &[Vec3], base: usize) -> Option<[L; 3]>
     let c = wide::bytemuck::cast_slice::<Vec3, f32>(v)
         .get(3 * base..)?
         .first_chunk::<{ 3 * LANES + 1 }>()?;
-    let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
-    let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
-    let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
-    let join = |lo: f32x4, hi: f32x4| L::from_wide(isa, cast::<[f32x4; 2], f32x8>([lo, hi]));
-    Some([join(x0, x1), join(y0, y1), join(z0, z1)])
+    Some(L::from_xyz(isa, c))
 }
 
 /// The x, y and z coordinates of eight vectors as three lane vectors.
@@ -713,6 +775,29 @@ pub fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
+/// Blocks ahead of the one it computes by which a streaming kernel [`prefetch_run`]s its own
+/// data (the fields' lane blocks): far enough that a block's cache misses overlap the arithmetic
+/// of the blocks before it. The positions and normals need no help (two steady streams the
+/// hardware's prefetcher follows; prefetching them measured slower).
+pub const STREAM_AHEAD: usize = 4;
+
+/// [`prefetch`] every cache line of `v[start .. start + len]` (what of it exists; nothing past
+/// the end of `v`).
+#[inline(always)]
+pub fn prefetch_run<T>(v: &[T], start: usize, len: usize) {
+    let end = (start + len).min(v.len());
+    let step = (64 / std::mem::size_of::<T>().max(1)).max(1);
+    // A plain loop (an iterator adapter may be left as a call in a large kernel).
+    let mut i = start;
+    while i < end {
+        prefetch(&v[i]);
+        i += step;
+    }
+    if end > start {
+        prefetch(&v[end - 1]);
+    }
+}
+
 /// The views of block `block`, lanes outside `start .. end` looking along the normal.
 #[inline(always)]
 fn block_views<L: Lane>(
@@ -764,20 +849,14 @@ fn block_views<L: Lane>(
 #[inline(always)]
 fn store<L: Lane>(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [L; 3]) {
     let base = block * LANES;
-    // A whole block with a slot after it: two 4x4 transposes and eight overlapping whole-vector
-    // stores (each writes one float into the next slot, which the next store overwrites).
+    // A whole block with a slot after it (which the store may overwrite and the next block's
+    // rewrites): whole-vector stores.
     if let Some(c) = base
         .checked_sub(start)
         .and_then(|at| wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(out).get_mut(3 * at..))
         .and_then(|s| s.first_chunk_mut::<{ 3 * LANES + 1 }>())
     {
-        let halves = |v: L| wide::bytemuck::cast::<f32x8, [f32x4; 2]>(v.to_wide());
-        let ([r0, r1], [g0, g1], [b0, b1]) = (halves(r), halves(g), halves(b));
-        let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
-        let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
-        for (k, v) in lo.iter().chain(&hi).enumerate() {
-            c[3 * k..3 * k + 4].copy_from_slice(v.as_array());
-        }
+        L::to_xyz([r, g, b], c);
         return;
     }
     let (r, g, b) = (r.to_array(), g.to_array(), b.to_array());

@@ -2,7 +2,10 @@
 
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
-use plf_core::lanes::{LANES, Lane, LaneTask, block_count, for_each_view_block_on, mat3_lanes};
+use plf_core::lanes::{
+    LANES, Lane, LaneTask, STREAM_AHEAD, block_count, for_each_view_block_on, mat3_lanes,
+    prefetch_run,
+};
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
@@ -628,6 +631,27 @@ impl ShField {
         let n = basis.len();
         let st = self.stride();
         let isa = basis[0].isa();
+        // The block this batch will read STREAM_AHEAD blocks on, on its way.
+        let ahead = b + STREAM_AHEAD;
+        match form {
+            // f32 fields stream at the memory's pace without help (their prefetches then only
+            // cost), the compact forms are ahead of the hardware's prefetcher.
+            Form::F32(_) => {}
+            Form::F16(v) => prefetch_run(v, ahead * st, st),
+            Form::Codebook(dc, index, _) => {
+                prefetch_run(dc, ahead * 3, 3);
+                prefetch_run(index, ahead, 1);
+            }
+            Form::Bytes(c) => {
+                prefetch_run(c.dc, ahead * 3, 3);
+                prefetch_run(c.ac, ahead * c.plan.per_block, c.plan.per_block);
+            }
+            Form::Nibbles(c) => {
+                prefetch_run(c.dc, ahead * 3, 3);
+                prefetch_run(c.ac, ahead * c.plan.per_block, c.plan.per_block);
+            }
+            Form::Empty => {}
+        }
         let mut colour = [L::zero(isa); 3];
         let mut at = 0;
         match form {
@@ -745,10 +769,11 @@ impl ShField {
         // (Not `map`: a call the compiler may leave in the kernel.)
         let zero = [L::splat(isa, plan.zero[0]), L::splat(isa, plan.zero[1])];
         let mut colour = [L::zero(isa); 3];
+        let dc = &dc[b * 3..b * 3 + 3];
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
-            let dc = L::from_u16s(isa, dc[b * 3 + c]);
+            let dc = L::from_u16s(isa, dc[c]);
             let from = block + plan.from[c];
             // A channel holding the block's whole order runs `top` (known to the compiler in an
             // order's own kernel) bands.
