@@ -225,8 +225,12 @@ fn check_points(n: usize, bytes_per_point: f64) -> Result<()> {
 
 /// The reconstruction bench as a Markdown table.
 pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> String {
+    let lanes = match plf_core::lanes::lane_isa() {
+        plf_core::lanes::LaneIsa::X86V3 => "AVX2 (x86-64-v3, found at run time)",
+        plf_core::lanes::LaneIsa::Portable => "portable (no AVX2, or PLF_SIMD=portable)",
+    };
     let mut s = format!(
-        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\nSH batch lanes: {lanes}\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         stream.0, stream.1
     );
     for r in rows {
