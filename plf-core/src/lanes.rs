@@ -92,6 +92,12 @@ pub trait Lane:
     fn copysign(self, sign: Self) -> Self;
     /// The mask of the finite lanes.
     fn is_finite(self) -> Self;
+    /// The larger of the two per lane (for lanes that are not NaN).
+    fn max(self, other: Self) -> Self;
+    /// The smaller of the two per lane (for lanes that are not NaN).
+    fn min(self, other: Self) -> Self;
+    /// Each lane rounded toward zero to an integer (for lanes within the range of `i32`).
+    fn trunc_to_i32s(self) -> [i32; LANES];
     /// Bytes as floats (0 to 255), the decoding of 8-bit codes.
     fn from_bytes(isa: Self::Isa, q: [u8; LANES]) -> Self;
     /// 16-bit codes as floats (0 to 65535).
@@ -191,6 +197,18 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn is_finite(self) -> Self {
         f32x8::is_finite(self)
+    }
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f32x8::max(self, other)
+    }
+    #[inline(always)]
+    fn min(self, other: Self) -> Self {
+        f32x8::min(self, other)
+    }
+    #[inline(always)]
+    fn trunc_to_i32s(self) -> [i32; LANES] {
+        self.trunc_int().to_array()
     }
     #[inline(always)]
     fn from_bytes((): (), q: [u8; LANES]) -> Self {
@@ -364,6 +382,18 @@ mod v3 {
             let avx = self.simd.avx;
             let magnitude = avx._mm256_andnot_ps(avx._mm256_set1_ps(-0.0), self.v);
             self.of(avx._mm256_cmp_ps::<17>(magnitude, avx._mm256_set1_ps(f32::INFINITY)))
+        }
+        #[inline(always)]
+        fn max(self, other: Self) -> Self {
+            self.of(self.simd.avx._mm256_max_ps(self.v, other.v))
+        }
+        #[inline(always)]
+        fn min(self, other: Self) -> Self {
+            self.of(self.simd.avx._mm256_min_ps(self.v, other.v))
+        }
+        #[inline(always)]
+        fn trunc_to_i32s(self) -> [i32; LANES] {
+            cast(self.simd.avx._mm256_cvttps_epi32(self.v))
         }
         #[inline(always)]
         fn from_bytes(simd: V3, q: [u8; LANES]) -> Self {
@@ -727,12 +757,35 @@ pub fn for_each_view_block_ahead<S, P, K>(
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
-    mut prepare: P,
-    mut kernel: K,
+    prepare: P,
+    kernel: K,
 ) -> Result<()>
 where
     P: FnMut(usize, ViewLanes) -> S,
     K: FnMut(usize, &S) -> [f32x8; 3],
+{
+    for_each_view_block_ahead_on((), cloud, n, eye, start, out, prepare, kernel)
+}
+
+/// [`for_each_view_block_ahead`] on lanes `L` (made with `isa`).
+///
+/// # Errors
+/// As [`for_each_view_block`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
+pub fn for_each_view_block_ahead_on<L: Lane, S, P, K>(
+    isa: L::Isa,
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    out: &mut [[f32; 3]],
+    mut prepare: P,
+    mut kernel: K,
+) -> Result<()>
+where
+    P: FnMut(usize, ViewLanes<L>) -> S,
+    K: FnMut(usize, &S) -> [L; 3],
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
@@ -740,11 +793,14 @@ where
         return Ok(());
     }
     let (first, last) = (start / LANES, block_count(end));
-    let mut stage = |block: usize| prepare(block, block_views((), cloud, eye, start, end, block));
     let mut ring: [Option<S>; AHEAD] = std::array::from_fn(|_| None);
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
-            *slot = Some(stage(first + k));
+            let block = first + k;
+            *slot = Some(prepare(
+                block,
+                block_views(isa, cloud, eye, start, end, block),
+            ));
         }
     }
     for block in first..last {
@@ -753,7 +809,11 @@ where
             store(out, start, block, kernel(block, &ready));
         }
         if block + AHEAD < last {
-            *slot = Some(stage(block + AHEAD));
+            let next = block + AHEAD;
+            *slot = Some(prepare(
+                next,
+                block_views(isa, cloud, eye, start, end, next),
+            ));
         }
     }
     Ok(())

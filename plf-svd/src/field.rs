@@ -3,12 +3,11 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, ViewLanes, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
+    LANES, Lane, LaneTask, ViewLanes, byte_lanes, for_each_view_block_ahead_on,
+    for_each_view_block_on, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
-use plf_core::{
-    Budget, Error, PointCloud, Reconstructor, Representation, Result, for_each_view_block,
-};
+use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{MAX_GRID_SIDE, bilinear_cells, nearest_cell};
@@ -590,11 +589,17 @@ struct Prepared {
 /// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
 /// `f` >= 0 and truncation equals the scalar conversion).
 #[inline(always)]
-fn nearest_cells(x: f32x8, count: usize) -> [usize; LANES] {
-    let f = (x + f32x8::ONE) * f32x8::splat(0.5) * f32x8::splat(count as f32);
-    let top = f32x8::splat((count - 1) as f32);
-    let cells = f.max(f32x8::ZERO).min(top).trunc_int().to_array();
-    cells.map(|c| c as usize)
+fn nearest_cells<L: Lane>(x: L, count: usize) -> [usize; LANES] {
+    let isa = x.isa();
+    let f = (x + L::one(isa)) * L::splat(isa, 0.5) * L::splat(isa, count as f32);
+    let top = L::splat(isa, (count - 1) as f32);
+    let cells = f.max(L::zero(isa)).min(top).trunc_to_i32s();
+    // (A plain loop: `map` may be left as a call in the kernel.)
+    let mut out = [0usize; LANES];
+    for (o, c) in out.iter_mut().zip(cells) {
+        *o = c as usize;
+    }
+    out
 }
 
 /// Eight floats from `at` (within the padded data: every block start is at most
@@ -621,7 +626,7 @@ impl SvdField {
     /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
     /// read. Lanes of rank zero need only their mean.
     #[inline(always)]
-    fn prepare_block_nearest(&self, b: usize, v: ViewLanes) -> Prepared {
+    fn prepare_block_nearest<L: Lane>(&self, b: usize, v: ViewLanes<L>) -> Prepared {
         let (m, n) = (self.rows as usize, self.cols as usize);
         let base = b * LANES;
         let lanes = LANES.min(self.means.len().saturating_sub(base));
@@ -666,7 +671,7 @@ impl SvdField {
     /// the scalar path's arithmetic, so that the batch and the single-point call agree bit for
     /// bit.
     #[inline(always)]
-    fn eval_block_nearest(&self, b: usize, prepared: &Prepared) -> [f32x8; 3] {
+    fn eval_block_nearest<L: Lane>(&self, isa: L::Isa, b: usize, prepared: &Prepared) -> [L; 3] {
         let base = b * LANES;
         let lanes = LANES.min(self.means.len().saturating_sub(base));
         let mut out = [[0.0f32; LANES]; 3];
@@ -680,19 +685,22 @@ impl SvdField {
             let (row, col) = prepared.cells[k];
             set_lane(&mut out, k, self.value_at(base + k, row, col));
         }
-        mat3_lanes(&self.rgb, out.map(f32x8::new))
+        let [r, g, b] = out;
+        mat3_lanes(&self.rgb, [L::new(isa, r), L::new(isa, g), L::new(isa, b)])
     }
 
     /// The batch kernel for bilinear lookup: the eight points of block `b`, lane by lane.
-    #[inline]
-    fn eval_block_bilinear(&self, b: usize, v: ViewLanes) -> [f32x8; 3] {
+    #[inline(always)]
+    fn eval_block_bilinear<L: Lane>(&self, b: usize, v: ViewLanes<L>) -> [L; 3] {
         let base = b * LANES;
         let lanes = LANES.min(self.means.len().saturating_sub(base));
         let mut out = [[0.0f32; LANES]; 3];
         for k in 0..lanes {
             set_lane(&mut out, k, self.eval_bilinear(base + k, v.lane(k)));
         }
-        out.map(f32x8::new)
+        let isa = v.x.isa();
+        let [r, g, b] = out;
+        [L::new(isa, r), L::new(isa, g), L::new(isa, b)]
     }
 }
 
@@ -715,21 +723,77 @@ impl Reconstructor for SvdField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        let n = self.means.len();
-        // The lookup is chosen once per batch, so each kernel is monomorphised on its own.
-        match self.lookup {
-            Lookup::Nearest => for_each_view_block_ahead(
+        plf_core::lanes::dispatch(Batch {
+            field: self,
+            cloud,
+            eye,
+            start,
+            out,
+        })
+    }
+}
+
+/// One batch of [`SvdField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
+/// best lanes of the CPU.
+struct Batch<'a> {
+    field: &'a SvdField,
+    cloud: &'a PointCloud,
+    eye: Vec3,
+    start: usize,
+    out: &'a mut [[f32; 3]],
+}
+
+impl LaneTask for Batch<'_> {
+    type Output = Result<()>;
+
+    #[inline(always)]
+    fn run_wide(self) -> Result<()> {
+        self.run_on::<f32x8>(())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
+        self.run_on::<plf_core::lanes::V3Lanes>(simd)
+    }
+}
+
+impl Batch<'_> {
+    /// The batch on lanes `L`; the lookup is chosen once per batch, so each kernel is
+    /// monomorphised on its own.
+    #[inline(always)]
+    fn run_on<L: Lane>(self, isa: L::Isa) -> Result<()> {
+        let Self {
+            field,
+            cloud,
+            eye,
+            start,
+            out,
+        } = self;
+        let n = field.means.len();
+        match field.lookup {
+            Lookup::Nearest => for_each_view_block_ahead_on(
+                isa,
                 cloud,
                 n,
                 eye,
                 start,
                 out,
-                |b, v| self.prepare_block_nearest(b, v),
-                |b, cells| self.eval_block_nearest(b, cells),
+                #[inline(always)]
+                |b, v: ViewLanes<L>| field.prepare_block_nearest(b, v),
+                #[inline(always)]
+                |b, cells| field.eval_block_nearest(isa, b, cells),
             ),
-            Lookup::Bilinear => for_each_view_block(cloud, n, eye, start, out, |b, v| {
-                self.eval_block_bilinear(b, v)
-            }),
+            Lookup::Bilinear => for_each_view_block_on(
+                isa,
+                cloud,
+                n,
+                eye,
+                start,
+                out,
+                #[inline(always)]
+                |b, v: ViewLanes<L>| field.eval_block_bilinear(b, v),
+            ),
         }
     }
 }
@@ -900,6 +964,39 @@ mod tests {
             })
             .collect();
         (f, PointCloud::new(positions, normals).unwrap())
+    }
+
+    #[test]
+    fn both_kinds_of_lanes_give_the_same_bits() {
+        use plf_core::lanes::{LaneIsa, dispatch_on};
+        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+            let (f32_field, cloud) = field(37, lookup);
+            for f in [f32_field.clone(), f32_field.quantized()] {
+                for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
+                    let run = |isa| {
+                        let mut out = vec![[f32::NAN; 3]; 33];
+                        let batch = Batch {
+                            field: &f,
+                            cloud: &cloud,
+                            eye,
+                            start: 3,
+                            out: &mut out,
+                        };
+                        dispatch_on(isa, batch).unwrap();
+                        out.iter()
+                            .flatten()
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(
+                        run(LaneIsa::Portable),
+                        run(LaneIsa::X86V3),
+                        "{lookup:?}, {}",
+                        f.describe()
+                    );
+                }
+            }
+        }
     }
 
     #[test]
