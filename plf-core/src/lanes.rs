@@ -667,7 +667,6 @@ fn gather<L: Lane>(isa: L::Isa, v: &[Vec3; LANES]) -> [L; 3] {
 /// a conversion, not eight scalar ones): the decoding of 8-bit codes in a lane kernel.
 #[inline(always)]
 pub fn byte_lanes(q: [u8; LANES]) -> f32x8 {
-    use wide::{bytemuck::cast, i16x8, i32x8, u8x16, u64x2};
     let v = u64x2::new([u64::from_le_bytes(q), 0]);
     f32x8::from_i32x8(i32x8::from_i16x8(i16x8::from_u8x16_low(cast::<_, u8x16>(
         v,
