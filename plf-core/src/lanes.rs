@@ -108,29 +108,31 @@ pub trait Lane:
     /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
     /// fields store; see [`f16_scalar`]).
     fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
-    /// The x, y and z coordinates of the eight vectors `c[..24]` (x, y, z, x, ...) as three
-    /// lanes (`c[24]` may be read, never used): whole-vector loads and shuffles, not 24 inserts.
+    /// The x, y and z coordinates of the eight vectors `c` (x, y, z, x, ...) as three lanes:
+    /// whole-vector loads and shuffles, not 24 inserts.
     #[inline(always)]
-    fn from_xyz(isa: Self::Isa, c: &[f32; 3 * LANES + 1]) -> [Self; 3] {
+    fn from_xyz(isa: Self::Isa, c: &[f32; 3 * LANES]) -> [Self; 3] {
         let load = |o: usize| f32x4::new([c[o], c[o + 1], c[o + 2], c[o + 3]]);
+        // The last vector ends the block: its fourth value (never used) repeats its third.
+        let last = f32x4::new([c[21], c[22], c[23], c[23]]);
         let [x0, y0, z0, _] = f32x4::transpose([load(0), load(3), load(6), load(9)]);
-        let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), load(21)]);
+        let [x1, y1, z1, _] = f32x4::transpose([load(12), load(15), load(18), last]);
         let join = |lo: f32x4, hi: f32x4| Self::from_wide(isa, cast::<[f32x4; 2], f32x8>([lo, hi]));
         [join(x0, x1), join(y0, y1), join(z0, z1)]
     }
-    /// The inverse of [`Lane::from_xyz`]: `v` as eight vectors into `c[..24]` (`c[24]` may be
-    /// overwritten).
+    /// The inverse of [`Lane::from_xyz`]: `v` as eight vectors into `c`.
     #[inline(always)]
-    fn to_xyz(v: [Self; 3], c: &mut [f32; 3 * LANES + 1]) {
+    fn to_xyz(v: [Self; 3], c: &mut [f32; 3 * LANES]) {
         let halves = |v: Self| cast::<f32x8, [f32x4; 2]>(v.to_wide());
         let ([r0, r1], [g0, g1], [b0, b1]) = (halves(v[0]), halves(v[1]), halves(v[2]));
         let lo = f32x4::transpose([r0, g0, b0, f32x4::ZERO]);
         let hi = f32x4::transpose([r1, g1, b1, f32x4::ZERO]);
-        // Eight overlapping whole-vector stores, each writing one float into the next
-        // vector's place, which the next store overwrites.
-        for (k, v) in lo.iter().chain(&hi).enumerate() {
+        // Seven overlapping whole-vector stores, each writing one float into the next
+        // vector's place, which the next store overwrites; the last one's three floats.
+        for (k, v) in lo.iter().chain(&hi[..3]).enumerate() {
             c[3 * k..3 * k + 4].copy_from_slice(v.as_array());
         }
+        c[21..].copy_from_slice(&hi[3].as_array()[..3]);
     }
 }
 
@@ -421,7 +423,7 @@ mod v3 {
             )
         }
         #[inline(always)]
-        fn from_xyz(simd: V3, c: &[f32; 3 * LANES + 1]) -> [Self; 3] {
+        fn from_xyz(simd: V3, c: &[f32; 3 * LANES]) -> [Self; 3] {
             let avx = simd.avx;
             let load = |o: usize| -> __m256 {
                 let mut v = [0.0f32; LANES];
@@ -447,7 +449,7 @@ mod v3 {
             ]
         }
         #[inline(always)]
-        fn to_xyz([x, y, z]: [Self; 3], c: &mut [f32; 3 * LANES + 1]) {
+        fn to_xyz([x, y, z]: [Self; 3], c: &mut [f32; 3 * LANES]) {
             let (avx, avx2) = (x.simd.avx, x.simd.avx2);
             // The inverse of from_xyz: each coordinate permuted to its places in the three
             // stores, then two blends per store.
@@ -642,17 +644,6 @@ impl<L: Lane> ViewLanes<L> {
     }
 }
 
-/// The x, y and z coordinates of the eight vectors `v[base .. base + LANES]` as three lane
-/// vectors, by whole-vector loads and two 4x4 transposes instead of 24 scalar inserts; `None`
-/// when `v` holds no vector past them (a load reads one float past each vector).
-#[inline(always)]
-fn gather_block<L: Lane>(isa: L::Isa, v: &[Vec3], base: usize) -> Option<[L; 3]> {
-    let c = wide::bytemuck::cast_slice::<Vec3, f32>(v)
-        .get(3 * base..)?
-        .first_chunk::<{ 3 * LANES + 1 }>()?;
-    Some(L::from_xyz(isa, c))
-}
-
 /// The x, y and z coordinates of eight vectors as three lane vectors.
 #[inline(always)]
 fn gather<L: Lane>(isa: L::Isa, v: &[Vec3; LANES]) -> [L; 3] {
@@ -728,12 +719,11 @@ where
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
-    if start == end {
-        return Ok(());
-    }
-    for block in start / LANES..block_count(end) {
-        let views = block_views(isa, cloud, eye, start, end, block);
-        store(out, start, block, kernel(block, views));
+    let blocks = Blocks::new(isa, cloud, eye, start, end);
+    let mut out = Outputs::new(out, start, &blocks);
+    // One call of the kernel per block (it is inlined wherever it is called).
+    for block in blocks.first..blocks.last {
+        out.put(block, kernel(block, blocks.views(block)));
     }
     Ok(())
 }
@@ -788,31 +778,24 @@ where
 {
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
-    if start == end {
-        return Ok(());
-    }
-    let (first, last) = (start / LANES, block_count(end));
+    let blocks = Blocks::new(isa, cloud, eye, start, end);
+    let mut out = Outputs::new(out, start, &blocks);
+    let (first, last) = (blocks.first, blocks.last);
     let mut ring: [Option<S>; AHEAD] = std::array::from_fn(|_| None);
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
             let block = first + k;
-            *slot = Some(prepare(
-                block,
-                block_views(isa, cloud, eye, start, end, block),
-            ));
+            *slot = Some(prepare(block, blocks.views(block)));
         }
     }
     for block in first..last {
         let slot = &mut ring[(block - first) % AHEAD];
         if let Some(ready) = slot.take() {
-            store(out, start, block, kernel(block, &ready));
+            out.put(block, kernel(block, &ready));
         }
         if block + AHEAD < last {
             let next = block + AHEAD;
-            *slot = Some(prepare(
-                next,
-                block_views(isa, cloud, eye, start, end, next),
-            ));
+            *slot = Some(prepare(next, blocks.views(next)));
         }
     }
     Ok(())
@@ -840,8 +823,10 @@ pub fn prefetch<T>(value: &T) {
 /// hardware's prefetcher follows; prefetching them measured slower).
 pub const STREAM_AHEAD: usize = 4;
 
-/// [`prefetch`] every cache line of `v[start .. start + len]` (what of it exists; nothing past
-/// the end of `v`).
+/// [`prefetch`] the cache lines of `v[start .. start + len]` from the one holding `v[start]`
+/// on, one per 64 bytes (what of it exists; nothing past the end of `v`). The last line of a
+/// run that does not start on a line may be left out: it is the first of the next run, which
+/// a stream of consecutive runs (a kernel's blocks) prefetches a block later.
 #[inline(always)]
 pub fn prefetch_run<T>(v: &[T], start: usize, len: usize) {
     let end = (start + len).min(v.len());
@@ -852,78 +837,174 @@ pub fn prefetch_run<T>(v: &[T], start: usize, len: usize) {
         prefetch(&v[i]);
         i += step;
     }
-    if end > start {
-        prefetch(&v[end - 1]);
-    }
 }
 
-/// The views of block `block`, lanes outside `start .. end` looking along the normal.
-#[inline(always)]
-fn block_views<L: Lane>(
+/// The blocks of a batch over points `start .. end`, and the views of each.
+struct Blocks<'a, L: Lane> {
     isa: L::Isa,
-    cloud: &PointCloud,
     eye: Vec3,
+    /// The eye's coordinates as lanes.
+    eye_lanes: [L; 3],
+    positions: &'a [Vec3],
+    normals: &'a [Vec3],
     start: usize,
     end: usize,
-    block: usize,
-) -> ViewLanes<L> {
-    let positions = cloud.positions();
-    let normals = cloud.normals();
-    let base = block * LANES;
-    if base >= start && base + LANES <= end {
-        if let (Some([px, py, pz]), Some(n)) = (
-            gather_block(isa, positions, base),
-            gather_block(isa, normals, base),
-        ) {
-            let e = |v: f32| L::splat(isa, v);
-            return ViewLanes::from_parts([e(eye.x) - px, e(eye.y) - py, e(eye.z) - pz], n);
-        }
-        let p = std::array::from_fn(|k| positions[base + k]);
-        let q = std::array::from_fn(|k| normals[base + k]);
-        ViewLanes::compute_on(isa, p, q, eye)
-    } else {
-        let inside = |k: usize| (start..end).contains(&(base + k));
-        ViewLanes::compute_on(
+    /// The blocks overlapping `start .. end`: `first .. last`.
+    first: usize,
+    last: usize,
+    /// The first block whose eight points all lie in `start .. end`.
+    lo: usize,
+    /// The positions and normals of the whole blocks from `lo` on, 24 floats each.
+    pos: &'a [[f32; 3 * LANES]],
+    nrm: &'a [[f32; 3 * LANES]],
+}
+
+impl<'a, L: Lane> Blocks<'a, L> {
+    /// The blocks of `start .. end` (`end` at most the cloud's length).
+    #[inline(always)]
+    fn new(isa: L::Isa, cloud: &'a PointCloud, eye: Vec3, start: usize, end: usize) -> Self {
+        let (lo, hi) = (start.div_ceil(LANES), end / LANES);
+        let hi = hi.max(lo);
+        // (Empty when there is no whole block, `lo * LANES` then possibly past the cloud.)
+        let whole = |v: &'a [Vec3]| {
+            wide::bytemuck::cast_slice::<Vec3, f32>(v.get(lo * LANES..hi * LANES).unwrap_or(&[]))
+                .as_chunks::<{ 3 * LANES }>()
+                .0
+        };
+        let (positions, normals) = (cloud.positions(), cloud.normals());
+        Self {
             isa,
-            std::array::from_fn(|k| {
-                if inside(k) {
-                    positions[base + k]
-                } else {
-                    eye - Vec3::Z
-                }
-            }),
-            std::array::from_fn(|k| {
-                if inside(k) {
-                    normals[base + k]
-                } else {
-                    Vec3::Z
-                }
-            }),
             eye,
-        )
+            eye_lanes: [
+                L::splat(isa, eye.x),
+                L::splat(isa, eye.y),
+                L::splat(isa, eye.z),
+            ],
+            positions,
+            normals,
+            start,
+            end,
+            first: start / LANES,
+            last: block_count(end),
+            lo,
+            pos: whole(positions),
+            nrm: whole(normals),
+        }
+    }
+
+    /// The views of a whole block from its positions and normals.
+    #[inline(always)]
+    fn views_of(&self, p: &[f32; 3 * LANES], q: &[f32; 3 * LANES]) -> ViewLanes<L> {
+        let [px, py, pz] = L::from_xyz(self.isa, p);
+        let [ex, ey, ez] = self.eye_lanes;
+        ViewLanes::from_parts([ex - px, ey - py, ez - pz], L::from_xyz(self.isa, q))
+    }
+
+    /// The views of block `block`: a whole block's from its chunks; a block at an end of the
+    /// range from its points in range and, in the other lanes, a point below the eye with its
+    /// normal toward it (their views look along the normal), gathered out of line.
+    #[inline(always)]
+    fn views(&self, block: usize) -> ViewLanes<L> {
+        let at = block.wrapping_sub(self.lo);
+        if let (Some(p), Some(q)) = (self.pos.get(at), self.nrm.get(at)) {
+            return self.views_of(p, q);
+        }
+        let (p, q) = edge_block(
+            self.positions,
+            self.normals,
+            self.eye,
+            self.start..self.end,
+            block,
+        );
+        self.views_of(&p, &q)
     }
 }
 
-/// Store the lanes of block `block` that fall in `out` (which starts at point `start`).
-#[inline(always)]
-fn store<L: Lane>(out: &mut [[f32; 3]], start: usize, block: usize, [r, g, b]: [L; 3]) {
-    let base = block * LANES;
-    // A whole block with a slot after it (which the store may overwrite and the next block's
-    // rewrites): whole-vector stores.
-    if let Some(c) = base
-        .checked_sub(start)
-        .and_then(|at| wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(out).get_mut(3 * at..))
-        .and_then(|s| s.first_chunk_mut::<{ 3 * LANES + 1 }>())
-    {
-        L::to_xyz([r, g, b], c);
-        return;
+/// The positions and normals of block `block` as [`Blocks::views`] takes them at the ends of
+/// a range.
+#[cold]
+#[inline(never)]
+fn edge_block(
+    positions: &[Vec3],
+    normals: &[Vec3],
+    eye: Vec3,
+    range: std::ops::Range<usize>,
+    block: usize,
+) -> ([f32; 3 * LANES], [f32; 3 * LANES]) {
+    let (mut p, mut q) = ([0.0; 3 * LANES], [0.0; 3 * LANES]);
+    for k in 0..LANES {
+        let i = block * LANES + k;
+        let (pk, qk) = if range.contains(&i) {
+            (positions[i], normals[i])
+        } else {
+            (eye - Vec3::Z, Vec3::Z)
+        };
+        p[3 * k..3 * k + 3].copy_from_slice(&pk.to_array());
+        q[3 * k..3 * k + 3].copy_from_slice(&qk.to_array());
     }
-    let (r, g, b) = (r.to_array(), g.to_array(), b.to_array());
+    (p, q)
+}
+
+/// A batch's output `out[i]` = colour of point `start + i`, in three: the points before the
+/// first whole block, the whole blocks as chunks of 24 floats, the points after them.
+struct Outputs<'o> {
+    head: &'o mut [[f32; 3]],
+    whole: &'o mut [[f32; 3 * LANES]],
+    tail: &'o mut [[f32; 3]],
+    start: usize,
+    tail_start: usize,
+    lo: usize,
+}
+
+impl<'o> Outputs<'o> {
+    #[inline(always)]
+    fn new<L: Lane>(out: &'o mut [[f32; 3]], start: usize, blocks: &Blocks<'_, L>) -> Self {
+        let end = start + out.len();
+        let (lo, hi) = (blocks.lo, blocks.lo + blocks.pos.len());
+        let split = |block: usize| (block * LANES).clamp(start, end) - start;
+        let (head, rest) = out.split_at_mut(split(lo));
+        let (whole, tail) = rest.split_at_mut(split(hi) - split(lo));
+        let whole = wide::bytemuck::cast_slice_mut::<[f32; 3], f32>(whole)
+            .as_chunks_mut::<{ 3 * LANES }>()
+            .0;
+        Self {
+            head,
+            whole,
+            tail,
+            start,
+            tail_start: start + split(hi),
+            lo,
+        }
+    }
+
+    /// Store the colour lanes of block `block` (red, green, blue) where its points lie.
+    #[inline(always)]
+    fn put<L: Lane>(&mut self, block: usize, colour: [L; 3]) {
+        if let Some(o) = self.whole.get_mut(block.wrapping_sub(self.lo)) {
+            L::to_xyz(colour, o);
+            return;
+        }
+        let mut c = [0.0; 3 * LANES];
+        L::to_xyz(colour, &mut c);
+        if block < self.lo {
+            store(self.head, self.start, block, &c);
+        } else {
+            store(self.tail, self.tail_start, block, &c);
+        }
+    }
+}
+
+/// Store the colours `c` (eight, as x, y, z, ...) of block `block` that fall in `out` (which
+/// starts at point `start`).
+#[cold]
+#[inline(never)]
+fn store(out: &mut [[f32; 3]], start: usize, block: usize, c: &[f32; 3 * LANES]) {
+    let base = block * LANES;
     let lo = start.max(base);
     let hi = (start + out.len()).min(base + LANES);
     for (i, slot) in (lo..hi).zip(&mut out[lo - start..hi - start]) {
-        let k = i - base;
-        *slot = [r[k], g[k], b[k]];
+        let k = 3 * (i - base);
+        *slot = [c[k], c[k + 1], c[k + 2]];
     }
 }
 

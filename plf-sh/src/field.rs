@@ -128,6 +128,9 @@ struct CodePlan {
     from: [usize; 3],
     /// Codes above band 0 per point.
     per_block: usize,
+    /// The order of every channel when all three hold the same (their codes and steps then
+    /// lie at multiples of one channel's), else `usize::MAX`.
+    uniform: usize,
 }
 
 /// The stored form (format version 3 on).
@@ -770,6 +773,29 @@ impl ShField {
         let zero = [L::splat(isa, plan.zero[0]), L::splat(isa, plan.zero[1])];
         let mut colour = [L::zero(isa); 3];
         let dc = &dc[b * 3..b * 3 + 3];
+        if top == plan.uniform {
+            // Every channel of the block's order (`top`, known to the compiler in an order's
+            // own kernel): the block's codes and the steps sliced once, each channel's at a
+            // known place in them, so no bounds check per channel.
+            let m = sh_count(top) - 1;
+            let run = &ac[block..block + 3 * m];
+            let steps = &self.store.step_lanes[..3 * (top + 1)];
+            for (c, colour) in colour.iter_mut().enumerate() {
+                let steps = &steps[c * (top + 1)..(c + 1) * (top + 1)];
+                *colour = coded_dot(
+                    top,
+                    basis,
+                    sums,
+                    #[inline(always)]
+                    |l| L::from_wide(isa, steps[l]),
+                    zero,
+                    L::from_u16s(isa, dc[c]),
+                    &run[c * m..(c + 1) * m],
+                    &decode,
+                );
+            }
+            return colour;
+        }
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
@@ -819,12 +845,18 @@ impl ShField {
             at += count;
             next += full[c] + 1;
         }
+        let uniform = if full.iter().all(|&k| k == full[0]) {
+            full[0]
+        } else {
+            usize::MAX
+        };
         CodePlan {
             zero: [form.zero(0) as f32, form.zero(1) as f32],
             full,
             slot,
             from,
             per_block: self.stride() - 3,
+            uniform,
         }
     }
 
