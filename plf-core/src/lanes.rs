@@ -735,7 +735,9 @@ pub const AHEAD: usize = 2;
 /// depend on the view (a table lookup): `prepare(block, views)` runs for block `b + AHEAD` (it
 /// works out what that block will read and [`prefetch`]es it) before `kernel(block, &prepared)`
 /// runs for block `b`, so that the cache misses of later blocks overlap the arithmetic of
-/// earlier ones.
+/// earlier ones. With `prepare` returning the views as they are, it overlaps a block's view
+/// directions (a chain of square roots and divisions) with an earlier block's kernel, which
+/// the processor's reorder window cannot reach across a long kernel on its own.
 ///
 /// # Errors
 /// As [`for_each_view_block`].

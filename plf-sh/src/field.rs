@@ -3,8 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, STREAM_AHEAD, block_count, for_each_view_block_on, mat3_lanes,
-    prefetch_run,
+    LANES, Lane, LaneTask, STREAM_AHEAD, ViewLanes, block_count, for_each_view_block_ahead_on,
+    mat3_lanes, prefetch_run,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
@@ -543,7 +543,9 @@ impl ShField {
         }
     }
 
-    /// The batch over `out` with the kernel of one stored form: per block, the basis up to the
+    /// The batch over `out` with the kernel of one stored form: per block (its view directions
+    /// worked out [`plf_core::lanes::AHEAD`] blocks earlier, so that their chain of square
+    /// roots and divisions overlaps an earlier block's sums), the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
     /// in the plan's space, `colour(b, top, basis, sums)`, then the conversion to RGB. `colour`
     /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
@@ -583,7 +585,7 @@ impl ShField {
             isa,
             #[inline(always)]
             |buf: &mut [L], wide: &mut [f32x8]| {
-                for_each_view_block_on(
+                for_each_view_block_ahead_on(
                     isa,
                     cloud,
                     n,
@@ -591,7 +593,9 @@ impl ShField {
                     start,
                     out,
                     #[inline(always)]
-                    |b, v| {
+                    |_, v| v,
+                    #[inline(always)]
+                    |b, v: &ViewLanes<L>| {
                         let top = usize::from(self.block_orders[b]);
                         let dir = [v.x, v.y, v.z];
                         let c = match top {
