@@ -88,6 +88,14 @@ pub trait Lane:
     fn select(self, if_true: Self, if_false: Self) -> Self;
     /// With `self` a mask: whether every lane is set.
     fn all(self) -> bool;
+    /// With `self` a mask: whether any lane is set.
+    fn any(self) -> bool;
+    /// The mask of `self >= other`.
+    fn simd_ge(self, other: Self) -> Self;
+    /// 2^n per lane, where `self` is n + `round` held in its low mantissa bits (a sum
+    /// x + `round` with `round` = 1.5 * 2^23, as an exp's range reduction rounds): the float
+    /// whose exponent bits are (bits(self) - bits(round)) + 127, for n within -126 ..= 127.
+    fn pow2_of_rounded(self, round: f32) -> Self;
     /// The magnitude of `self` with the sign of `sign`.
     fn copysign(self, sign: Self) -> Self;
     /// The mask of the finite lanes.
@@ -191,6 +199,19 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn all(self) -> bool {
         f32x8::all(self)
+    }
+    #[inline(always)]
+    fn any(self) -> bool {
+        f32x8::any(self)
+    }
+    #[inline(always)]
+    fn simd_ge(self, other: Self) -> Self {
+        f32x8::simd_ge(self, other)
+    }
+    #[inline(always)]
+    fn pow2_of_rounded(self, round: f32) -> Self {
+        let k = cast::<_, i32x8>(self) - i32x8::splat(round.to_bits() as i32);
+        cast::<_, f32x8>((k + i32x8::splat(127)) << 23)
     }
     #[inline(always)]
     fn copysign(self, sign: Self) -> Self {
@@ -368,6 +389,24 @@ mod v3 {
         #[inline(always)]
         fn all(self) -> bool {
             self.simd.avx._mm256_movemask_ps(self.v) == 0xff
+        }
+        #[inline(always)]
+        fn any(self) -> bool {
+            self.simd.avx._mm256_movemask_ps(self.v) != 0
+        }
+        #[inline(always)]
+        fn simd_ge(self, other: Self) -> Self {
+            // Ordered, quiet: false where either is NaN, as `>=` per lane.
+            self.of(self.simd.avx._mm256_cmp_ps::<29>(self.v, other.v))
+        }
+        #[inline(always)]
+        fn pow2_of_rounded(self, round: f32) -> Self {
+            let (avx, avx2) = (self.simd.avx, self.simd.avx2);
+            let k =
+                avx2._mm256_sub_epi32(self.bits(), avx._mm256_set1_epi32(round.to_bits() as i32));
+            let e =
+                avx2._mm256_slli_epi32::<23>(avx2._mm256_add_epi32(k, avx._mm256_set1_epi32(127)));
+            Self::from_bits(self.simd, e)
         }
         #[inline(always)]
         fn copysign(self, sign: Self) -> Self {

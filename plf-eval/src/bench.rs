@@ -230,7 +230,7 @@ pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> Str
         plf_core::lanes::LaneIsa::Portable => "portable (no AVX2, or PLF_SIMD=portable)",
     };
     let mut s = format!(
-        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\nSH and SVD batch lanes: {lanes}\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\nSH, SVD and lobe batch lanes: {lanes}\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         stream.0, stream.1
     );
     for r in rows {

@@ -3,7 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, block_count, byte_lanes, for_each_view_block_ahead, mat3_lanes, prefetch,
+    LANES, Lane, LaneTask, ViewLanes, block_count, for_each_view_block_ahead_on, mat3_lanes,
+    prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -34,15 +35,15 @@ const MIN_EXP_ARG: f32 = -40.0;
 /// (no rounding instruction needed). Every lane's result depends on its own argument only, by
 /// the same IEEE operations in every call, so the batch and the single-point path agree bit for
 /// bit; within 3e-7 relative of the exact value (tested), never subnormal, infinite or NaN.
-#[inline]
-pub(crate) fn exp_lanes(x: f32x8) -> f32x8 {
-    use plf_core::wide::{bytemuck::cast, i32x8};
+#[inline(always)]
+pub(crate) fn exp_lanes<L: Lane>(x: L) -> L {
     const LOG2_E: f32 = std::f32::consts::LOG2_E;
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     // 1.5 * 2^23: adding it rounds to an integer, held in the low mantissa bits.
     const ROUND: f32 = 12_582_912.0;
-    let s = f32x8::splat;
+    let isa = x.isa();
+    let s = |v: f32| L::splat(isa, v);
     // Arguments are s (d . x - 1) <= 0 up to rounding (at most about 1e-2 above 0 at the
     // sharpness limit): only the lower end needs the clamp.
     let x = x.max(s(MIN_EXP_ARG));
@@ -56,8 +57,7 @@ pub(crate) fn exp_lanes(x: f32x8) -> f32x8 {
     let lo = (s(1.0) + r) + r2 * (s(0.5) + r * s(1.0 / 6.0));
     let hi = (s(1.0 / 24.0) + r * s(1.0 / 120.0)) + r2 * s(1.0 / 720.0);
     let p = lo + r4 * hi;
-    let k = cast::<_, i32x8>(t) - i32x8::splat(ROUND.to_bits() as i32);
-    p * cast::<_, f32x8>((k + i32x8::splat(127)) << 23)
+    p * t.pow2_of_rounded(ROUND)
 }
 
 /// Vectors per lobe slot in a lane block: sharpness times the axis (x, y, z), the sharpness,
@@ -451,31 +451,34 @@ impl SgField {
         &self.counts
     }
 
-    /// The kernel: the eight points of block `b` toward the local view directions (x, y, z).
-    #[inline]
-    fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8) -> [f32x8; 3] {
+    /// The kernel: the eight points of block `b` toward the local view directions (x, y, z),
+    /// on lanes `L` (the same operations on every kind, so the same bits).
+    #[inline(always)]
+    fn eval_block<L: Lane>(&self, b: usize, x: L, y: L, z: L) -> [L; 3] {
         if let Some(q) = &self.codes {
             return self.eval_block_codes(q, b, x, y, z);
         }
+        let isa = x.isa();
+        let w = |v: f32x8| L::from_wide(isa, v);
         let m = &self.block_means[3 * b..3 * b + 3];
-        let mut c = [m[0], m[1], m[2]];
+        let mut c = [w(m[0]), w(m[1]), w(m[2])];
         let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
-        let floor = f32x8::splat(MIN_EXP_ARG);
+        let floor = L::splat(isa, MIN_EXP_ARG);
         for l in lobes.chunks_exact(SLOT) {
             // s (d . x - 1) as (s x) . d - s. Below the floor a lobe's value is zero: when it is
             // for all eight points the slot adds nothing (the common case for a sharp lobe seen
             // away from its axis), so it is skipped, which leaves every sum as it is (no sum is
             // -0: the means are stored as +0 at worst), and the single-point path, whose lanes
             // skip differently, still agrees bit for bit.
-            let arg = x * l[0] + y * l[1] + z * l[2] - l[3];
+            let arg = x * w(l[0]) + y * w(l[1]) + z * w(l[2]) - w(l[3]);
             let live = arg.simd_ge(floor);
             if !live.any() {
                 continue;
             }
-            let e = live.select(exp_lanes(arg), f32x8::ZERO);
-            c[0] += l[4] * e;
-            c[1] += l[5] * e;
-            c[2] += l[6] * e;
+            let e = live.select(exp_lanes(arg), L::zero(isa));
+            c[0] = c[0] + w(l[4]) * e;
+            c[1] = c[1] + w(l[5]) * e;
+            c[2] = c[2] + w(l[6]) * e;
         }
         if self.identity {
             c
@@ -489,34 +492,38 @@ impl SgField {
     /// The kernel of a quantised field: the same lobes, with the means and amplitudes decoded
     /// from their codes in the lanes (lo + q step, the operations of the stored form's
     /// reading), so its colours are those of the f32 kernel on the field as it reads back.
-    #[inline]
-    fn eval_block_codes(
-        &self,
-        q: &CodeLanes,
-        b: usize,
-        x: f32x8,
-        y: f32x8,
-        z: f32x8,
-    ) -> [f32x8; 3] {
-        let decode = |code: [u8; LANES], [lo, step]: &[f32x8; 2]| *lo + byte_lanes(code) * *step;
+    #[inline(always)]
+    fn eval_block_codes<L: Lane>(&self, q: &CodeLanes, b: usize, x: L, y: L, z: L) -> [L; 3] {
+        let isa = x.isa();
+        let w = |v: f32x8| L::from_wide(isa, v);
+        let decode = |code: [u8; LANES], [lo, step]: &[f32x8; 2]| {
+            w(*lo) + L::from_bytes(isa, code) * w(*step)
+        };
         // + 0.0: no mean is -0, so no sum is (as in the f32 form).
-        let mut c: [f32x8; 3] =
-            std::array::from_fn(|ch| decode(q.means[3 * b + ch], &q.mean_decode[ch]) + f32x8::ZERO);
+        let zero = L::zero(isa);
+        let mut c = [
+            decode(q.means[3 * b], &q.mean_decode[0]) + zero,
+            decode(q.means[3 * b + 1], &q.mean_decode[1]) + zero,
+            decode(q.means[3 * b + 2], &q.mean_decode[2]) + zero,
+        ];
         let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
         let first_slot = self.block_start[b] / GEO;
         let budgets = self.budgets();
-        let floor = f32x8::splat(MIN_EXP_ARG);
+        let floor = L::splat(isa, MIN_EXP_ARG);
         for (j, l) in lobes.chunks_exact(GEO).enumerate() {
-            let arg = x * l[0] + y * l[1] + z * l[2] - l[3];
+            let arg = x * w(l[0]) + y * w(l[1]) + z * w(l[2]) - w(l[3]);
             let live = arg.simd_ge(floor);
             if !live.any() {
                 continue;
             }
             // A lane whose point has no lobe j (padding) is never live: it adds exactly 0.
-            let e = live.select(exp_lanes(arg), f32x8::ZERO);
+            let e = live.select(exp_lanes(arg), zero);
             let amps = &q.amps[3 * (first_slot + j)..3 * (first_slot + j) + 3];
-            for ch in active(budgets, j) {
-                c[ch] += decode(amps[ch], &q.amp_decode[ch]) * e;
+            // (A plain loop: an iterator adapter may be left as a call in the kernel.)
+            for ch in 0..3 {
+                if j < budgets[ch] {
+                    c[ch] = c[ch] + decode(amps[ch], &q.amp_decode[ch]) * e;
+                }
             }
         }
         if self.identity {
@@ -524,6 +531,70 @@ impl SgField {
         } else {
             mat3_lanes(&self.rgb, c)
         }
+    }
+}
+
+/// One batch of [`SgField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
+/// best lanes of the CPU.
+struct Batch<'a> {
+    field: &'a SgField,
+    cloud: &'a PointCloud,
+    eye: Vec3,
+    start: usize,
+    out: &'a mut [[f32; 3]],
+}
+
+impl LaneTask for Batch<'_> {
+    type Output = Result<()>;
+
+    #[inline(always)]
+    fn run_wide(self) -> Result<()> {
+        self.run_on::<f32x8>(())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
+        self.run_on::<plf_core::lanes::V3Lanes>(simd)
+    }
+}
+
+impl Batch<'_> {
+    /// The batch on lanes `L`: a block's lobes prefetched two blocks ahead of its kernel.
+    #[inline(always)]
+    fn run_on<L: Lane>(self, isa: L::Isa) -> Result<()> {
+        let Self {
+            field,
+            cloud,
+            eye,
+            start,
+            out,
+        } = self;
+        for_each_view_block_ahead_on(
+            isa,
+            cloud,
+            field.point_count(),
+            eye,
+            start,
+            out,
+            #[inline(always)]
+            |b, v: ViewLanes<L>| {
+                // The block's lobes, a cache line (two vectors) at a time.
+                let lobes = &field.block_lobes[field.block_start[b]..field.block_start[b + 1]];
+                let mut i = 0;
+                while i < lobes.len() {
+                    prefetch(&lobes[i]);
+                    i += 2;
+                }
+                match &field.codes {
+                    Some(q) => prefetch(&q.means[3 * b]),
+                    None => prefetch(&field.block_means[3 * b]),
+                }
+                v
+            },
+            #[inline(always)]
+            |b, v: &ViewLanes<L>| field.eval_block(b, v.x, v.y, v.z),
+        )
     }
 }
 
@@ -536,7 +607,7 @@ impl Reconstructor for SgField {
         // The batch kernel on the point's block, with every lane toward `local`: the same
         // operations as the batch path, so the same bits.
         let s = f32x8::splat;
-        let rgb = self.eval_block(point / LANES, s(local.x), s(local.y), s(local.z));
+        let rgb = self.eval_block::<f32x8>(point / LANES, s(local.x), s(local.y), s(local.z));
         rgb.map(|c| c.as_array()[point % LANES])
     }
 
@@ -547,27 +618,13 @@ impl Reconstructor for SgField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        let n = self.point_count();
-        for_each_view_block_ahead(
+        plf_core::lanes::dispatch(Batch {
+            field: self,
             cloud,
-            n,
             eye,
             start,
             out,
-            |b, v| {
-                // The block's lobes, a cache line (two vectors) at a time, two blocks ahead.
-                let lobes = &self.block_lobes[self.block_start[b]..self.block_start[b + 1]];
-                for l in lobes.iter().step_by(2) {
-                    prefetch(l);
-                }
-                match &self.codes {
-                    Some(q) => prefetch(&q.means[3 * b]),
-                    None => prefetch(&self.block_means[3 * b]),
-                }
-                v
-            },
-            |b, v| self.eval_block(b, v.x, v.y, v.z),
-        )
+        })
     }
 }
 
@@ -787,7 +844,7 @@ mod tests {
     }
 
     #[test]
-    fn the_8_bit_kernel_reads_the_codes_and_equals_the_f32_kernel_on_what_they_read_as() {
+    fn the_8_bit_kernel_reads_the_codes_and_equals_the_f32_kernel_on_every_kind_of_lanes() {
         // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes.
         for plan in [
             ChannelPlan::rgb(3),
@@ -865,6 +922,32 @@ mod tests {
             // Tiled, the codes stay codes.
             let (tc, tp) = (coded.tiled(80).unwrap(), plain.tiled(80).unwrap());
             assert!(tc.bytes_read_per_point() < tp.bytes_read_per_point());
+            // Both kinds of lanes, both forms, a range starting and ending inside blocks.
+            for f in [&coded, &plain] {
+                for eye in [Vec3::new(0.3, 0.2, 3.0), Vec3::new(-2.0, 1.0, -0.5)] {
+                    let run = |isa| {
+                        let mut out = vec![[f32::NAN; 3]; 31];
+                        let batch = Batch {
+                            field: f,
+                            cloud: &cloud,
+                            eye,
+                            start: 3,
+                            out: &mut out,
+                        };
+                        plf_core::lanes::dispatch_on(isa, batch).unwrap();
+                        out.iter()
+                            .flatten()
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(
+                        run(plf_core::lanes::LaneIsa::Portable),
+                        run(plf_core::lanes::LaneIsa::X86V3),
+                        "{}, eye {eye}",
+                        f.describe()
+                    );
+                }
+            }
         }
     }
 }

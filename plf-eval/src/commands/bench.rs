@@ -8,7 +8,7 @@ use crate::error::{Context, Error, Result};
 /// Batch reconstruction at scale: fields of N points (a fitted sphere tiled) for every listed
 /// backend's bench configurations (RGB, each with its backend's paper options, or its defaults
 /// where the paper has no such backend); one thread and all threads, median of repeated runs after a warm-up, beside this
-/// machine's streaming read bandwidth. The SH and SVD batches run on AVX2 where the CPU has it (the
+/// machine's streaming read bandwidth. The SH, SVD and lobe batches run on AVX2 where the CPU has it (the
 /// table says which lanes ran); PLF_SIMD=portable runs them on the portable lanes. With --scale: the sphere scene simulated and encoded
 /// (SH l = 2, in chunks of 65,536 points) at 100,000, 300,000 and 1,000,000 points, with time
 /// and peak memory of each (each size in its own process).
