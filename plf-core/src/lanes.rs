@@ -90,6 +90,13 @@ pub trait Lane:
     fn all(self) -> bool;
     /// With `self` a mask: whether any lane is set.
     fn any(self) -> bool;
+    /// The sum of the eight lanes, in one order on every kind of lanes and every build:
+    /// ((v0 + v4) + (v2 + v6)) + ((v1 + v5) + (v3 + v7)).
+    #[inline(always)]
+    fn sum_lanes(self) -> f32 {
+        let v = self.to_array();
+        ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
+    }
     /// The mask of `self >= other`.
     fn simd_ge(self, other: Self) -> Self;
     /// 2^n per lane, where `self` is n + `round` held in its low mantissa bits (a sum

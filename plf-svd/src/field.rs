@@ -3,8 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, ViewLanes, byte_lanes, for_each_view_block_ahead_on,
-    for_each_view_block_on, mat3_lanes, prefetch,
+    LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_on, for_each_view_block_on,
+    mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -498,6 +498,13 @@ impl SvdField {
     /// The value of point `p` from its row and column at those offsets (see `cell_value`).
     #[inline(always)]
     fn value_at(&self, p: usize, row: usize, col: usize) -> [f32; 3] {
+        self.value_on::<f32x8>((), p, row, col)
+    }
+
+    /// [`SvdField::value_at`] on lanes `L`: eight terms of the point's row and column at a
+    /// time, summed per channel by [`Lane::sum_lanes`], so every kind gives the same bits.
+    #[inline(always)]
+    fn value_on<L: Lane>(&self, isa: L::Isa, p: usize, row: usize, col: usize) -> [f32; 3] {
         let r = self.ranks[p];
         let (k0, k1) = (r[0] as usize, r[1] as usize);
         let total = k0 + k1 + r[2] as usize;
@@ -505,41 +512,44 @@ impl SvdField {
         if total == 0 {
             return mean;
         }
-        let mut sum = [f32x8::ZERO; 3];
-        let iota = f32x8::new([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        let zero = L::zero(isa);
+        let mut sum = [zero; 3];
+        let iota = L::new(isa, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        let (first, second, all) = (
+            L::splat(isa, k0 as f32),
+            L::splat(isa, (k0 + k1) as f32),
+            L::splat(isa, total as f32),
+        );
         let mut t = 0;
         let weights_at = self.firsts[p];
         loop {
-            let (a, b) = match &self.q8 {
-                None => (
-                    lane_load(&self.data, row + t),
-                    lane_load(&self.data, col + t),
-                ),
+            let prod = match &self.q8 {
+                None => {
+                    lane_load::<L>(isa, &self.data, row + t) * lane_load(isa, &self.data, col + t)
+                }
                 Some(q) => {
-                    let z = f32x8::splat(f32::from(Q8_ZERO));
-                    let a = code_load(&q.codes, row + t) - z;
-                    let b = code_load(&q.codes, col + t) - z;
+                    let z = L::splat(isa, f32::from(Q8_ZERO));
+                    let a = code_load::<L>(isa, &q.codes, row + t) - z;
+                    let b = code_load::<L>(isa, &q.codes, col + t) - z;
                     // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
-                    (a * b, lane_load(&q.weights, weights_at + t))
+                    (a * b) * lane_load(isa, &q.weights, weights_at + t)
                 }
             };
-            let at = iota + f32x8::splat(t as f32);
-            let first = at.simd_lt(f32x8::splat(k0 as f32));
-            let second = at.simd_lt(f32x8::splat((k0 + k1) as f32));
-            let all = at.simd_lt(f32x8::splat(total as f32));
-            let prod = all & (a * b);
-            sum[0] += first & prod;
-            sum[1] += (second & !first) & prod;
-            sum[2] += (all & !second) & prod;
+            let at = iota + L::splat(isa, t as f32);
+            let (first, second) = (at.simd_lt(first), at.simd_lt(second));
+            let prod = at.simd_lt(all) & prod;
+            sum[0] = sum[0] + (first & prod);
+            sum[1] = sum[1] + first.select(zero, second & prod);
+            sum[2] = sum[2] + second.select(zero, prod);
             t += LANES;
             if t >= total {
                 break;
             }
         }
         [
-            mean[0] + sum[0].reduce_add(),
-            mean[1] + sum[1].reduce_add(),
-            mean[2] + sum[2].reduce_add(),
+            mean[0] + sum[0].sum_lanes(),
+            mean[1] + sum[1].sum_lanes(),
+            mean[2] + sum[2].sum_lanes(),
         ]
     }
 
@@ -605,20 +615,20 @@ fn nearest_cells<L: Lane>(x: L, count: usize) -> [usize; LANES] {
 /// Eight floats from `at` (within the padded data: every block start is at most
 /// `len - LANES`).
 #[inline(always)]
-fn lane_load(data: &[f32], at: usize) -> f32x8 {
+fn lane_load<L: Lane>(isa: L::Isa, data: &[f32], at: usize) -> L {
     let at = at.min(data.len() - LANES);
     let mut v = [0.0f32; LANES];
     v.copy_from_slice(&data[at..at + LANES]);
-    f32x8::new(v)
+    L::new(isa, v)
 }
 
 /// Eight stored codes from `at` as floats (0 to 254), as [`lane_load`].
 #[inline(always)]
-fn code_load(codes: &[u8], at: usize) -> f32x8 {
+fn code_load<L: Lane>(isa: L::Isa, codes: &[u8], at: usize) -> L {
     let at = at.min(codes.len() - LANES);
     let mut v = [0u8; LANES];
     v.copy_from_slice(&codes[at..at + LANES]);
-    byte_lanes(v)
+    L::from_bytes(isa, v)
 }
 
 impl SvdField {
@@ -683,7 +693,7 @@ impl SvdField {
             let k = todo.trailing_zeros() as usize;
             todo &= todo - 1;
             let (row, col) = prepared.cells[k];
-            set_lane(&mut out, k, self.value_at(base + k, row, col));
+            set_lane(&mut out, k, self.value_on::<L>(isa, base + k, row, col));
         }
         let [r, g, b] = out;
         mat3_lanes(&self.rgb, [L::new(isa, r), L::new(isa, g), L::new(isa, b)])
