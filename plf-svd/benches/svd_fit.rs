@@ -4,12 +4,14 @@
 //! Run: `cargo bench -p plf-svd --bench svd_fit`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
-use plf_core::{PointCloud, Reconstructor, SampleSetBuilder, encode};
+use plf_core::{PointCloud, Reconstructor, encode};
 use plf_svd::{SvdFitter, SvdParams, SvdWorkspace, TruncatedSvd, Truncation, cell_centre};
 
 /// A diffuse term plus a Blinn-Phong lobe, sampled at the grid's cell centres.
@@ -54,24 +56,7 @@ fn fit_one_channel(c: &mut Criterion) {
 
 fn reconstruct_batch(c: &mut Criterion) {
     let points = 20_000usize;
-    let mut b = SampleSetBuilder::new();
-    let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
-    for i in 0..points {
-        let z = 1.0 - (2.0 * i as f32 + 1.0) / points as f32;
-        let r = (1.0 - z * z).sqrt();
-        let p = Vec3::new(
-            r * (golden * i as f32).cos(),
-            r * (golden * i as f32).sin(),
-            z,
-        );
-        b.push_point(p, p);
-        for s in 0..16 {
-            let a = s as f32 * 0.9;
-            let d = (p + Vec3::new(a.cos(), a.sin(), 0.3 * a) * 0.5).normalize();
-            b.push_sample(d, [0.5 + 0.3 * d.x, 0.4, 0.2 + 0.2 * d.y]);
-        }
-    }
-    let set = b.build().unwrap();
+    let set = common::sphere_samples(points);
     let fitter = SvdFitter::new(
         SvdParams::paper(40, 40, 20.0, ColorSpace::Rgb)
             .check()

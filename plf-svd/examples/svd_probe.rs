@@ -16,11 +16,14 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+#[path = "../benches/common/mod.rs"]
+mod common;
+
 use std::hint::black_box;
 
 use plf_color::ColorSpace;
 use plf_core::glam::Vec3;
-use plf_core::{Reconstructor, SampleSetBuilder, encode};
+use plf_core::{Reconstructor, encode};
 use plf_svd::{SvdFitter, SvdParams, SvdQuantize};
 
 const BATCH: usize = 4096;
@@ -34,21 +37,7 @@ fn main() {
         _ => panic!("{usage}"),
     };
     let rounds: usize = args.get(2).and_then(|a| a.parse().ok()).expect(usage);
-    let mut b = SampleSetBuilder::new();
-    let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
-    for i in 0..BATCH {
-        let z = 1.0 - (2.0 * i as f32 + 1.0) / BATCH as f32;
-        let r = (1.0 - z * z).sqrt();
-        let a = golden * i as f32;
-        let p = Vec3::new(r * a.cos(), r * a.sin(), z);
-        b.push_point(p, p);
-        for s in 0..16 {
-            let a = s as f32 * 0.9;
-            let d = (p + Vec3::new(a.cos(), a.sin(), 0.3 * a) * 0.5).normalize();
-            b.push_sample(d, [0.5 + 0.3 * d.x, 0.4, 0.2 + 0.2 * d.y]);
-        }
-    }
-    let set = b.build().unwrap();
+    let set = common::sphere_samples(BATCH);
     let mut params = SvdParams::paper(40, 40, 20.0, ColorSpace::Rgb);
     params.quantize = quantize;
     let fitter = SvdFitter::new(params.check().unwrap()).unwrap();
