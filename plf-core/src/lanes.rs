@@ -90,12 +90,14 @@ pub trait Lane:
     fn all(self) -> bool;
     /// With `self` a mask: whether any lane is set.
     fn any(self) -> bool;
-    /// The sum of the eight lanes, in one order on every kind of lanes and every build:
-    /// ((v0 + v4) + (v2 + v6)) + ((v1 + v5) + (v3 + v7)).
+    /// The sums of the eight lanes of each of three vectors, each in one order on every kind
+    /// of lanes and every build: ((v0 + v1) + (v2 + v3)) + ((v4 + v5) + (v6 + v7)).
     #[inline(always)]
-    fn sum_lanes(self) -> f32 {
-        let v = self.to_array();
-        ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
+    fn sum_lanes3(v: [Self; 3]) -> [f32; 3] {
+        v.map(|v| {
+            let v = v.to_array();
+            ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))
+        })
     }
     /// The mask of `self >= other`.
     fn simd_ge(self, other: Self) -> Self;
@@ -405,6 +407,22 @@ mod v3 {
         fn simd_ge(self, other: Self) -> Self {
             // Ordered, quiet: false where either is NaN, as `>=` per lane.
             self.of(self.simd.avx._mm256_cmp_ps::<29>(self.v, other.v))
+        }
+        #[inline(always)]
+        fn sum_lanes3([a, b, c]: [Self; 3]) -> [f32; 3] {
+            let avx = a.simd.avx;
+            // Pairs of neighbours (a0 + a1, a2 + a3, b0 + b1, b2 + b3 in each half), then
+            // pairs of pairs (each half: its four lanes' sum of a, of b and of c), then the
+            // two halves: three sums for one horizontal sum's instructions.
+            let ab = avx._mm256_hadd_ps(a.v, b.v);
+            let cc = avx._mm256_hadd_ps(c.v, c.v);
+            let x = avx._mm256_hadd_ps(ab, cc);
+            let s = a.simd.sse._mm_add_ps(
+                avx._mm256_castps256_ps128(x),
+                avx._mm256_extractf128_ps::<1>(x),
+            );
+            let s: [f32; 4] = cast(s);
+            [s[0], s[1], s[2]]
         }
         #[inline(always)]
         fn pow2_of_rounded(self, round: f32) -> Self {
@@ -817,6 +835,34 @@ pub fn for_each_view_block_ahead_on<L: Lane, S, P, K>(
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
+    prepare: P,
+    kernel: K,
+) -> Result<()>
+where
+    P: FnMut(usize, ViewLanes<L>) -> S,
+    K: FnMut(usize, &S) -> [L; 3],
+{
+    for_each_view_block_ahead_by::<AHEAD, L, S, P, K>(
+        isa, cloud, n, eye, start, out, prepare, kernel,
+    )
+}
+
+/// [`for_each_view_block_ahead_on`] with its two stages `D` blocks apart instead of
+/// [`AHEAD`] (at least 1): farther for a kernel whose first stage prefetches lines that come
+/// from memory rather than from a cache, so that they arrive before the second stage reads
+/// them.
+///
+/// # Errors
+/// As [`for_each_view_block`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
+pub fn for_each_view_block_ahead_by<const D: usize, L: Lane, S, P, K>(
+    isa: L::Isa,
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    out: &mut [[f32; 3]],
     mut prepare: P,
     mut kernel: K,
 ) -> Result<()>
@@ -824,12 +870,13 @@ where
     P: FnMut(usize, ViewLanes<L>) -> S,
     K: FnMut(usize, &S) -> [L; 3],
 {
+    const { assert!(D >= 1, "the stages must be at least one block apart") };
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
     let blocks = Blocks::new(isa, cloud, eye, start, end);
     let mut out = Outputs::new(out, start, &blocks);
     let (first, last) = (blocks.first, blocks.last);
-    let mut ring: [Option<S>; AHEAD] = std::array::from_fn(|_| None);
+    let mut ring: [Option<S>; D] = std::array::from_fn(|_| None);
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
             let block = first + k;
@@ -837,12 +884,12 @@ where
         }
     }
     for block in first..last {
-        let slot = &mut ring[(block - first) % AHEAD];
+        let slot = &mut ring[(block - first) % D];
         if let Some(ready) = slot.take() {
             out.put(block, kernel(block, &ready));
         }
-        if block + AHEAD < last {
-            let next = block + AHEAD;
+        if block + D < last {
+            let next = block + D;
             *slot = Some(prepare(next, blocks.views(next)));
         }
     }
@@ -1232,9 +1279,9 @@ mod tests {
     }
 
     /// The decodings of stored codes, every kind of lanes against the scalar reading, over
-    /// every value a lane can hold.
+    /// every value a lane can hold; and the three-way sum on every kind.
     #[test]
-    fn code_decodings_agree_on_every_kind_of_lanes() {
+    fn code_decodings_and_sums_agree_on_every_kind_of_lanes() {
         fn on<L: Lane>(isa: L::Isa) {
             for base in (0..=u16::MAX).step_by(LANES) {
                 let q: [u16; LANES] = std::array::from_fn(|k| base + k as u16);
@@ -1258,6 +1305,25 @@ mod tests {
                     std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
                 assert_eq!(bits(L::from_nibbles(isa, n)), want);
             }
+            // Three sums, of values whose sum depends on the order of the additions.
+            let v: [L; 3] = std::array::from_fn(|c| {
+                L::new(
+                    isa,
+                    std::array::from_fn(|k| (1.0 + k as f32 * 0.37).powi(7 * (c as i32 + 1))),
+                )
+            });
+            let tree =
+                |v: [f32; LANES]| ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+            assert_eq!(
+                L::sum_lanes3(v).map(f32::to_bits),
+                v.map(|v| tree(v.to_array()).to_bits())
+            );
+            // (Which another order would not give: the values are a test of the order.)
+            let along = |v: [f32; LANES]| v.iter().fold(0.0f32, |s, &x| s + x);
+            assert_ne!(
+                v.map(|v| along(v.to_array()).to_bits()),
+                v.map(|v| tree(v.to_array()).to_bits())
+            );
         }
         on::<f32x8>(());
         #[cfg(target_arch = "x86_64")]

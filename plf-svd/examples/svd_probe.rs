@@ -1,10 +1,16 @@
 //! The SVD batch kernel alone, for counting its instructions (deterministic where timings on a
 //! shared machine are not) and for a quick timing.
 //!
-//! `svd_probe f32|q8 ROUNDS`: fits a 4,096-point `svd:40x40:20%` RGB field (a sphere, 16
-//! samples per point, as the `svd_fit` bench), then reconstructs all of it toward one eye
-//! `10 * ROUNDS` times on the lanes `dispatch` picks (`PLF_SIMD=portable` for the portable
-//! ones) and prints the fastest round's ns per point. Instructions per point: the difference of
+//! `svd_probe f32|q8 ROUNDS [sparse]`: fits a 4,096-point `svd:40x40:20%` RGB field (a sphere,
+//! 16 samples per point, as the `svd_fit` bench; ranks 3.2 per point on average, in every
+//! point), then reconstructs all of it toward one eye `10 * ROUNDS` times on the lanes
+//! `dispatch` picks (`PLF_SIMD=portable` for the portable ones) and prints the fastest round's
+//! ns per point. With `sparse`, the field has the ranks of the fitted sphere that `plf-eval
+//! bench` tiles instead: four points in five of rank zero (mean only), scattered, the rest of
+//! rank 2 or 3 per channel, with made-up factors; `sparse POINTS` makes it POINTS points
+//! (1000000 for the bench's size, where the field no longer fits in any cache) and times
+//! `ROUNDS` single reconstructions of all of it, the fastest of which is steadier on a shared
+//! machine than the bench's median. Instructions per point: the difference of
 //! the counts of `ROUNDS` 2 and 0 over `20 * 4096`, as in plf-sh's `kernel_probe`:
 //!
 //! ```text
@@ -21,41 +27,107 @@ mod common;
 
 use std::hint::black_box;
 
-use plf_color::ColorSpace;
+use plf_color::{ChannelPlan, ColorSpace};
 use plf_core::glam::Vec3;
-use plf_core::{Reconstructor, encode};
-use plf_svd::{SvdFitter, SvdParams, SvdQuantize};
+use plf_core::{PointCloud, Reconstructor, encode};
+use plf_svd::{Lookup, SvdField, SvdFitter, SvdParams, SvdQuantize, Truncation};
 
 const BATCH: usize = 4096;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: svd_probe f32|q8 ROUNDS";
+    let usage = "usage: svd_probe f32|q8 ROUNDS [sparse [POINTS]]";
     let quantize = match args.get(1).map(String::as_str) {
         Some("f32") => SvdQuantize::F32,
         Some("q8") => SvdQuantize::Q8,
         _ => panic!("{usage}"),
     };
     let rounds: usize = args.get(2).and_then(|a| a.parse().ok()).expect(usage);
-    let set = common::sphere_samples(BATCH);
-    let mut params = SvdParams::paper(40, 40, 20.0, ColorSpace::Rgb);
-    params.quantize = quantize;
-    let fitter = SvdFitter::new(params.check().unwrap()).unwrap();
-    let (field, _) = encode(&set, &fitter, &|_| {}).unwrap();
-    let mut out = vec![[0.0f32; 3]; BATCH];
+    let (field, cloud, repeats) = match args.get(3).map(String::as_str) {
+        None => {
+            let set = common::sphere_samples(BATCH);
+            let mut params = SvdParams::paper(40, 40, 20.0, ColorSpace::Rgb);
+            params.quantize = quantize;
+            let fitter = SvdFitter::new(params.check().unwrap()).unwrap();
+            let (field, _) = encode(&set, &fitter, &|_| {}).unwrap();
+            (field, set.points().clone(), 10)
+        }
+        Some("sparse") => {
+            let points = args.get(4).map_or(BATCH, |a| a.parse().expect(usage));
+            let repeats = if points > BATCH { 1 } else { 10 };
+            (sparse(quantize, points), sphere(points), repeats)
+        }
+        _ => panic!("{usage}"),
+    };
+    let n = cloud.len();
+    let mut out = vec![[0.0f32; 3]; n];
     let mut best = f64::INFINITY;
     for _ in 0..rounds {
         let t = std::time::Instant::now();
-        for _ in 0..10 {
+        for _ in 0..repeats {
             let eye = black_box(Vec3::new(3.0, 2.0, 1.0));
-            field
-                .reconstruct_range(set.points(), eye, 0, &mut out)
-                .unwrap();
+            field.reconstruct_range(&cloud, eye, 0, &mut out).unwrap();
             black_box(&out);
         }
-        best = best.min(t.elapsed().as_nanos() as f64 / (10 * BATCH) as f64);
+        best = best.min(t.elapsed().as_nanos() as f64 / (repeats * n) as f64);
     }
     if rounds > 0 {
         println!("{best:.2} ns/pt");
+    }
+}
+
+/// `points` points on the unit sphere (a golden-angle spiral, normals outward).
+fn sphere(points: usize) -> PointCloud {
+    let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
+    let positions: Vec<Vec3> = (0..points)
+        .map(|i| {
+            let z = 1.0 - (2.0 * i as f32 + 1.0) / points as f32;
+            let r = (1.0 - z * z).sqrt();
+            let a = golden * i as f32;
+            Vec3::new(r * a.cos(), r * a.sin(), z)
+        })
+        .collect();
+    PointCloud::new(positions.clone(), positions).unwrap()
+}
+
+/// A 40 x 40 field of `points` points with the bench sphere's mix of ranks: a point in five
+/// (by a hash of its index) of rank 2 or 3 per channel, the others of rank zero.
+fn sparse(quantize: SvdQuantize, points: usize) -> SvdField {
+    let hash = |p: usize| (p as u32).wrapping_mul(2_654_435_761) >> 8;
+    let ranks: Vec<[u16; 3]> = (0..points)
+        .map(|p| {
+            let h = hash(p);
+            if h % 100 < 20 {
+                [0, 1, 2].map(|c| 2 + ((h >> (8 + c)) & 1) as u16)
+            } else {
+                [0; 3]
+            }
+        })
+        .collect();
+    let floats: usize = ranks
+        .iter()
+        .map(|r| 80 * r.iter().map(|&k| usize::from(k)).sum::<usize>())
+        .sum();
+    let data = (0..floats)
+        .map(|i| ((i * 31) % 97) as f32 / 97.0 - 0.5)
+        .collect();
+    let means = (0..points)
+        .map(|p| [0.5, 0.4, 0.1 + 1e-4 * p as f32])
+        .collect();
+    let field = SvdField::from_parts(
+        40,
+        40,
+        Truncation::Threshold { tau: 0.2 },
+        Lookup::Nearest,
+        ChannelPlan::rgb(u32::MAX),
+        means,
+        ranks,
+        data,
+        0,
+    )
+    .unwrap();
+    match quantize {
+        SvdQuantize::F32 => field,
+        SvdQuantize::Q8 => field.quantized(),
     }
 }

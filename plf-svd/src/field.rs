@@ -3,7 +3,7 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_on, for_each_view_block_on,
+    LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_by, for_each_view_block_on,
     mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
@@ -37,10 +37,15 @@ pub struct SvdField {
     /// The stored floats followed by [`LANES`] zeros (derived padding, not stored), so that a
     /// lookup reads a whole lane vector from any block start.
     pub(crate) data: Vec<f32>,
-    /// Per point, the index of its first kept triplet over the field (the sum of K before
-    /// it; derived, not stored): its block starts at (m + n) times it in `data` (or the codes),
-    /// and its weights at it, with one multiply and no division per lookup.
+    /// Per block of [`LANES`] points, the index of its first point's first kept triplet over
+    /// the field (the sum of K before it; derived, not stored; see [`SvdField::first`]). One
+    /// per block rather than per point: a batch adds the K of the block's earlier points as
+    /// it goes, and reads an eighth of the bytes.
     pub(crate) firsts: Vec<usize>,
+    /// Per block of [`LANES`] points, bit k set when its point k has a rank above zero
+    /// (derived, not stored): a batch skips the points and blocks that need only their mean
+    /// without reading their ranks.
+    pub(crate) ranked: Vec<u8>,
     /// Channels whose SVD did not converge and kept the mean only (derived from the fit, stored
     /// so that `inspect` can show it).
     pub(crate) fallbacks: u32,
@@ -218,6 +223,16 @@ impl SvdField {
         fallbacks: u32,
     ) -> Result<Self> {
         let (firsts, at) = Self::check_layout(rows, cols, truncation, &means, &ranks)?;
+        let ranked = ranks
+            .chunks(LANES)
+            .map(|block| {
+                let mut bits = 0u8;
+                for (k, r) in block.iter().enumerate() {
+                    bits |= u8::from(r.iter().any(|&k| k != 0)) << k;
+                }
+                bits
+            })
+            .collect();
         let bad = |what: String| Err(Error::Layout(format!("svd: {what}")));
         let (data, q8) = match factors {
             StoredFactors::F32(mut data) => {
@@ -281,6 +296,7 @@ impl SvdField {
             ranks,
             data,
             firsts,
+            ranked,
             fallbacks,
             q8,
             budget: Budget::Full,
@@ -316,10 +332,12 @@ impl SvdField {
             )));
         }
         let full = m.min(n);
-        let mut firsts = Vec::with_capacity(ranks.len());
+        let mut firsts = Vec::with_capacity(ranks.len().div_ceil(LANES));
         let mut at = 0usize;
         for (p, r) in ranks.iter().enumerate() {
-            firsts.push(at / (m + n));
+            if p % LANES == 0 {
+                firsts.push(at / (m + n));
+            }
             for &k in r {
                 if k as usize > full {
                     return Err(Error::Layout(format!(
@@ -359,8 +377,8 @@ impl SvdField {
         let data = self.data();
         let mut codes = vec![Q8_ZERO; data.len()];
         let mut weights = Vec::new();
-        for (p, &first) in self.firsts.iter().enumerate() {
-            let base = first * (m + n);
+        for p in 0..self.ranks.len() {
+            let base = self.first(p) * (m + n);
             let k = self.total(p);
             for t in 0..k {
                 let u = |i: usize| base + i * k + t;
@@ -474,8 +492,21 @@ impl SvdField {
     /// not mispredict and the loads of neighbouring points overlap.
     #[inline]
     pub fn cell_value(&self, p: usize, i: usize, j: usize) -> [f32; 3] {
-        let (row, col) = self.cell_offsets(p, i, j);
-        self.value_at(p, row, col)
+        let first = self.first(p);
+        let (row, col) = self.cell_offsets(p, first, i, j);
+        self.value_at(p, row, col, first)
+    }
+
+    /// The index of point `p`'s first kept triplet over the field (the sum of K before it):
+    /// its block starts at (m + n) times it in `data` (or the codes), its weights at it.
+    #[inline(always)]
+    fn first(&self, p: usize) -> usize {
+        let block = p - p % LANES;
+        let mut first = self.firsts[p / LANES];
+        for q in block..p {
+            first += self.total(q);
+        }
+        first
     }
 
     /// K = k_R + k_G + k_B of point `p`.
@@ -485,72 +516,90 @@ impl SvdField {
         r[0] as usize + r[1] as usize + r[2] as usize
     }
 
-    /// Where point `p`'s row `i` of U and column `j` of Sigma V^T start in `data`.
+    /// Where point `p` (whose first triplet is `first`)'s row `i` of U and column `j` of
+    /// Sigma V^T start in `data`.
     #[inline(always)]
-    fn cell_offsets(&self, p: usize, i: usize, j: usize) -> (usize, usize) {
+    fn cell_offsets(&self, p: usize, first: usize, i: usize, j: usize) -> (usize, usize) {
         let m = self.rows as usize;
         let r = self.ranks[p];
         let total = r[0] as usize + r[1] as usize + r[2] as usize;
-        let base = self.firsts[p] * (m + self.cols as usize);
+        let base = first * (m + self.cols as usize);
         (base + i * total, base + (m + j) * total)
     }
 
-    /// The value of point `p` from its row and column at those offsets (see `cell_value`).
+    /// The value of point `p` from its row and column at those offsets and its first triplet
+    /// (see `cell_value`): its mean plus [`SvdField::sums_on`] on the portable lanes.
     #[inline(always)]
-    fn value_at(&self, p: usize, row: usize, col: usize) -> [f32; 3] {
-        self.value_on::<f32x8>((), p, row, col)
+    fn value_at(&self, p: usize, row: usize, col: usize, first: usize) -> [f32; 3] {
+        let sum = self.sums_on::<f32x8>((), p, row, col, first);
+        let mean = self.means[p];
+        [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
     }
 
-    /// [`SvdField::value_at`] on lanes `L`: eight terms of the point's row and column at a
-    /// time, summed per channel by [`Lane::sum_lanes`], so every kind gives the same bits.
+    /// Point `p`'s terms summed per channel on lanes `L`, eight at a time: each eight with the
+    /// other channels' terms set to zero, summed by [`Lane::sum_lanes3`] and added to the
+    /// channel's sum (zero before the first eight), so every kind gives the same bits.
     #[inline(always)]
-    fn value_on<L: Lane>(&self, isa: L::Isa, p: usize, row: usize, col: usize) -> [f32; 3] {
+    fn sums_on<L: Lane>(
+        &self,
+        isa: L::Isa,
+        p: usize,
+        row: usize,
+        col: usize,
+        first_triplet: usize,
+    ) -> [f32; 3] {
         let r = self.ranks[p];
         let (k0, k1) = (r[0] as usize, r[1] as usize);
         let total = k0 + k1 + r[2] as usize;
-        let mean = self.means[p];
+        let mut sum = [0.0f32; 3];
         if total == 0 {
-            return mean;
+            return sum;
         }
         let zero = L::zero(isa);
-        let mut sum = [zero; 3];
         let iota = L::new(isa, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
         let (first, second, all) = (
             L::splat(isa, k0 as f32),
             L::splat(isa, (k0 + k1) as f32),
             L::splat(isa, total as f32),
         );
+        let weights_at = if self.q8.is_some() { first_triplet } else { 0 };
         let mut t = 0;
-        let weights_at = self.firsts[p];
         loop {
-            let prod = match &self.q8 {
-                None => {
-                    lane_load::<L>(isa, &self.data, row + t) * lane_load(isa, &self.data, col + t)
-                }
-                Some(q) => {
-                    let z = L::splat(isa, f32::from(Q8_ZERO));
-                    let a = code_load::<L>(isa, &q.codes, row + t) - z;
-                    let b = code_load::<L>(isa, &q.codes, col + t) - z;
-                    // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
-                    (a * b) * lane_load(isa, &q.weights, weights_at + t)
-                }
-            };
+            let prod = self.terms::<L>(isa, row + t, col + t, weights_at + t);
             let at = iota + L::splat(isa, t as f32);
             let (first, second) = (at.simd_lt(first), at.simd_lt(second));
             let prod = at.simd_lt(all) & prod;
-            sum[0] = sum[0] + (first & prod);
-            sum[1] = sum[1] + first.select(zero, second & prod);
-            sum[2] = sum[2] + second.select(zero, prod);
+            let part = L::sum_lanes3([
+                first & prod,
+                first.select(zero, second & prod),
+                second.select(zero, prod),
+            ]);
+            for (s, part) in sum.iter_mut().zip(part) {
+                *s += part;
+            }
             t += LANES;
             if t >= total {
                 break;
             }
         }
-        [
-            mean[0] + sum[0].sum_lanes(),
-            mean[1] + sum[1].sum_lanes(),
-            mean[2] + sum[2].sum_lanes(),
-        ]
+        sum
+    }
+
+    /// Eight terms of one point on lanes `L`, from its row's values at `row`, its column's at
+    /// `col` and (8-bit form) its weights at `weights`; lanes past the point's terms hold
+    /// whatever follows, for the caller to mask.
+    #[inline(always)]
+    fn terms<L: Lane>(&self, isa: L::Isa, row: usize, col: usize, weights: usize) -> L {
+        match &self.q8 {
+            None => lane_load::<L>(isa, &self.data, row) * lane_load(isa, &self.data, col),
+            Some(q) => {
+                let z = L::splat(isa, f32::from(Q8_ZERO));
+                let a = code_load::<L>(isa, &q.codes, row) - z;
+                let b = code_load::<L>(isa, &q.codes, col) - z;
+                // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
+                (a * b) * lane_load(isa, &q.weights, weights)
+            }
+        }
     }
 
     #[inline]
@@ -588,12 +637,18 @@ fn set_lane(out: &mut [[f32; LANES]; 3], k: usize, c: [f32; 3]) {
     }
 }
 
+/// Blocks by which the nearest-lookup batch prefetches a block's rows and columns before it
+/// reads them: at 1,000,000 points they come from memory, and two blocks (as the SH batch's
+/// views) left the kernel waiting for them (`svd_probe q8 15 sparse 1000000`).
+const PREFETCH_AHEAD: usize = 4;
+
 /// What the first stage of a nearest-lookup batch hands the second for one block.
 struct Prepared {
     /// Bit k set when lane k has a non-zero rank.
     ranked: u32,
-    /// Per ranked lane, the offsets of its row of U and its column of Sigma V^T.
-    cells: [(usize, usize); LANES],
+    /// Per ranked lane, the offsets of its row of U and its column of Sigma V^T, and its
+    /// first triplet (where its weights start).
+    cells: [(usize, usize, usize); LANES],
 }
 
 /// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
@@ -639,21 +694,20 @@ impl SvdField {
     fn prepare_block_nearest<L: Lane>(&self, b: usize, v: ViewLanes<L>) -> Prepared {
         let (m, n) = (self.rows as usize, self.cols as usize);
         let base = b * LANES;
-        let lanes = LANES.min(self.means.len().saturating_sub(base));
-        let mut ranked = 0u32;
-        for (k, r) in self.ranks[base..base + lanes].iter().enumerate() {
-            ranked |= u32::from((r[0] | r[1] | r[2]) != 0) << k;
-        }
-        let mut cells = [(0usize, 0usize); LANES];
+        let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
+        let mut cells = [(0usize, 0usize, 0usize); LANES];
         if ranked != 0 {
             let (i, j) = (nearest_cells(v.y, m), nearest_cells(v.x, n));
+            // The points of rank zero add nothing to the block's count of triplets.
+            let mut first = self.firsts[b];
             let mut todo = ranked;
             while todo != 0 {
                 let k = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
-                let (row, col) = self.cell_offsets(base + k, i[k], j[k]);
+                let (row, col) = self.cell_offsets(base + k, first, i[k], j[k]);
+                let total = self.total(base + k);
                 // The first and the last value of each run (a run may straddle two lines).
-                let len = self.total(base + k).min(LANES) - 1;
+                let len = total.min(LANES) - 1;
                 match &self.q8 {
                     None => {
                         let last = self.data.len() - 1;
@@ -667,36 +721,52 @@ impl SvdField {
                         for at in [row, row + len, col, col + len] {
                             prefetch(&q.codes[at.min(last)]);
                         }
-                        let w = self.firsts[base + k].min(q.weights.len() - 1);
-                        prefetch(&q.weights[w]);
+                        prefetch(&q.weights[first.min(q.weights.len() - 1)]);
                     }
                 }
-                cells[k] = (row, col);
+                cells[k] = (row, col, first);
+                first += total;
             }
         }
         Prepared { ranked, cells }
     }
 
-    /// The second stage: the eight points of block `b` from their prepared offsets, each by
-    /// the scalar path's arithmetic, so that the batch and the single-point call agree bit for
-    /// bit.
+    /// The means of block `b`'s points as lanes (zeros past the last point).
+    #[inline(always)]
+    fn mean_lanes<L: Lane>(&self, isa: L::Isa, b: usize) -> [L; 3] {
+        let at = 3 * LANES * b;
+        let flat = self.means.as_flattened();
+        match flat.get(at..at + 3 * LANES).and_then(|m| m.try_into().ok()) {
+            Some(block) => L::from_xyz(isa, block),
+            None => {
+                let mut block = [0.0f32; 3 * LANES];
+                let rest = &flat[at.min(flat.len())..];
+                block[..rest.len()].copy_from_slice(rest);
+                L::from_xyz(isa, &block)
+            }
+        }
+    }
+
+    /// The second stage: the eight points of block `b` from their prepared offsets, each
+    /// point's sums by the scalar path's arithmetic on lanes `L` and added to the block's
+    /// means, so that the batch and the single-point call agree bit for bit.
     #[inline(always)]
     fn eval_block_nearest<L: Lane>(&self, isa: L::Isa, b: usize, prepared: &Prepared) -> [L; 3] {
-        let base = b * LANES;
-        let lanes = LANES.min(self.means.len().saturating_sub(base));
-        let mut out = [[0.0f32; LANES]; 3];
-        for (k, &mean) in self.means[base..base + lanes].iter().enumerate() {
-            set_lane(&mut out, k, mean);
-        }
+        let mean = self.mean_lanes::<L>(isa, b);
+        let mut sums = [[0.0f32; LANES]; 3];
         let mut todo = prepared.ranked;
         while todo != 0 {
             let k = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            let (row, col) = prepared.cells[k];
-            set_lane(&mut out, k, self.value_on::<L>(isa, base + k, row, col));
+            let (row, col, first) = prepared.cells[k];
+            set_lane(
+                &mut sums,
+                k,
+                self.sums_on::<L>(isa, b * LANES + k, row, col, first),
+            );
         }
-        let [r, g, b] = out;
-        mat3_lanes(&self.rgb, [L::new(isa, r), L::new(isa, g), L::new(isa, b)])
+        let [r, g, bl] = [0, 1, 2].map(|c| mean[c] + L::new(isa, sums[c]));
+        mat3_lanes(&self.rgb, [r, g, bl])
     }
 
     /// The batch kernel for bilinear lookup: the eight points of block `b`, lane by lane.
@@ -782,7 +852,7 @@ impl Batch<'_> {
         } = self;
         let n = field.means.len();
         match field.lookup {
-            Lookup::Nearest => for_each_view_block_ahead_on(
+            Lookup::Nearest => for_each_view_block_ahead_by::<PREFETCH_AHEAD, L, _, _, _>(
                 isa,
                 cloud,
                 n,
@@ -1077,7 +1147,7 @@ mod tests {
             let (m, n) = (f.rows(), f.cols());
             for p in 0..37 {
                 let k = f.total(p);
-                let base = f32_field.firsts[p] * (m + n);
+                let base = f32_field.first(p) * (m + n);
                 let d = f32_field.data();
                 let ranks = f.ranks()[p];
                 for i in 0..m {
