@@ -76,16 +76,10 @@ fn main() {
     }
 }
 
-/// `points` points on the unit sphere (a golden-angle spiral, normals outward).
+/// `points` points on the unit sphere, as the sample set's (normals outward).
 fn sphere(points: usize) -> PointCloud {
-    let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
     let positions: Vec<Vec3> = (0..points)
-        .map(|i| {
-            let z = 1.0 - (2.0 * i as f32 + 1.0) / points as f32;
-            let r = (1.0 - z * z).sqrt();
-            let a = golden * i as f32;
-            Vec3::new(r * a.cos(), r * a.sin(), z)
-        })
+        .map(|i| common::sphere_point(i, points))
         .collect();
     PointCloud::new(positions.clone(), positions).unwrap()
 }
