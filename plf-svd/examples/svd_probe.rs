@@ -1,7 +1,7 @@
 //! The SVD batch kernel alone, for counting its instructions (deterministic where timings on a
 //! shared machine are not) and for a quick timing.
 //!
-//! `svd_probe f32|q8 ROUNDS [sparse]`: fits a 4,096-point `svd:40x40:20%` RGB field (a sphere,
+//! `svd_probe f32|q8 ROUNDS [sparse [POINTS]]`: fits a 4,096-point `svd:40x40:20%` RGB field (a sphere,
 //! 16 samples per point, as the `svd_fit` bench; ranks 3.2 per point on average, in every
 //! point), then reconstructs all of it toward one eye `10 * ROUNDS` times on the lanes
 //! `dispatch` picks (`PLF_SIMD=portable` for the portable ones) and prints the fastest round's
@@ -11,7 +11,8 @@
 //! (1000000 for the bench's size, where the field no longer fits in any cache) and times
 //! `ROUNDS` single reconstructions of all of it, the fastest of which is steadier on a shared
 //! machine than the bench's median. Instructions per point: the difference of
-//! the counts of `ROUNDS` 2 and 0 over `20 * 4096`, as in plf-sh's `kernel_probe`:
+//! the counts of `ROUNDS` 2 and 0 over `20 * 4096`, as in plf-sh's `kernel_probe` (with
+//! `sparse` after each for the sparse field):
 //!
 //! ```text
 //! cargo build --release -p plf-svd --example svd_probe
