@@ -932,10 +932,9 @@ fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -
 /// Per band l <= `order`, the sum of the band's basis values (in index order), into `sums[l]`.
 #[inline(always)]
 fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
-    let zero = basis[0].konst(0.0);
     for (l, sum) in sums.iter_mut().enumerate().take(order + 1) {
-        let mut s = zero;
-        for &y in &basis[l * l..(l + 1) * (l + 1)] {
+        let mut s = basis[l * l];
+        for &y in &basis[l * l + 1..(l + 1) * (l + 1)] {
             s = s + y;
         }
         *sum = s;
@@ -966,8 +965,9 @@ fn coded_dot<T: Arith, U>(
     // (Not `skip`, a call the compiler may leave in the kernel.)
     for (&sum, l) in sums[1..=order].iter().zip(1..) {
         let (lo, hi) = (l * l, (l + 1) * (l + 1));
-        let mut band = basis[0].konst(0.0);
-        for (&y, q) in basis[lo..hi].iter().zip(&ac[lo - 1..hi - 1]) {
+        // The band's first product starts its sum (not a zero it is added to).
+        let mut band = decode(&ac[lo - 1]) * basis[lo];
+        for (&y, q) in basis[lo + 1..hi].iter().zip(&ac[lo..hi - 1]) {
             band = band + decode(q) * y;
         }
         acc = acc + steps(l) * (band - zero[1] * sum);
