@@ -6,8 +6,10 @@
 //! point), then reconstructs all of it toward one eye `10 * ROUNDS` times on the lanes
 //! `dispatch` picks (`PLF_SIMD=portable` for the portable ones) and prints the fastest round's
 //! ns per point. With `sparse`, the field has the ranks of the fitted sphere that `plf-eval
-//! bench` tiles instead: four points in five of rank zero (mean only), scattered, the rest of
-//! rank 2 or 3 per channel, with made-up factors; `sparse POINTS` makes it POINTS points
+//! bench` tiles instead: about two points in three of rank zero (mean only), the others of
+//! rank 2 or 3 in one to three channels, in runs as there (see `sparse`), with made-up factors
+//! (before the commit after dafaa5f: one point in five ranked, scattered, in every channel,
+//! which was not that field's mix); `sparse POINTS` makes it POINTS points
 //! (1000000 for the bench's size, where the field no longer fits in any cache) and times
 //! `ROUNDS` single reconstructions of all of it, the fastest of which is steadier on a shared
 //! machine than the bench's median. Instructions per point: the difference of
@@ -85,18 +87,42 @@ fn sphere(points: usize) -> PointCloud {
     PointCloud::new(positions.clone(), positions).unwrap()
 }
 
-/// A 40 x 40 field of `points` points with the bench sphere's mix of ranks: a point in five
-/// (by a hash of its index) of rank 2 or 3 per channel, the others of rank zero.
+/// The ranks of the points of rank above zero in the field `plf-eval bench` tiles (the
+/// 4,902-point `svd:40x40:20%` fit of the sphere scene, f32 and q8 alike; `cargo run --release
+/// -p plf-eval --example svd_rank_mix` prints its mix), with how many in a hundred have each:
+/// K = k_R + k_G + k_B is 2 to 7, so one lane vector holds every point's terms.
+const RANKED: [([u16; 3], u32); 6] = [
+    ([2, 0, 0], 44),
+    ([3, 0, 0], 5),
+    ([2, 2, 0], 37),
+    ([3, 2, 0], 4),
+    ([2, 2, 2], 8),
+    ([3, 2, 2], 2),
+];
+
+/// A 40 x 40 field of `points` points with the bench sphere's mix of ranks: 35 % of the points
+/// ranked ([`RANKED`], the channels rotated by a hash of the index), in runs as there, where a
+/// lit region holds them and 27 % of the blocks of eight hold none: here the ranked points lie
+/// on the 73 % of the sphere with z > -0.46, about every other one of them (by the hash).
 fn sparse(quantize: SvdQuantize, points: usize) -> SvdField {
     let hash = |p: usize| (p as u32).wrapping_mul(2_654_435_761) >> 8;
     let ranks: Vec<[u16; 3]> = (0..points)
         .map(|p| {
             let h = hash(p);
-            if h % 100 < 20 {
-                [0, 1, 2].map(|c| 2 + ((h >> (8 + c)) & 1) as u16)
-            } else {
-                [0; 3]
+            if common::sphere_point(p, points).z <= -0.46 || h % 100 >= 48 {
+                return [0; 3];
             }
+            let mut pick = (h >> 8) % 100;
+            let mut ranks = RANKED[RANKED.len() - 1].0;
+            for &(r, share) in &RANKED {
+                if pick < share {
+                    ranks = r;
+                    break;
+                }
+                pick -= share;
+            }
+            ranks.rotate_right(((h >> 16) % 3) as usize);
+            ranks
         })
         .collect();
     let floats: usize = ranks
