@@ -842,14 +842,42 @@ where
     P: FnMut(usize, ViewLanes<L>) -> S,
     K: FnMut(usize, &S) -> [L; 3],
 {
-    for_each_view_block_ahead_by::<AHEAD, L, S, P, K>(
-        isa, cloud, n, eye, start, out, prepare, kernel,
+    let mut prepare = prepare;
+    for_each_view_block_ahead_by::<AHEAD, L, S, _, K>(
+        isa,
+        cloud,
+        n,
+        eye,
+        start,
+        out,
+        #[inline(always)]
+        |block, views: BlockViews<'_, L>| prepare(block, views.get()),
+        kernel,
     )
+}
+
+/// The view directions of one block, worked out when [`BlockViews::get`] asks for them: the
+/// first stage of [`for_each_view_block_ahead_by`] gets them so, and a kernel that needs only
+/// some blocks' views (a field whose points there need only their mean) skips the others'.
+#[derive(Clone, Copy)]
+pub struct BlockViews<'a, L: Lane> {
+    blocks: &'a Blocks<'a, L>,
+    block: usize,
+}
+
+impl<L: Lane> BlockViews<'_, L> {
+    /// The block's local view directions ([`ViewLanes`], as [`for_each_view_block`] hands a
+    /// kernel).
+    #[inline(always)]
+    pub fn get(self) -> ViewLanes<L> {
+        self.blocks.views(self.block)
+    }
 }
 
 /// [`for_each_view_block_ahead_on`] with its two stages `D` blocks apart instead of
 /// [`AHEAD`] (at least 1): farther for a kernel whose first stage prefetches lines that come
 /// from memory rather than from a cache, so that they arrive before the second stage reads
+/// them. Its first stage gets a block's views as [`BlockViews`], to work out only if it needs
 /// them.
 ///
 /// # Errors
@@ -867,7 +895,7 @@ pub fn for_each_view_block_ahead_by<const D: usize, L: Lane, S, P, K>(
     mut kernel: K,
 ) -> Result<()>
 where
-    P: FnMut(usize, ViewLanes<L>) -> S,
+    P: FnMut(usize, BlockViews<'_, L>) -> S,
     K: FnMut(usize, &S) -> [L; 3],
 {
     const { assert!(D >= 1, "the stages must be at least one block apart") };
@@ -880,17 +908,18 @@ where
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
             let block = first + k;
-            *slot = Some(prepare(block, blocks.views(block)));
+            *slot = Some(prepare(block, blocks.lazy(block)));
         }
     }
     for block in first..last {
+        // Read in place and then overwritten: no copy of a block's state out of the ring.
         let slot = &mut ring[(block - first) % D];
-        if let Some(ready) = slot.take() {
-            out.put(block, kernel(block, &ready));
+        if let Some(ready) = slot.as_ref() {
+            out.put(block, kernel(block, ready));
         }
         if block + D < last {
             let next = block + D;
-            *slot = Some(prepare(next, blocks.views(next)));
+            *slot = Some(prepare(next, blocks.lazy(next)));
         }
     }
     Ok(())
@@ -1012,6 +1041,15 @@ impl<'a, L: Lane> Blocks<'a, L> {
             block,
         );
         self.views_of(&p, &q)
+    }
+
+    /// The views of block `block`, to be worked out later.
+    #[inline(always)]
+    fn lazy(&'a self, block: usize) -> BlockViews<'a, L> {
+        BlockViews {
+            blocks: self,
+            block,
+        }
     }
 }
 

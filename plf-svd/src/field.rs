@@ -3,8 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_by, for_each_view_block_on,
-    mat3_lanes, prefetch,
+    BlockViews, LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_by,
+    for_each_view_block_on, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -689,14 +689,16 @@ fn code_load<L: Lane>(isa: L::Isa, codes: &[u8], at: usize) -> L {
 impl SvdField {
     /// The first stage of the nearest-lookup batch for block `b`: the lanes of non-zero rank
     /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
-    /// read. Lanes of rank zero need only their mean.
+    /// read. Lanes of rank zero need only their mean, and a block of only those no views.
     #[inline(always)]
-    fn prepare_block_nearest<L: Lane>(&self, b: usize, v: ViewLanes<L>) -> Prepared {
+    fn prepare_block_nearest<L: Lane>(&self, b: usize, views: BlockViews<'_, L>) -> Prepared {
         let (m, n) = (self.rows as usize, self.cols as usize);
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
         let mut cells = [(0usize, 0usize, 0usize); LANES];
         if ranked != 0 {
+            // A block without a ranked point needs no view directions.
+            let v = views.get();
             let (i, j) = (nearest_cells(v.y, m), nearest_cells(v.x, n));
             // The points of rank zero add nothing to the block's count of triplets.
             let mut first = self.firsts[b];
@@ -860,7 +862,7 @@ impl Batch<'_> {
                 start,
                 out,
                 #[inline(always)]
-                |b, v: ViewLanes<L>| field.prepare_block_nearest(b, v),
+                |b, views: BlockViews<'_, L>| field.prepare_block_nearest(b, views),
                 #[inline(always)]
                 |b, cells| field.eval_block_nearest(isa, b, cells),
             ),
@@ -984,16 +986,17 @@ impl Representation for SvdField {
 
     fn bytes_read_per_point(&self) -> Option<f64> {
         let n = self.ranks().len().max(1) as f64;
-        let k: f64 = self
-            .ranks()
-            .iter()
-            .map(|r| r.iter().map(|&k| f64::from(k)).sum::<f64>())
-            .sum::<f64>()
-            / n;
-        // The mean (12), the ranks (6), the block offset (8), and a row of U and a column of
-        // Sigma V^T per channel (2 K floats; in q8, 2 K codes and K weights).
-        let factors = if self.q8.is_some() { 6.0 * k } else { 8.0 * k };
-        Some(12.0 + 6.0 + 8.0 + factors)
+        let (mut ranked, mut k) = (0.0, 0.0);
+        for r in self.ranks() {
+            let total = f64::from(r[0]) + f64::from(r[1]) + f64::from(r[2]);
+            ranked += f64::from(u8::from(total > 0.0));
+            k += total;
+        }
+        // Every point's mean (12) and, per block of eight, its mask of ranked points (1) and
+        // its first triplet (8); a ranked point's ranks (6), and its row of U and column of
+        // Sigma V^T (2 K floats; in q8, 2 K codes and K weights).
+        let factors = if self.q8.is_some() { 6.0 } else { 8.0 };
+        Some(12.0 + 9.0 / LANES as f64 + (6.0 * ranked + factors * k) / n)
     }
 }
 
@@ -1003,11 +1006,15 @@ mod tests {
     use plf_color::ColorSpace;
 
     /// A field of `points` points with ranks 0 to 4 per channel (K up to 12, so the lane loop
-    /// runs more than once), a partial last block, and its cloud.
+    /// runs more than once), its second block of eight of rank zero only (a block whose views
+    /// the nearest batch skips), a partial last block, and its cloud.
     fn field(points: usize, lookup: Lookup) -> (SvdField, PointCloud) {
         let (m, n) = (6usize, 5usize);
         let ranks: Vec<[u16; 3]> = (0..points)
-            .map(|p| [(p % 5) as u16, ((p / 2) % 3) as u16, ((p * 7) % 5) as u16])
+            .map(|p| match p {
+                8..16 => [0; 3],
+                _ => [(p % 5) as u16, ((p / 2) % 3) as u16, ((p * 7) % 5) as u16],
+            })
             .collect();
         let floats: usize = ranks
             .iter()
@@ -1253,6 +1260,40 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("stored budget"), "{e}");
+    }
+
+    #[test]
+    fn bytes_read_per_point_count_what_a_nearest_lookup_reads() {
+        let ranks = vec![
+            [2, 0, 1],
+            [0; 3],
+            [0; 3],
+            [0; 3],
+            [0, 0, 1],
+            [0; 3],
+            [0; 3],
+            [0; 3],
+        ];
+        let data = vec![0.25; (4 + 3) * 4];
+        let f = SvdField::from_parts(
+            4,
+            3,
+            Truncation::Fixed { k: 2 },
+            Lookup::Nearest,
+            ChannelPlan::rgb(2),
+            vec![[0.5; 3]; 8],
+            ranks,
+            data,
+            0,
+        )
+        .unwrap();
+        // Means 8 x 12, the block's mask and first triplet 9, the two ranked points' ranks
+        // 2 x 6, their rows and columns (K = 3 and 1): 2 x 4 floats, or 2 x 4 codes and 4
+        // weights.
+        let f32_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 2.0 * 4.0 * 4.0) / 8.0;
+        assert_eq!(f.bytes_read_per_point(), Some(f32_bytes));
+        let q8_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 4.0 * (2.0 + 4.0)) / 8.0;
+        assert_eq!(f.quantized().bytes_read_per_point(), Some(q8_bytes));
     }
 
     #[test]
