@@ -484,7 +484,8 @@ impl SvdField {
     /// Value of point `p` at grid cell (i, j) in the plan's colour space (not converted to RGB).
     ///
     /// # Panics
-    /// When an index is out of range.
+    /// When an index is out of range (`p` past the last point, `i` past the last row, `j` past
+    /// the last column).
     ///
     /// Without a data-dependent branch for the usual ranks (K = k_R + k_G + k_B <= 8): the
     /// K products of the row and the column are formed in one lane vector (lanes past K masked
@@ -492,6 +493,12 @@ impl SvdField {
     /// not mispredict and the loads of neighbouring points overlap.
     #[inline]
     pub fn cell_value(&self, p: usize, i: usize, j: usize) -> [f32; 3] {
+        assert!(
+            i < self.rows as usize && j < self.cols as usize,
+            "cell ({i}, {j}) of a {} x {} grid",
+            self.rows,
+            self.cols
+        );
         let first = self.first(p);
         let (row, col) = self.cell_offsets(p, first, i, j);
         self.value_at(p, row, col, first)
@@ -531,18 +538,23 @@ impl SvdField {
     /// (see `cell_value`): its mean plus [`SvdField::sums_on`] on the portable lanes.
     #[inline(always)]
     fn value_at(&self, p: usize, row: usize, col: usize, first: usize) -> [f32; 3] {
-        let sum = self.sums_on::<f32x8>((), p, row, col, first);
+        let sum = match &self.q8 {
+            None => self.sums_on::<f32x8, _>((), Floats(&self.data), p, row, col, first),
+            Some(q) => self.sums_on::<f32x8, _>((), q, p, row, col, first),
+        };
         let mean = self.means[p];
         [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
     }
 
-    /// Point `p`'s terms summed per channel on lanes `L`, eight at a time: each eight with the
-    /// other channels' terms set to zero, summed by [`Lane::sum_lanes3`] and added to the
-    /// channel's sum (zero before the first eight), so every kind gives the same bits.
+    /// Point `p`'s terms (from `factors`, this field's) summed per channel on lanes `L`, eight
+    /// at a time: each eight with the other channels' terms set to zero, summed by
+    /// [`Lane::sum_lanes3`] and added to the channel's sum (zero before the first eight), so
+    /// every kind gives the same bits.
     #[inline(always)]
-    fn sums_on<L: Lane>(
+    fn sums_on<L: Lane, F: Factors>(
         &self,
         isa: L::Isa,
+        factors: F,
         p: usize,
         row: usize,
         col: usize,
@@ -562,10 +574,9 @@ impl SvdField {
             L::splat(isa, (k0 + k1) as f32),
             L::splat(isa, total as f32),
         );
-        let weights_at = if self.q8.is_some() { first_triplet } else { 0 };
         let mut t = 0;
         loop {
-            let prod = self.terms::<L>(isa, row + t, col + t, weights_at + t);
+            let prod = factors.terms::<L>(isa, row + t, col + t, first_triplet + t);
             let at = iota + L::splat(isa, t as f32);
             let (first, second) = (at.simd_lt(first), at.simd_lt(second));
             let prod = at.simd_lt(all) & prod;
@@ -583,23 +594,6 @@ impl SvdField {
             }
         }
         sum
-    }
-
-    /// Eight terms of one point on lanes `L`, from its row's values at `row`, its column's at
-    /// `col` and (8-bit form) its weights at `weights`; lanes past the point's terms hold
-    /// whatever follows, for the caller to mask.
-    #[inline(always)]
-    fn terms<L: Lane>(&self, isa: L::Isa, row: usize, col: usize, weights: usize) -> L {
-        match &self.q8 {
-            None => lane_load::<L>(isa, &self.data, row) * lane_load(isa, &self.data, col),
-            Some(q) => {
-                let z = L::splat(isa, f32::from(Q8_ZERO));
-                let a = code_load::<L>(isa, &q.codes, row) - z;
-                let b = code_load::<L>(isa, &q.codes, col) - z;
-                // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
-                (a * b) * lane_load(isa, &q.weights, weights)
-            }
-        }
     }
 
     #[inline]
@@ -651,6 +645,62 @@ struct Prepared {
     cells: [(usize, usize, usize); LANES],
 }
 
+/// A field's factors as its lookups read them, one type per stored form, so that a kernel is
+/// made for each form with no test of the form inside it.
+trait Factors: Copy {
+    /// Eight terms of one point on lanes `L`, from its row's values at `row`, its column's at
+    /// `col` and (8-bit form) its weights from `first` (its first triplet, plus how many of
+    /// its terms come before these eight); lanes past the point's terms hold whatever
+    /// follows, for the caller to mask.
+    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L;
+
+    /// [`prefetch`] what [`Factors::terms`] reads for the first `len` terms (at least one, at
+    /// most the point's K) of a point at `row`, `col` and `first`.
+    ///
+    /// # Panics
+    /// As [`lane_load`], when those runs pass the end of the data.
+    fn prefetch(self, row: usize, col: usize, len: usize, first: usize);
+}
+
+/// The f32 factors (`data`).
+#[derive(Clone, Copy)]
+struct Floats<'a>(&'a [f32]);
+
+impl Factors for Floats<'_> {
+    #[inline(always)]
+    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, _first: usize) -> L {
+        lane_load::<L>(isa, self.0, row) * lane_load(isa, self.0, col)
+    }
+
+    #[inline(always)]
+    fn prefetch(self, row: usize, col: usize, len: usize, _first: usize) {
+        // The first and the last value of each run (a run may straddle two lines).
+        for at in [row, row + len - 1, col, col + len - 1] {
+            prefetch(&self.0[at]);
+        }
+    }
+}
+
+impl Factors for &Q8Factors {
+    #[inline(always)]
+    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L {
+        let z = L::splat(isa, f32::from(Q8_ZERO));
+        let a = code_load::<L>(isa, &self.codes, row) - z;
+        let b = code_load::<L>(isa, &self.codes, col) - z;
+        // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
+        (a * b) * lane_load(isa, &self.weights, first)
+    }
+
+    #[inline(always)]
+    fn prefetch(self, row: usize, col: usize, len: usize, first: usize) {
+        // Eight codes and eight weights: one or two lines each.
+        for at in [row, row + len - 1, col, col + len - 1] {
+            prefetch(&self.codes[at]);
+        }
+        prefetch(&self.weights[first]);
+    }
+}
+
 /// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
 /// `f` >= 0 and truncation equals the scalar conversion).
 #[inline(always)]
@@ -667,11 +717,15 @@ fn nearest_cells<L: Lane>(x: L, count: usize) -> [usize; LANES] {
     out
 }
 
-/// Eight floats from `at` (within the padded data: every block start is at most
-/// `len - LANES`).
+/// Eight floats from `at`.
+///
+/// # Panics
+/// When fewer than eight follow `at`, which a lookup of a cell in the grid never asks for: a
+/// point's runs lie within the data, whose last run is followed by [`LANES`] values of
+/// padding, and a run of K values is read eight at a time from its start while fewer than K
+/// have been read.
 #[inline(always)]
 fn lane_load<L: Lane>(isa: L::Isa, data: &[f32], at: usize) -> L {
-    let at = at.min(data.len() - LANES);
     let mut v = [0.0f32; LANES];
     v.copy_from_slice(&data[at..at + LANES]);
     L::new(isa, v)
@@ -680,7 +734,6 @@ fn lane_load<L: Lane>(isa: L::Isa, data: &[f32], at: usize) -> L {
 /// Eight stored codes from `at` as floats (0 to 254), as [`lane_load`].
 #[inline(always)]
 fn code_load<L: Lane>(isa: L::Isa, codes: &[u8], at: usize) -> L {
-    let at = at.min(codes.len() - LANES);
     let mut v = [0u8; LANES];
     v.copy_from_slice(&codes[at..at + LANES]);
     L::from_bytes(isa, v)
@@ -691,7 +744,12 @@ impl SvdField {
     /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
     /// read. Lanes of rank zero need only their mean, and a block of only those no views.
     #[inline(always)]
-    fn prepare_block_nearest<L: Lane>(&self, b: usize, views: BlockViews<'_, L>) -> Prepared {
+    fn prepare_block_nearest<L: Lane, F: Factors>(
+        &self,
+        factors: F,
+        b: usize,
+        views: BlockViews<'_, L>,
+    ) -> Prepared {
         let (m, n) = (self.rows as usize, self.cols as usize);
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
@@ -708,24 +766,7 @@ impl SvdField {
                 todo &= todo - 1;
                 let (row, col) = self.cell_offsets(base + k, first, i[k], j[k]);
                 let total = self.total(base + k);
-                // The first and the last value of each run (a run may straddle two lines).
-                let len = total.min(LANES) - 1;
-                match &self.q8 {
-                    None => {
-                        let last = self.data.len() - 1;
-                        for at in [row, row + len, col, col + len] {
-                            prefetch(&self.data[at.min(last)]);
-                        }
-                    }
-                    Some(q) => {
-                        // Eight codes and eight weights: one or two lines each.
-                        let last = q.codes.len() - 1;
-                        for at in [row, row + len, col, col + len] {
-                            prefetch(&q.codes[at.min(last)]);
-                        }
-                        prefetch(&q.weights[first.min(q.weights.len() - 1)]);
-                    }
-                }
+                factors.prefetch(row, col, total.min(LANES), first);
                 cells[k] = (row, col, first);
                 first += total;
             }
@@ -753,7 +794,13 @@ impl SvdField {
     /// point's sums by the scalar path's arithmetic on lanes `L` and added to the block's
     /// means, so that the batch and the single-point call agree bit for bit.
     #[inline(always)]
-    fn eval_block_nearest<L: Lane>(&self, isa: L::Isa, b: usize, prepared: &Prepared) -> [L; 3] {
+    fn eval_block_nearest<L: Lane, F: Factors>(
+        &self,
+        isa: L::Isa,
+        factors: F,
+        b: usize,
+        prepared: &Prepared,
+    ) -> [L; 3] {
         let mean = self.mean_lanes::<L>(isa, b);
         let mut sums = [[0.0f32; LANES]; 3];
         let mut todo = prepared.ranked;
@@ -764,7 +811,7 @@ impl SvdField {
             set_lane(
                 &mut sums,
                 k,
-                self.sums_on::<L>(isa, b * LANES + k, row, col, first),
+                self.sums_on::<L, F>(isa, factors, b * LANES + k, row, col, first),
             );
         }
         let [r, g, bl] = [0, 1, 2].map(|c| mean[c] + L::new(isa, sums[c]));
@@ -841,8 +888,8 @@ impl LaneTask for Batch<'_> {
 }
 
 impl Batch<'_> {
-    /// The batch on lanes `L`; the lookup is chosen once per batch, so each kernel is
-    /// monomorphised on its own.
+    /// The batch on lanes `L`; the lookup and the stored form are chosen once per batch, so
+    /// each kernel is monomorphised on its own.
     #[inline(always)]
     fn run_on<L: Lane>(self, isa: L::Isa) -> Result<()> {
         let Self {
@@ -853,19 +900,34 @@ impl Batch<'_> {
             out,
         } = self;
         let n = field.means.len();
-        match field.lookup {
-            Lookup::Nearest => for_each_view_block_ahead_by::<PREFETCH_AHEAD, L, _, _, _>(
+        /// The nearest-lookup batch on the factors of one stored form.
+        #[inline(always)]
+        fn nearest<L: Lane, F: Factors>(
+            field: &SvdField,
+            factors: F,
+            isa: L::Isa,
+            cloud: &PointCloud,
+            (eye, start): (Vec3, usize),
+            out: &mut [[f32; 3]],
+        ) -> Result<()> {
+            for_each_view_block_ahead_by::<PREFETCH_AHEAD, L, _, _, _>(
                 isa,
                 cloud,
-                n,
+                field.means.len(),
                 eye,
                 start,
                 out,
                 #[inline(always)]
-                |b, views: BlockViews<'_, L>| field.prepare_block_nearest(b, views),
+                |b, views: BlockViews<'_, L>| field.prepare_block_nearest(factors, b, views),
                 #[inline(always)]
-                |b, cells| field.eval_block_nearest(isa, b, cells),
-            ),
+                |b, cells| field.eval_block_nearest(isa, factors, b, cells),
+            )
+        }
+        match field.lookup {
+            Lookup::Nearest => match &field.q8 {
+                None => nearest::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out),
+                Some(q) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
+            },
             Lookup::Bilinear => for_each_view_block_on(
                 isa,
                 cloud,
@@ -1260,6 +1322,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("stored budget"), "{e}");
+    }
+
+    #[test]
+    #[should_panic(expected = "cell (6, 0) of a 6 x 5 grid")]
+    fn a_cell_outside_the_grid_is_refused_not_read_from_another_point() {
+        let (f, _) = field(37, Lookup::Nearest);
+        // Point 3's row 6 would start inside point 4's block.
+        f.cell_value(3, 6, 0);
     }
 
     #[test]
