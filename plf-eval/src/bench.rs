@@ -29,10 +29,12 @@ pub struct BenchRow {
     pub points_per_s_all: f64,
     /// Bytes of field data a reconstruction reads per point (positions, normals, coefficients).
     pub bytes_per_point: f64,
-    /// Bytes a point holds: its position and normal (24) and its share of the field as stored.
-    /// The same as `bytes_per_point` for a backend whose batch reads all of a point's data (SH,
-    /// the lobes); more for a lookup that reads one cell of it (SVD).
-    pub held_bytes_per_point: f64,
+    /// Bytes a point costs as stored: its position and normal (24) and its share of the field's
+    /// payload as the file holds it ([`plf_core::Representation::stored_bytes`]). About
+    /// `bytes_per_point` for SH, whose batch reads all of a point as stored; less for the lobes,
+    /// whose batch reads lane vectors widened from the stored form; more for SVD, whose lookup
+    /// reads one cell of a point's grid.
+    pub stored_bytes_per_point: f64,
     /// Bandwidth that implies on one thread, GB/s.
     pub implied_gb_s_1t: f64,
     /// Bandwidth that implies on all threads, GB/s.
@@ -188,7 +190,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64))> {
     let eye = Vec3::new(3.0, 2.0, 4.0);
     let mut rows = Vec::new();
     for repr in fitted {
-        let held = 24.0 + repr.stored_bytes() as f64 / base;
+        let stored = 24.0 + repr.stored_bytes() as f64 / base;
         let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), n)?;
         let mut out = vec![[0.0f32; 3]; n];
         let one = median_time(&mut || field.reconstruct_all(&cloud, eye, &mut out))
@@ -207,7 +209,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64))> {
             ns_per_point_all: nsa,
             points_per_s_all: 1e9 / nsa,
             bytes_per_point: bpp,
-            held_bytes_per_point: held,
+            stored_bytes_per_point: stored,
             implied_gb_s_1t: bpp / ns1,
             implied_gb_s_all: bpp / nsa,
             ratio_to_stream_1t: bpp / ns1 / stream.0,
@@ -236,13 +238,13 @@ pub fn to_markdown(rows: &[BenchRow], stream: (f64, f64), threads: usize) -> Str
         plf_core::lanes::LaneIsa::Portable => "portable (no AVX2, or PLF_SIMD=portable)",
     };
     let mut s = format!(
-        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\nSH, SVD and lobe batch lanes: {lanes}\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt read | bytes/pt held | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "streaming read bandwidth: {:.1} GB/s on one thread, {:.1} GB/s on {threads} threads\nSH, SVD and lobe batch lanes: {lanes}\n\n| row | points | ns/pt 1 thread | ns/pt all | Mpoints/s all | bytes/pt read | bytes/pt stored | GB/s 1t | GB/s all | of stream 1t | of stream all | thread scaling | x paper |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         stream.0, stream.1
     );
     for r in rows {
         s.push_str(&format!(
             "| {} | {} | {:.1} | {:.1} | {:.1} | {:.0} | {:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |\n",
-            r.row, r.points, r.ns_per_point_1t, r.ns_per_point_all, r.points_per_s_all / 1e6, r.bytes_per_point, r.held_bytes_per_point, r.implied_gb_s_1t, r.implied_gb_s_all, r.ratio_to_stream_1t, r.ratio_to_stream_all, r.thread_scaling, r.speedup_vs_paper.map_or_else(|| "-".into(), |x| format!("{x:.0}"))
+            r.row, r.points, r.ns_per_point_1t, r.ns_per_point_all, r.points_per_s_all / 1e6, r.bytes_per_point, r.stored_bytes_per_point, r.implied_gb_s_1t, r.implied_gb_s_all, r.ratio_to_stream_1t, r.ratio_to_stream_all, r.thread_scaling, r.speedup_vs_paper.map_or_else(|| "-".into(), |x| format!("{x:.0}"))
         ));
     }
     s

@@ -236,7 +236,7 @@ fn the_bench_command_reports_every_row_and_field() {
             "ns_per_point_1t",
             "ns_per_point_all",
             "bytes_per_point",
-            "held_bytes_per_point",
+            "stored_bytes_per_point",
             "implied_gb_s_all",
             "ratio_to_stream_all",
             "thread_scaling",
@@ -266,10 +266,10 @@ fn the_bench_command_reports_every_row_and_field() {
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 1);
     assert!(rows[0]["row"].as_str().unwrap().contains("svd 20x20 k=1"));
-    // A nearest lookup reads one cell's row and column of what a point holds.
+    // A nearest lookup reads one cell's row and column of what a point stores.
     let bytes = |k: &str| rows[0][k].as_f64().unwrap();
     assert!(
-        bytes("held_bytes_per_point") > bytes("bytes_per_point"),
+        bytes("stored_bytes_per_point") > bytes("bytes_per_point"),
         "{}",
         rows[0]
     );

@@ -11,9 +11,11 @@ use crate::error::{Context, Error, Result};
 /// machine's streaming read bandwidth. The SH, SVD and lobe batches run on AVX2 where the CPU has it (the
 /// table says which lanes ran); PLF_SIMD=portable runs them on the portable lanes. Per row, the
 /// bytes a point's reconstruction reads (its position and normal and what the batch reads of its
-/// field; the GB/s and "of stream" columns use these) and the bytes it holds (position, normal and
-/// its share of the field as stored): the same for SH and the lobes, whose batch reads all of a
-/// point, far apart for SVD, whose lookup reads one cell. With --scale: the sphere scene simulated and encoded
+/// field as the batch lays it out in memory; the GB/s and "of stream" columns use these) and the
+/// bytes it costs as stored (position and normal, 24, and its share of the field's payload as
+/// the file holds it): about the same for SH, whose batch reads all of a point as stored; fewer
+/// stored than read for the lobes, whose batch reads lane vectors widened from the file's
+/// form; far more stored than read for SVD, whose lookup reads one cell of a point's grid. With --scale: the sphere scene simulated and encoded
 /// (SH l = 2, in chunks of 65,536 points) at 100,000, 300,000 and 1,000,000 points, with time
 /// and peak memory of each (each size in its own process).
 #[derive(Debug, clap::Args)]
