@@ -19,6 +19,7 @@
 #![warn(missing_docs)]
 
 mod backend;
+pub mod bits;
 mod budget;
 mod encode;
 mod error;

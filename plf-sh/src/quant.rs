@@ -15,6 +15,7 @@
 //! with the lanes' own arithmetic, the single-point path with the same IEEE operations on one
 //! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
 
+use plf_core::bits::{BitReader, BitWriter};
 use plf_core::lanes::{LANES, Lane, block_count, f16_scalar};
 use plf_core::wide::f32x8;
 use plf_core::{Error, Result};
@@ -959,70 +960,6 @@ fn to_f16(c: f32) -> Option<u32> {
     }
 }
 
-/// Codes of a few bits each into bytes, lowest bit first.
-#[derive(Default)]
-struct BitWriter {
-    bytes: Vec<u8>,
-    acc: u32,
-    filled: u32,
-}
-
-impl BitWriter {
-    fn push(&mut self, q: u32, bits: u32) {
-        self.acc |= q << self.filled;
-        self.filled += bits;
-        while self.filled >= 8 {
-            self.bytes.push(self.acc as u8);
-            self.acc >>= 8;
-            self.filled -= 8;
-        }
-    }
-
-    fn finish(mut self) -> Vec<u8> {
-        if self.filled > 0 {
-            self.bytes.push(self.acc as u8);
-        }
-        self.bytes
-    }
-}
-
-/// The reverse of [`BitWriter`]; reads zeros past the end (lengths are checked before).
-struct BitReader<'a> {
-    bytes: &'a [u8],
-    at: usize,
-    acc: u32,
-    filled: u32,
-}
-
-impl<'a> BitReader<'a> {
-    fn new(bytes: &'a [u8]) -> Self {
-        Self {
-            bytes,
-            at: 0,
-            acc: 0,
-            filled: 0,
-        }
-    }
-
-    fn take(&mut self, bits: u32) -> u32 {
-        while self.filled < bits {
-            let b = self.bytes.get(self.at).copied().unwrap_or(0);
-            self.acc |= u32::from(b) << self.filled;
-            self.at += 1;
-            self.filled += 8;
-        }
-        let q = self.acc & ((1 << bits) - 1);
-        self.acc >>= bits;
-        self.filled -= bits;
-        q
-    }
-
-    /// The bits left in the last byte read.
-    fn rest(&self) -> u32 {
-        self.acc
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1173,23 +1110,6 @@ mod tests {
             let lanes = <f32x8 as Lane>::from_f16s((), [h; LANES]);
             assert_eq!(lanes.as_array()[3].to_bits(), want.to_bits(), "0x{h:04x}");
             assert_eq!(f16_scalar(h).to_bits(), want.to_bits(), "0x{h:04x}");
-        }
-    }
-
-    #[test]
-    fn bits_pack_and_unpack_at_every_width() {
-        for bits in [4u32, 5, 6, 8] {
-            let codes: Vec<u32> = (0..37).map(|i| (i * 7 + 3) % (1 << bits)).collect();
-            let mut w = BitWriter::default();
-            for &q in &codes {
-                w.push(q, bits);
-            }
-            let bytes = w.finish();
-            assert_eq!(bytes.len(), (37 * bits as usize).div_ceil(8));
-            let mut r = BitReader::new(&bytes);
-            let back: Vec<u32> = (0..37).map(|_| r.take(bits)).collect();
-            assert_eq!(back, codes, "{bits} bits");
-            assert_eq!(r.rest(), 0);
         }
     }
 

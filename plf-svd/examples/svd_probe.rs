@@ -147,8 +147,5 @@ fn sparse(quantize: SvdQuantize, points: usize) -> SvdField {
         0,
     )
     .unwrap();
-    match quantize {
-        SvdQuantize::F32 => field,
-        SvdQuantize::Q8 => field.quantized(),
-    }
+    field.quantized(quantize).unwrap()
 }

@@ -46,9 +46,9 @@ const OPTIONS: [OptionDoc; 6] = [
     BUDGET_OPTION,
     OptionDoc {
         name: "quantize",
-        values: "f32|q8",
+        values: "f32|q8|q6|q5|q4",
         default: "f32",
-        help: "how the factors are stored: f32, or q8 (each kept triplet's column of U and row of Sigma V^T as 8-bit codes with one f32 weight: about a quarter of the bytes)",
+        help: "how the factors are stored: f32, or q8, q6, q5, q4 (each kept triplet's column of U and row of Sigma V^T as signed codes of 8, 6, 5 or 4 bits with one f32 weight: about a quarter of the file's factor bytes at q8, an eighth at q4; the batch reads every coded form's codes as bytes)",
     },
 ];
 
@@ -123,8 +123,7 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSvdParams> {
             .transpose()
             .map_err(|e| bad(spec, e.to_string()))?
             .unwrap_or_default(),
-        quantize: [SvdQuantize::F32, SvdQuantize::Q8]
-            [options.choice("quantize", &SvdQuantize::NAMES, 0, spec)?],
+        quantize: SvdQuantize::ALL[options.choice("quantize", &SvdQuantize::NAMES, 0, spec)?],
     };
     p.check().map_err(|e| bad(spec, e.to_string()))
 }
@@ -245,6 +244,7 @@ fn matrix_rows() -> Vec<MatrixRow> {
     // The compact form of the best rows.
     for (spec, options) in [
         ("svd:20x20:20%", "quantize=q8"),
+        ("svd:20x20:20%", "quantize=q4"),
         ("svd:40x40:20%", "quantize=q8"),
         ("svd:40x40:20%", "plan=Y:40,I:1,Q:1,quantize=q8"),
     ] {

@@ -49,27 +49,28 @@ pub struct SvdField {
     /// Channels whose SVD did not converge and kept the mean only (derived from the fit, stored
     /// so that `inspect` can show it).
     pub(crate) fallbacks: u32,
-    /// The 8-bit form (`quantize=q8`): then `data` holds only its padding, and the factors are
-    /// here.
-    pub(crate) q8: Option<Q8Factors>,
+    /// The coded forms (`quantize=q8|q6|q5|q4`): then `data` holds only its padding, and the
+    /// factors are here.
+    pub(crate) coded: Option<CodedFactors>,
     /// The per-point budget rule the ranks were chosen by (recorded for `inspect`; the ranks
     /// themselves are stored).
     pub(crate) budget: Budget,
     rgb: [[f32; 3]; 3],
 }
 
-/// The factors of a `quantize=q8` field: `codes` in the layout of [`SvdField`]'s `data` (one
-/// byte per value, the signed code q stored as q + 127, so 0..=254), and per point, per kept
-/// triplet t (in the block's order: R's, then G's, then B's), the weight w_t by which the
-/// product of the two codes is one term of the cell's value. Both padded with [`LANES`] values
-/// (not stored).
+/// The factors of a coded field (`quantize=q8|q6|q5|q4`): `codes` in the layout of
+/// [`SvdField`]'s `data` (one byte per value, the signed code q held as q + 127 whatever the
+/// form's width, so that one kernel reads every form), and per point, per kept triplet t (in
+/// the block's order: R's, then G's, then B's), the weight w_t by which the product of the two
+/// codes is one term of the cell's value. Both padded with [`LANES`] values (not stored).
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Q8Factors {
+pub(crate) struct CodedFactors {
+    pub(crate) form: SvdQuantize,
     pub(crate) codes: Vec<u8>,
     pub(crate) weights: Vec<f32>,
 }
 
-/// The zero of a stored code.
+/// The zero of a code as a field holds it (and as the `q8` form stores it).
 const Q8_ZERO: u8 = 127;
 
 /// The serialised form of [`SvdField`] (format version 4 on): what is stored, without derived
@@ -95,6 +96,35 @@ enum StoredFactors {
     F32(Vec<f32>),
     /// The weights, then the codes (q + 127).
     Q8 { weights: Vec<f32>, codes: Vec<u8> },
+    /// Codes of `bits` bits (6, 5 or 4): the weights, then the codes (q + Z, with
+    /// Z = 2^(bits - 1) - 1) packed `bits` each from the lowest bit of the first byte up.
+    Packed {
+        bits: u8,
+        weights: Vec<f32>,
+        codes: Vec<u8>,
+    },
+}
+
+impl StoredFactors {
+    /// The stored form of the codes and weights of a field of form `form` (`codes` held as
+    /// q + 127, without padding).
+    fn of_codes(form: SvdQuantize, weights: Vec<f32>, codes: Vec<u8>) -> Self {
+        let (Some(bits), Some(z)) = (form.bits(), form.peak_code()) else {
+            unreachable!("a coded field's form is never f32");
+        };
+        if bits == 8 {
+            return Self::Q8 { weights, codes };
+        }
+        let mut w = plf_core::bits::BitWriter::default();
+        for &c in &codes {
+            w.push(u32::from(c) + z - u32::from(Q8_ZERO), bits);
+        }
+        Self::Packed {
+            bits: bits as u8,
+            weights,
+            codes: w.finish(),
+        }
+    }
 }
 
 /// The serialised form of versions 1 to 3: f32 factors only.
@@ -129,12 +159,9 @@ impl From<SvdField> for SvdFieldData {
             means: f.means,
             ranks: f.ranks,
             budget: f.budget,
-            factors: match f.q8 {
+            factors: match f.coded {
                 None => StoredFactors::F32(unpadded(f.data)),
-                Some(q) => StoredFactors::Q8 {
-                    weights: unpadded(q.weights),
-                    codes: unpadded(q.codes),
-                },
+                Some(q) => StoredFactors::of_codes(q.form, unpadded(q.weights), unpadded(q.codes)),
             },
         }
     }
@@ -234,7 +261,7 @@ impl SvdField {
             })
             .collect();
         let bad = |what: String| Err(Error::Layout(format!("svd: {what}")));
-        let (data, q8) = match factors {
+        let (data, coded) = match factors {
             StoredFactors::F32(mut data) => {
                 if at != data.len() {
                     return bad(format!(
@@ -248,24 +275,11 @@ impl SvdField {
                 data.extend_from_slice(&[0.0; LANES]);
                 (data, None)
             }
-            StoredFactors::Q8 {
-                mut weights,
-                mut codes,
-            } => {
-                let triplets: usize = ranks
-                    .iter()
-                    .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
-                    .sum();
+            StoredFactors::Q8 { weights, codes } => {
                 if at != codes.len() {
                     return bad(format!(
                         "ranks need {at} codes but the payload has {}",
                         codes.len()
-                    ));
-                }
-                if triplets != weights.len() {
-                    return bad(format!(
-                        "ranks need {triplets} weights but the payload has {}",
-                        weights.len()
                     ));
                 }
                 if let Some(i) = codes.iter().position(|&c| c > 2 * Q8_ZERO) {
@@ -275,15 +289,50 @@ impl SvdField {
                         2 * Q8_ZERO
                     ));
                 }
-                if let Some(i) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+                let coded = Self::check_weights(&ranks, SvdQuantize::Q8, weights, codes)?;
+                (vec![0.0; LANES], Some(coded))
+            }
+            StoredFactors::Packed {
+                bits,
+                weights,
+                codes: packed,
+            } => {
+                let form = match SvdQuantize::of_bits(u32::from(bits)) {
+                    Some(f) if bits < 8 => f,
+                    _ => {
+                        return bad(format!(
+                            "packed codes of {bits} bits (they are 6, 5 or 4; 8-bit codes are stored unpacked)"
+                        ));
+                    }
+                };
+                let (bits, z) = (u32::from(bits), form.peak_code().unwrap_or(0));
+                let need = (at * bits as usize).div_ceil(8);
+                if packed.len() != need {
                     return bad(format!(
-                        "weight {i} is {} (weights are finite and >= 0)",
-                        weights[i]
+                        "ranks need {at} codes of {bits} bits ({need} bytes) but the payload has {} bytes",
+                        packed.len()
                     ));
                 }
-                codes.extend_from_slice(&[Q8_ZERO; LANES]);
-                weights.extend_from_slice(&[0.0; LANES]);
-                (vec![0.0; LANES], Some(Q8Factors { codes, weights }))
+                let mut reader = plf_core::bits::BitReader::new(&packed);
+                let mut codes = Vec::with_capacity(at + LANES);
+                for i in 0..at {
+                    let c = reader.take(bits);
+                    if c > 2 * z {
+                        return bad(format!(
+                            "code {i} is {c} (codes of {bits} bits are 0 to {})",
+                            2 * z
+                        ));
+                    }
+                    codes.push((c + u32::from(Q8_ZERO) - z) as u8);
+                }
+                if reader.rest() != 0 {
+                    return bad(format!(
+                        "the unused bits of the last code byte are {:#b}, not 0",
+                        reader.rest()
+                    ));
+                }
+                let coded = Self::check_weights(&ranks, form, weights, codes)?;
+                (vec![0.0; LANES], Some(coded))
             }
         };
         Ok(Self {
@@ -298,9 +347,43 @@ impl SvdField {
             firsts,
             ranked,
             fallbacks,
-            q8,
+            coded,
             budget: Budget::Full,
             rgb: plan.space().to_rgb_matrix(),
+        })
+    }
+
+    /// The weights of codes `codes` (held as q + 127, checked) of form `form`, checked against
+    /// the ranks, with both padded.
+    fn check_weights(
+        ranks: &[[u16; 3]],
+        form: SvdQuantize,
+        mut weights: Vec<f32>,
+        mut codes: Vec<u8>,
+    ) -> Result<CodedFactors> {
+        let bad = |what: String| Err(Error::Layout(format!("svd: {what}")));
+        let triplets: usize = ranks
+            .iter()
+            .map(|r| r.iter().map(|&k| k as usize).sum::<usize>())
+            .sum();
+        if triplets != weights.len() {
+            return bad(format!(
+                "ranks need {triplets} weights but the payload has {}",
+                weights.len()
+            ));
+        }
+        if let Some(i) = weights.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+            return bad(format!(
+                "weight {i} is {} (weights are finite and >= 0)",
+                weights[i]
+            ));
+        }
+        codes.extend_from_slice(&[Q8_ZERO; LANES]);
+        weights.extend_from_slice(&[0.0; LANES]);
+        Ok(CodedFactors {
+            form,
+            codes,
+            weights,
         })
     }
 
@@ -362,16 +445,32 @@ impl SvdField {
         Ok((firsts, at))
     }
 
-    /// This field with its factors in 8-bit codes (`quantize=q8`, `docs/FORMAT.md`): per
-    /// point, channel and kept triplet t, the column u of U and the row v of Sigma V^T each
-    /// coded as q = round(127 x / max|x|) (half away from zero; 0 where max|x| = 0), and the
-    /// weight w_t = (max|u| / 127) (max|v| / 127) (in f64, rounded to f32): a cell's value is
-    /// the mean plus the sum over t of q_u q_v w_t, within (|u|max |v|max) / 127 (1 + 1/254) per
-    /// triplet of the f32 form. A field already in the form is returned as it is.
-    pub fn quantized(&self) -> SvdField {
-        if self.q8.is_some() {
-            return self.clone();
+    /// This field with its factors stored as `form` (`docs/FORMAT.md`). For a coded form of
+    /// b bits, with Z = 2^(b - 1) - 1 (127, 31, 15, 7): per point, channel and kept triplet t,
+    /// the column u of U and the row v of Sigma V^T each coded as q = round(Z x / max|x|) (half
+    /// away from zero; 0 where max|x| = 0), and the weight w_t = (max|u| / Z) (max|v| / Z) (in
+    /// f64, rounded to f32): a cell's value is the mean plus the sum over t of q_u q_v w_t,
+    /// within (max|u| max|v|) / Z (1 + 1/(2Z)) per triplet of the f32 form. A field already in
+    /// `form` is returned as it is.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming `quantize` when the field's factors are already codes
+    /// of another form (codes are made from the f32 factors of a fit, never from other codes).
+    pub fn quantized(&self, form: SvdQuantize) -> Result<SvdField> {
+        if form == self.quantize() {
+            return Ok(self.clone());
         }
+        let Some(z) = form.peak_code().filter(|_| self.coded.is_none()) else {
+            return Err(Error::InvalidParameter {
+                name: "quantize",
+                reason: format!(
+                    "the field's factors are already {} codes, not f32 ones to store as {}",
+                    self.quantize().name(),
+                    form.name()
+                ),
+            });
+        };
+        let zf = f64::from(z);
         let m = self.rows as usize;
         let n = self.cols as usize;
         let data = self.data();
@@ -390,9 +489,9 @@ impl SvdField {
                 let mut code = |at: &dyn Fn(usize) -> usize, len: usize, top: f32| {
                     for i in 0..len {
                         let q = if top > 0.0 {
-                            (f64::from(data[at(i)]) / f64::from(top) * 127.0)
+                            (f64::from(data[at(i)]) / f64::from(top) * zf)
                                 .round()
-                                .clamp(-127.0, 127.0) as i32
+                                .clamp(-zf, zf) as i32
                         } else {
                             0
                         };
@@ -401,10 +500,10 @@ impl SvdField {
                 };
                 code(&u, m, pu);
                 code(&v, n, pv);
-                weights.push((f64::from(pu) / 127.0 * (f64::from(pv) / 127.0)) as f32);
+                weights.push((f64::from(pu) / zf * (f64::from(pv) / zf)) as f32);
             }
         }
-        Self::from_factors(
+        Ok(Self::from_factors(
             self.rows,
             self.cols,
             self.truncation,
@@ -412,11 +511,11 @@ impl SvdField {
             self.plan,
             self.means.clone(),
             self.ranks.clone(),
-            StoredFactors::Q8 { weights, codes },
+            StoredFactors::of_codes(form, weights, codes),
             self.fallbacks,
         )
         .expect("codes and weights of a valid field are valid")
-        .with_budget(self.budget)
+        .with_budget(self.budget))
     }
 
     /// This field, recorded as fitted under `budget` (the rule its ranks were chosen by).
@@ -432,11 +531,7 @@ impl SvdField {
 
     /// How the factors are stored.
     pub fn quantize(&self) -> SvdQuantize {
-        if self.q8.is_some() {
-            SvdQuantize::Q8
-        } else {
-            SvdQuantize::F32
-        }
+        self.coded.as_ref().map_or(SvdQuantize::F32, |q| q.form)
     }
 
     /// Grid rows m.
@@ -472,7 +567,7 @@ impl SvdField {
         &self.means
     }
     /// The per-point blocks of U_k and (Sigma V^T)_k, point after point (see the type's docs);
-    /// empty for a `quantize=q8` field, whose factors are codes.
+    /// empty for a coded field (`quantize=q8|q6|q5|q4`), whose factors are codes.
     pub fn data(&self) -> &[f32] {
         &self.data[..self.data.len() - LANES]
     }
@@ -538,7 +633,7 @@ impl SvdField {
     /// (see `cell_value`): its mean plus [`SvdField::sums_on`] on the portable lanes.
     #[inline(always)]
     fn value_at(&self, p: usize, row: usize, col: usize, first: usize) -> [f32; 3] {
-        let sum = match &self.q8 {
+        let sum = match &self.coded {
             None => self.sums_on::<f32x8, _>((), Floats(&self.data), p, row, col, first),
             Some(q) => self.sums_on::<f32x8, _>((), q, p, row, col, first),
         };
@@ -681,7 +776,7 @@ impl Factors for Floats<'_> {
     }
 }
 
-impl Factors for &Q8Factors {
+impl Factors for &CodedFactors {
     #[inline(always)]
     fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L {
         let z = L::splat(isa, f32::from(Q8_ZERO));
@@ -924,7 +1019,7 @@ impl Batch<'_> {
             )
         }
         match field.lookup {
-            Lookup::Nearest => match &field.q8 {
+            Lookup::Nearest => match &field.coded {
                 None => nearest::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out),
                 Some(q) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
             },
@@ -958,7 +1053,7 @@ impl Representation for SvdField {
         };
         let mut q = match self.quantize() {
             SvdQuantize::F32 => String::new(),
-            SvdQuantize::Q8 => " q8".to_owned(),
+            form => format!(" {}", form.name()),
         };
         if self.budget != Budget::Full {
             q += &format!(" budget={}", self.budget.name());
@@ -1023,7 +1118,7 @@ impl Representation for SvdField {
         let fallbacks = if permutation { self.fallbacks() } else { 0 };
         let (t, lookup, plan) = (self.truncation(), self.lookup(), self.plan());
         let (rows, n) = (m as u32, cols as u32);
-        let field = match &self.q8 {
+        let field = match &self.coded {
             None => {
                 let mut data = Vec::new();
                 for &p in order {
@@ -1038,7 +1133,7 @@ impl Representation for SvdField {
                     codes.extend_from_slice(&q.codes[starts[p]..starts[p + 1]]);
                     weights.extend_from_slice(&q.weights[starts[p] / per..starts[p + 1] / per]);
                 }
-                let q = StoredFactors::Q8 { weights, codes };
+                let q = StoredFactors::of_codes(q.form, weights, codes);
                 SvdField::from_factors(rows, n, t, lookup, plan, means, ranks, q, fallbacks)
             }
         }
@@ -1056,8 +1151,9 @@ impl Representation for SvdField {
         }
         // Every point's mean (12) and, per block of eight, its mask of ranked points (1) and
         // its first triplet (8); a ranked point's ranks (6), and its row of U and column of
-        // Sigma V^T (2 K floats; in q8, 2 K codes and K weights).
-        let factors = if self.q8.is_some() { 6.0 } else { 8.0 };
+        // Sigma V^T (2 K floats; in a coded form, 2 K codes, a byte each in memory whatever the
+        // form's width, and K weights).
+        let factors = if self.coded.is_some() { 6.0 } else { 8.0 };
         Some(12.0 + 9.0 / LANES as f64 + (6.0 * ranked + factors * k) / n)
     }
 }
@@ -1120,7 +1216,7 @@ mod tests {
         use plf_core::lanes::{LaneIsa, dispatch_on};
         for lookup in [Lookup::Nearest, Lookup::Bilinear] {
             let (f32_field, cloud) = field(37, lookup);
-            for f in [f32_field.clone(), f32_field.quantized()] {
+            for f in SvdQuantize::ALL.map(|q| f32_field.quantized(q).unwrap()) {
                 for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
                     let run = |isa| {
                         let mut out = vec![[f32::NAN; 3]; 33];
@@ -1183,12 +1279,17 @@ mod tests {
     }
 
     #[test]
-    fn the_8_bit_form_keeps_the_kernels_bit_identical_and_each_cell_within_its_bound() {
-        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+    fn every_coded_form_keeps_the_kernels_bit_identical_and_each_cell_within_its_bound() {
+        for (lookup, form) in [Lookup::Nearest, Lookup::Bilinear]
+            .into_iter()
+            .flat_map(|l| SvdQuantize::ALL[1..].iter().map(move |&q| (l, q)))
+        {
             let (f32_field, cloud) = field(37, lookup);
-            let f = f32_field.quantized();
-            assert_eq!(f.quantize(), SvdQuantize::Q8);
-            assert!(f.describe().contains(" q8"), "{}", f.describe());
+            let f = f32_field.quantized(form).unwrap();
+            assert_eq!(f.quantize(), form);
+            let name = format!(" {}", form.name());
+            assert!(f.describe().contains(&name), "{}", f.describe());
+            let z = f64::from(form.peak_code().unwrap());
             for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
                 let want: Vec<[u32; 3]> = (0..37)
                     .map(|p| {
@@ -1205,13 +1306,13 @@ mod tests {
                         assert_eq!(
                             c.map(f32::to_bits),
                             want[start + k],
-                            "{lookup:?} point {}",
+                            "{lookup:?} {form:?} point {}",
                             start + k
                         );
                     }
                 }
             }
-            // Each cell within the sum over its triplets of (max|u| max|v|) / 127 (1 + 1/254),
+            // Each cell within the sum over its triplets of (max|u| max|v|) / Z (1 + 1/(2Z)),
             // plus the rounding of the sums.
             let (m, n) = (f.rows(), f.cols());
             for p in 0..37 {
@@ -1238,7 +1339,7 @@ mod tests {
                             let pv = (0..n)
                                 .map(|r| d[base + (m + r) * k + t].abs())
                                 .fold(0.0f32, f32::max);
-                            bound[c] += f64::from(pu) * f64::from(pv) / 127.0 * (1.0 + 1.0 / 254.0);
+                            bound[c] += f64::from(pu) * f64::from(pv) / z * (1.0 + 1.0 / (2.0 * z));
                             scale[c] += f64::from(pu) * f64::from(pv);
                         }
                         for c in 0..3 {
@@ -1247,7 +1348,7 @@ mod tests {
                             let err = (f64::from(a[c]) - f64::from(b[c])).abs();
                             assert!(
                                 err <= bound[c] + slack,
-                                "point {p} cell ({i}, {j}) channel {c}: {err} > {}",
+                                "{form:?} point {p} cell ({i}, {j}) channel {c}: {err} > {}",
                                 bound[c]
                             );
                         }
@@ -1257,15 +1358,101 @@ mod tests {
             // The stored form round trips, and quantising again changes nothing.
             let back: SvdField = postcard::from_bytes(&postcard::to_allocvec(&f).unwrap()).unwrap();
             assert_eq!(back, f);
-            assert_eq!(f.quantized(), f);
+            assert_eq!(f.quantized(form).unwrap(), f);
             assert!(f.stored_bytes() * 2 < f32_field.stored_bytes());
+            // Codes are made from f32 factors only.
+            let other = SvdQuantize::ALL[1..].iter().find(|&&q| q != form).unwrap();
+            let e = f.quantized(*other).unwrap_err().to_string();
+            assert!(e.contains("already") && e.contains(form.name()), "{e}");
+            assert!(f.quantized(SvdQuantize::F32).is_err());
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+        /// Every coded form of any field: each cell within its bound of the f32 form, the
+        /// stored form read back as the same field, and quantising again a no-op.
+        #[test]
+        fn every_coded_form_of_any_field_keeps_its_bound_and_round_trips(
+            m in 1usize..7,
+            n in 1usize..7,
+            points in 1usize..12,
+            seed in proptest::prelude::any::<u64>(),
+            scale in proptest::prop_oneof![proptest::strategy::Just(1e-3f32), proptest::strategy::Just(1.0), proptest::strategy::Just(1e3)],
+            form in proptest::sample::select(SvdQuantize::ALL[1..].to_vec()),
+        ) {
+            let mut state = seed | 1;
+            let mut next = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let full = m.min(n) as u16;
+            let ranks: Vec<[u16; 3]> = (0..points)
+                .map(|_| std::array::from_fn(|_| (next() * f64::from(full + 1)) as u16 % (full + 1)))
+                .collect();
+            let values: usize = ranks.iter().map(|r| r.iter().map(|&k| k as usize).sum::<usize>()).sum();
+            // Some values exactly 0, the rest spread over [-scale, scale].
+            let data: Vec<f32> = (0..values * (m + n))
+                .map(|_| if next() < 0.1 { 0.0 } else { (2.0 * next() - 1.0) as f32 * scale })
+                .collect();
+            let f32_field = SvdField::from_parts(
+                m as u32,
+                n as u32,
+                Truncation::Fixed { k: u32::from(full) },
+                Lookup::Nearest,
+                ChannelPlan::rgb(u32::MAX),
+                vec![[0.25; 3]; points],
+                ranks.clone(),
+                data,
+                0,
+            )
+            .unwrap();
+            let f = f32_field.quantized(form).unwrap();
+            let z = f64::from(form.peak_code().unwrap());
+            let d = f32_field.data();
+            for (p, r) in ranks.iter().enumerate() {
+                let k = f.total(p);
+                let base = f32_field.first(p) * (m + n);
+                for i in 0..m {
+                    for j in 0..n {
+                        let (a, b) = (f32_field.cell_value(p, i, j), f.cell_value(p, i, j));
+                        let (mut bound, mut size) = ([0.0f64; 3], [0.0f64; 3]);
+                        for t in 0..k {
+                            let c = usize::from(t >= r[0] as usize)
+                                + usize::from(t >= (r[0] + r[1]) as usize);
+                            let peak = |at: &dyn Fn(usize) -> usize, len: usize| {
+                                (0..len).map(|r| f64::from(d[at(r)].abs())).fold(0.0, f64::max)
+                            };
+                            let pu = peak(&|r| base + r * k + t, m);
+                            let pv = peak(&|r| base + (m + r) * k + t, n);
+                            bound[c] += pu * pv / z * (1.0 + 1.0 / (2.0 * z));
+                            size[c] += pu * pv;
+                        }
+                        for c in 0..3 {
+                            // The f32 sums' rounding, on the scale of the terms.
+                            let slack = 16.0 * f64::from(f32::EPSILON) * (size[c] + f64::from(a[c].abs()));
+                            let err = (f64::from(a[c]) - f64::from(b[c])).abs();
+                            proptest::prop_assert!(
+                                err <= bound[c] + slack,
+                                "{:?} point {} cell ({}, {}) channel {}: {} > {}", form, p, i, j, c, err, bound[c]
+                            );
+                        }
+                    }
+                }
+            }
+            let back: SvdField = postcard::from_bytes(&postcard::to_allocvec(&f).unwrap()).unwrap();
+            proptest::prop_assert_eq!(&back, &f);
+            proptest::prop_assert_eq!(&f.quantized(form).unwrap(), &f);
         }
     }
 
     #[test]
     fn damaged_8_bit_factors_are_refused_by_name() {
         let (f, _) = field(11, Lookup::Nearest);
-        let q = f.quantized();
+        let q = f.quantized(SvdQuantize::Q8).unwrap();
         // The stored form as a reader gets it, edited.
         let read = |edit: &dyn Fn(&mut Vec<f32>, &mut Vec<u8>)| {
             let mut d = SvdFieldData::from(q.clone());
@@ -1295,6 +1482,54 @@ mod tests {
     }
 
     #[test]
+    fn damaged_packed_factors_are_refused_by_name() {
+        let (f, cloud) = field(11, Lookup::Nearest);
+        let q = f.quantized(SvdQuantize::Q5).unwrap();
+        let read = |edit: &dyn Fn(&mut u8, &mut Vec<u8>)| {
+            let mut d = SvdFieldData::from(q.clone());
+            let StoredFactors::Packed { bits, codes, .. } = &mut d.factors else {
+                panic!("a packed field");
+            };
+            edit(bits, codes);
+            SvdField::try_from(d)
+        };
+        let refused =
+            |edit: &dyn Fn(&mut u8, &mut Vec<u8>)| read(edit).map(|_| ()).unwrap_err().to_string();
+        let all_ones = |_: &mut u8, c: &mut Vec<u8>| c[0] |= 0x1f;
+        assert!(refused(&all_ones).contains("code 0 is 31 (codes of 5 bits are 0 to 30)"));
+        let e = refused(&|_, c| {
+            c.pop();
+        });
+        assert!(e.contains("codes of 5 bits") && e.contains("bytes"), "{e}");
+        for bits in [0, 3, 7, 8, 9] {
+            let e = refused(&|b, _| *b = bits);
+            assert!(e.contains(&format!("packed codes of {bits} bits")), "{e}");
+        }
+        // The codes end mid-byte, and the bits after them must be 0.
+        let codes = SvdFieldData::from(q.clone());
+        let StoredFactors::Packed { codes, .. } = codes.factors else {
+            panic!("a packed field");
+        };
+        let used = q.coded.as_ref().unwrap().codes.len() - LANES;
+        assert_ne!(
+            used * 5 % 8,
+            0,
+            "a field whose last code byte has unused bits"
+        );
+        let e = refused(&|_, c| *c.last_mut().unwrap() |= 0x80);
+        assert!(e.contains("unused bits"), "{e}");
+        assert_eq!(codes.len(), (used * 5).div_ceil(8));
+        // Undamaged, it reads back to the same field and the same colours.
+        let back = read(&|_, _| {}).unwrap();
+        assert_eq!(back, q);
+        let eye = Vec3::new(3.0, 2.0, 1.0);
+        let (mut a, mut b) = (vec![[0.0; 3]; 11], vec![[0.0; 3]; 11]);
+        q.reconstruct_range(&cloud, eye, 0, &mut a).unwrap();
+        back.reconstruct_range(&cloud, eye, 0, &mut b).unwrap();
+        assert_eq!(a, b);
+    }
+
+    #[test]
     fn the_budget_rule_is_recorded_kept_and_validated() {
         let (f, _) = field(11, Lookup::Nearest);
         let auto = Budget::Auto { db: 0.5 };
@@ -1307,7 +1542,7 @@ mod tests {
         let moved = f.reordered(&[3, 1, 2]).unwrap();
         let any: &dyn std::any::Any = moved.as_ref();
         for g in [
-            f.quantized(),
+            f.quantized(SvdQuantize::Q4).unwrap(),
             any.downcast_ref::<SvdField>().unwrap().clone(),
         ] {
             assert_eq!(g.budget(), auto);
@@ -1363,7 +1598,10 @@ mod tests {
         let f32_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 2.0 * 4.0 * 4.0) / 8.0;
         assert_eq!(f.bytes_read_per_point(), Some(f32_bytes));
         let q8_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 4.0 * (2.0 + 4.0)) / 8.0;
-        assert_eq!(f.quantized().bytes_read_per_point(), Some(q8_bytes));
+        for q in &SvdQuantize::ALL[1..] {
+            let g = f.quantized(*q).unwrap();
+            assert_eq!(g.bytes_read_per_point(), Some(q8_bytes), "{q:?}");
+        }
     }
 
     #[test]

@@ -202,9 +202,9 @@ impl Fitter for SvdFitter {
             fallbacks,
         )?
         .with_budget(self.params.budget());
-        Ok(match self.params.quantize() {
-            SvdQuantize::F32 => field,
-            SvdQuantize::Q8 => field.quantized(),
-        })
+        match self.params.quantize() {
+            SvdQuantize::F32 => Ok(field),
+            form => field.quantized(form),
+        }
     }
 }

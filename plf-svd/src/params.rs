@@ -44,25 +44,58 @@ impl std::fmt::Display for Lookup {
 }
 
 /// How a field stores its rows of U and columns of Sigma V^T (`quantize=`).
+///
+/// The coded forms store each value as a signed code of `b` bits (b = 8, 6, 5 or 4), with one
+/// f32 weight per point, channel and kept triplet: the triplet's column of U and row of
+/// Sigma V^T each coded against its largest magnitude (`docs/FORMAT.md`). In memory every
+/// coded form holds its codes as bytes, so the batch kernel is the 8-bit one and reads the same
+/// bytes a point for every width; the narrower widths make the file smaller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SvdQuantize {
     /// 4 bytes a value (the paper).
     #[default]
     F32,
-    /// 1 byte a value, with one f32 weight per point, channel and kept triplet: the triplet's
-    /// column of U and row of Sigma V^T each as signed 8-bit codes of their largest magnitude
-    /// (`docs/FORMAT.md`).
+    /// 8-bit codes (-127 to 127).
     Q8,
+    /// 6-bit codes (-31 to 31), packed.
+    Q6,
+    /// 5-bit codes (-15 to 15), packed.
+    Q5,
+    /// 4-bit codes (-7 to 7), packed.
+    Q4,
 }
 
 impl SvdQuantize {
     /// The names `quantize=` takes.
-    pub const NAMES: [&'static str; 2] = ["f32", "q8"];
+    pub const NAMES: [&'static str; 5] = ["f32", "q8", "q6", "q5", "q4"];
+    /// Every form, in the order of [`SvdQuantize::NAMES`].
+    pub const ALL: [SvdQuantize; 5] = [Self::F32, Self::Q8, Self::Q6, Self::Q5, Self::Q4];
 
-    /// The form's name (`f32`, `q8`).
+    /// The form's name (`f32`, `q8`, `q6`, `q5`, `q4`).
     pub fn name(self) -> &'static str {
         Self::NAMES[self as usize]
+    }
+
+    /// Bits per stored code; `None` for f32.
+    pub fn bits(self) -> Option<u32> {
+        match self {
+            Self::F32 => None,
+            Self::Q8 => Some(8),
+            Self::Q6 => Some(6),
+            Self::Q5 => Some(5),
+            Self::Q4 => Some(4),
+        }
+    }
+
+    /// The coded form of `bits` bits per code.
+    pub fn of_bits(bits: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.bits() == Some(bits))
+    }
+
+    /// The largest code magnitude Z = 2^(b - 1) - 1 (127, 31, 15, 7); `None` for f32.
+    pub fn peak_code(self) -> Option<u32> {
+        self.bits().map(|b| (1 << (b - 1)) - 1)
     }
 }
 

@@ -463,6 +463,17 @@ fn an_unknown_colour_encoding_is_refused_by_name() {
 }
 
 #[test]
+fn damaged_compact_svd_payloads_are_refused_by_name() {
+    for quantize in [plf_svd::SvdQuantize::Q8, plf_svd::SvdQuantize::Q5] {
+        let mut p = SvdParams::paper(6, 5, 10.0, ColorSpace::Rgb);
+        p.quantize = quantize;
+        let f = field_of(&SvdFitter::new(p.check().unwrap()).unwrap());
+        let good = to_bytes(&f, "x.plf".as_ref()).unwrap();
+        payload_damage_is_refused(&good, f.points.len(), 7, 0x5a);
+    }
+}
+
+#[test]
 fn the_fuzz_seeds_are_valid_payloads_of_the_backend_they_pick() {
     // A seed that no longer decodes (a stored form changed under it) would leave the fuzzer
     // starting from garbage: each must read as today's payload of its backend.
@@ -483,7 +494,7 @@ fn the_fuzz_seeds_are_valid_payloads_of_the_backend_they_pick() {
         assert!(repr.point_count() > 0, "{}", path.display());
         seen += 1;
     }
-    assert!(seen >= 6, "{seen} seeds in {}", dir.display());
+    assert!(seen >= 8, "{seen} seeds in {}", dir.display());
 }
 
 /// `b` with its checksum made right again, so that a reader gets past it to the damage.
@@ -599,10 +610,16 @@ fn a_morton_ordered_file_holds_every_point_with_its_colours_bit_for_bit() {
     let mut p = ShParams::paper(3, 320, ColorSpace::Rgb);
     p.codebook = Some(16);
     all.push(field_of(&ShFitter::new(p.check().unwrap()).unwrap()));
-    for lookup in [Lookup::Nearest, Lookup::Bilinear] {
+    for (lookup, quantize) in [
+        (Lookup::Nearest, plf_svd::SvdQuantize::Q8),
+        (Lookup::Bilinear, plf_svd::SvdQuantize::Q8),
+        (Lookup::Nearest, plf_svd::SvdQuantize::Q6),
+        (Lookup::Nearest, plf_svd::SvdQuantize::Q5),
+        (Lookup::Bilinear, plf_svd::SvdQuantize::Q4),
+    ] {
         let mut p = SvdParams::paper(12, 10, 10.0, ColorSpace::Yiq);
         p.lookup = lookup;
-        p.quantize = plf_svd::SvdQuantize::Q8;
+        p.quantize = quantize;
         all.push(field_of(&SvdFitter::new(p.check().unwrap()).unwrap()));
     }
     for quantize in [plf_sg::Quantize::F32, plf_sg::Quantize::Q8] {
