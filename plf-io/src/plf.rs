@@ -17,8 +17,8 @@ pub const MAGIC: [u8; 8] = *b"PLFIELD\x1a";
 /// encoding version 1 ever wrote. Version 3 changed the `sh` payload (its coefficients may be
 /// quantised); version 1 and 2 `sh` payloads read through the backend's legacy reader.
 /// Version 4 added the point order to the header. Version 5 added the `svd` payload's packed
-/// codes of 6, 5 and 4 bits (a variant of its factors; the payloads of versions 4 and 5 are
-/// otherwise the same, so version 4 files read as they are).
+/// codes of 6, 5 and 4 bits and the `sg` payload's packed amplitudes (a variant of each; the
+/// payloads of versions 4 and 5 are otherwise the same, so version 4 files read as they are).
 pub const VERSION: u32 = 5;
 /// Bytes of the fixed part before the header: magic, version, header length.
 pub const PREAMBLE_BYTES: usize = 8 + 4 + 4;

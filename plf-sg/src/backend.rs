@@ -38,9 +38,9 @@ const OPTIONS: [OptionDoc; 5] = [
     },
     OptionDoc {
         name: "quantize",
-        values: "f32|q8",
+        values: "f32|q8|q6|q5|q4",
         default: "f32",
-        help: "q8: means and amplitudes in 8-bit steps of their ranges, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28)",
+        help: "q8: means and amplitudes in 8-bit steps of their ranges, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28); q6, q5, q4: the amplitudes in 6-, 5- or 4-bit steps, packed, the rest as q8",
     },
     BUDGET_OPTION,
 ];
@@ -87,8 +87,7 @@ pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSgParams> {
     p.fit =
         [SgFit::Refined, SgFit::Greedy][options.choice("fit", &["refined", "greedy"], 0, spec)?];
     p.max_sharpness = options.parse_or("max_sharpness", DEFAULT_MAX_SHARPNESS, spec)?;
-    p.quantize =
-        [Quantize::F32, Quantize::Q8][options.choice("quantize", &["f32", "q8"], 0, spec)?];
+    p.quantize = Quantize::ALL[options.choice("quantize", &Quantize::NAMES, 0, spec)?];
     if let Some(b) = options.get("budget") {
         p.budget = Budget::parse(b).map_err(|e| bad(spec, e.to_string()))?;
     }

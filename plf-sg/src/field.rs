@@ -10,8 +10,8 @@ use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, SHARPNESS_LIMIT, SgFit};
-use crate::quant::{CodeLanes, Q8Data, dequantize};
+use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, Quantize, SHARPNESS_LIMIT, SgFit};
+use crate::quant::{CodeLanes, CodedData, PackedData, dequantize};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sg";
@@ -112,7 +112,7 @@ pub struct SgField {
     points: Vec<PointSg>,
     /// The quantised stored form, when the field is quantised (its `points` are what it reads
     /// back as).
-    q8: Option<Q8Data>,
+    coded: Option<CodedData>,
     /// The per-point budget rule the lobe counts were chosen by (recorded for `inspect`; the
     /// counts themselves are stored).
     budget: Budget,
@@ -169,11 +169,13 @@ impl TryFrom<SgFieldDataV3> for SgField {
     }
 }
 
-/// The stored numbers: f32, or the 8-bit form of [`crate::quant`].
+/// The stored numbers: f32, or a coded form of [`crate::quant`] (the narrower amplitudes
+/// packed, format version 5 on).
 #[derive(Serialize, Deserialize)]
 enum Payload {
     F32 { means: Vec<f32>, lobes: Vec<f32> },
-    Q8(Q8Data),
+    Q8(CodedData),
+    Packed(PackedData),
 }
 
 /// The channels of the plan that have an amplitude for lobe `j`.
@@ -184,8 +186,9 @@ pub(crate) fn active(budgets: [usize; 3], j: usize) -> impl Iterator<Item = usiz
 impl From<SgField> for SgFieldData {
     fn from(f: SgField) -> Self {
         let budgets = f.budgets();
-        let payload = match f.q8 {
-            Some(q) => Payload::Q8(q),
+        let payload = match f.coded {
+            Some(q) if q.amp_bits == 8 => Payload::Q8(q),
+            Some(q) => Payload::Packed(q.into()),
             None => {
                 let mut means = Vec::with_capacity(3 * f.points.len());
                 let mut lobes = Vec::new();
@@ -282,9 +285,13 @@ impl TryFrom<SgFieldData> for SgField {
                 "point {p}: {count} lobes, the plan allows {k}"
             )));
         }
-        let (points, q8) = match d.payload {
+        let (points, coded) = match d.payload {
             Payload::F32 { means, lobes } => (read_f32(&d.counts, &means, &lobes, budgets)?, None),
             Payload::Q8(q) => (dequantize(&q, &d.counts, budgets, s_max)?, Some(q)),
+            Payload::Packed(p) => {
+                let q = p.unpacked(CodedData::amplitude_count(&d.counts, budgets))?;
+                (dequantize(&q, &d.counts, budgets, s_max)?, Some(q))
+            }
         };
         for (p, point) in points.iter().enumerate() {
             if let Some(m) = point.mean.iter().find(|m| !m.is_finite()) {
@@ -313,7 +320,7 @@ impl TryFrom<SgFieldData> for SgField {
         d.budget
             .check()
             .map_err(|e| bad(format!("stored budget: {e}")))?;
-        Ok(Self::assemble(d.plan, d.fit, d.rule, s_max, points, q8).with_budget(d.budget))
+        Ok(Self::assemble(d.plan, d.fit, d.rule, s_max, points, coded).with_budget(d.budget))
     }
 }
 
@@ -326,13 +333,13 @@ impl SgField {
         rule: LobeRule,
         max_sharpness: f32,
         points: Vec<PointSg>,
-        q8: Option<Q8Data>,
+        coded: Option<CodedData>,
     ) -> Self {
         let counts: Vec<u8> = points.iter().map(|p| p.lobes.len() as u8).collect();
         let nb = block_count(points.len());
         // A quantised field's kernel reads the codes: its blocks hold the geometry only.
-        let width = if q8.is_some() { GEO } else { SLOT };
-        let mut block_means = vec![f32x8::ZERO; if q8.is_some() { 0 } else { 3 * nb }];
+        let width = if coded.is_some() { GEO } else { SLOT };
+        let mut block_means = vec![f32x8::ZERO; if coded.is_some() { 0 } else { 3 * nb }];
         let mut block_start = Vec::with_capacity(nb + 1);
         let mut block_lobes = Vec::new();
         let mut block_slots = Vec::with_capacity(nb);
@@ -358,7 +365,7 @@ impl SgField {
                 block_lobes.extend_from_slice(&pad[..width]);
             }
             for (lane, p) in members.iter().enumerate() {
-                if q8.is_none() {
+                if coded.is_none() {
                     for c in 0..3 {
                         // + 0.0 turns a -0 into +0, so that no sum in the kernel is -0.
                         block_means[3 * b + c].as_mut_array()[lane] = p.mean[c] + 0.0;
@@ -383,7 +390,7 @@ impl SgField {
             }
             block_start.push(block_lobes.len());
         }
-        let codes = q8
+        let codes = coded
             .as_ref()
             .map(|q| q.lanes(&counts, plan.budgets().map(|b| b as usize), &block_slots));
         Self {
@@ -393,7 +400,7 @@ impl SgField {
             max_sharpness,
             counts,
             points,
-            q8,
+            coded,
             budget: Budget::Full,
             block_means,
             block_start,
@@ -442,9 +449,15 @@ impl SgField {
     pub fn point(&self, p: usize) -> &PointSg {
         &self.points[p]
     }
-    /// Whether the stored form is the 8-bit one (`quantize=q8`).
-    pub fn is_quantized(&self) -> bool {
-        self.q8.is_some()
+    /// How the field's numbers are stored.
+    pub fn quantize(&self) -> Quantize {
+        match self.coded.as_ref().map(|q| q.amp_bits) {
+            None => Quantize::F32,
+            Some(6) => Quantize::Q6,
+            Some(5) => Quantize::Q5,
+            Some(4) => Quantize::Q4,
+            Some(_) => Quantize::Q8,
+        }
     }
     /// The number of lobes of every point.
     pub fn lobe_counts(&self) -> &[u8] {
@@ -651,7 +664,10 @@ impl Representation for SgField {
             LobeRule::Fixed => String::new(),
             LobeRule::Auto { margin } => format!(" lobes=auto:{margin}"),
         };
-        let q = if self.q8.is_some() { " q8" } else { "" };
+        let q = match self.quantize() {
+            Quantize::F32 => String::new(),
+            form => format!(" {}", form.name()),
+        };
         let budget = match self.budget {
             Budget::Full => String::new(),
             b => format!(" budget={}", b.name()),
@@ -687,8 +703,8 @@ impl Representation for SgField {
     fn reordered(&self, order: &[usize]) -> Option<Box<dyn Representation>> {
         let points = order.iter().map(|&p| self.points[p].clone()).collect();
         // The same stored form: a quantised field moves its codes.
-        let q8 = self
-            .q8
+        let coded = self
+            .coded
             .as_ref()
             .map(|q| q.gathered(&self.counts, self.budgets(), order));
         Some(Box::new(
@@ -698,7 +714,7 @@ impl Representation for SgField {
                 self.rule,
                 self.max_sharpness,
                 points,
-                q8,
+                coded,
             )
             .with_budget(self.budget),
         ))
@@ -742,14 +758,14 @@ mod tests {
     fn lobes(d: &mut SgFieldData) -> &mut Vec<f32> {
         match &mut d.payload {
             Payload::F32 { lobes, .. } => lobes,
-            Payload::Q8(_) => panic!("an f32 payload"),
+            Payload::Q8(_) | Payload::Packed(_) => panic!("an f32 payload"),
         }
     }
 
     fn means(d: &mut SgFieldData) -> &mut Vec<f32> {
         match &mut d.payload {
             Payload::F32 { means, .. } => means,
-            Payload::Q8(_) => panic!("an f32 payload"),
+            Payload::Q8(_) | Payload::Packed(_) => panic!("an f32 payload"),
         }
     }
 
@@ -844,12 +860,16 @@ mod tests {
     }
 
     #[test]
-    fn the_8_bit_kernel_reads_the_codes_and_equals_the_f32_kernel_on_every_kind_of_lanes() {
-        // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes.
-        for plan in [
+    fn every_coded_kernel_reads_the_codes_and_equals_the_f32_kernel_on_every_kind_of_lanes() {
+        // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes, the
+        // amplitudes at every width.
+        for (plan, bits) in [
             ChannelPlan::rgb(3),
             ChannelPlan::paper(plf_color::ColorSpace::Yiq, 3),
-        ] {
+        ]
+        .into_iter()
+        .flat_map(|p| [8u8, 6, 5, 4].map(|b| (p, b)))
+        {
             let budgets = plan.budgets().map(|b| b as usize);
             let points: Vec<PointSg> = (0..37)
                 .map(|p| {
@@ -876,7 +896,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let (q, back) = crate::quant::quantize(&points, budgets, 256.0).unwrap();
+            let (q, back) = crate::quant::quantize(&points, budgets, 256.0, bits).unwrap();
             let coded = SgField::assemble(
                 plan,
                 SgFit::Refined,
@@ -887,6 +907,12 @@ mod tests {
             );
             let plain = SgField::assemble(plan, SgFit::Refined, LobeRule::Fixed, 256.0, back, None);
             assert!(coded.codes.is_some() && coded.block_means.is_empty());
+            let name = format!(" q{bits}");
+            assert!(coded.describe().contains(&name), "{}", coded.describe());
+            // The stored form (packed below 8 bits) reads back as the same field.
+            let stored = postcard::to_allocvec(&coded).unwrap();
+            let read: SgField = postcard::from_bytes(&stored).unwrap();
+            assert_eq!(read, coded, "{bits} bits");
             assert!(coded.bytes_read_per_point() < plain.bytes_read_per_point());
             let cloud = PointCloud::new(
                 (0..37)

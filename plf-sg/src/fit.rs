@@ -497,10 +497,11 @@ impl Fitter for SgFitter {
 
     fn assemble(&self, fits: Vec<PointSg>) -> Result<SgField> {
         let max = self.params.max_sharpness() as f32;
-        let (points, q8) = match self.params.quantize() {
+        let (points, coded) = match self.params.quantize() {
             Quantize::F32 => (fits, None),
-            Quantize::Q8 => {
-                let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max)?;
+            form => {
+                let bits = form.amplitude_bits().unwrap_or(8);
+                let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max, bits)?;
                 (points, Some(q))
             }
         };
@@ -510,7 +511,7 @@ impl Fitter for SgFitter {
             self.params.lobes(),
             max,
             points,
-            q8,
+            coded,
         )
         .with_budget(self.params.budget()))
     }

@@ -77,6 +77,35 @@ pub enum Quantize {
     /// octahedral on two 16-bit integers (below 1e-4 rad), sharpness as 8-bit steps of its
     /// logarithm (within 1.4 %): 3 bytes per mean, 3 + one per amplitude per lobe.
     Q8,
+    /// As [`Quantize::Q8`], with the amplitudes in 6-bit steps, packed (the means stay 8-bit).
+    Q6,
+    /// As [`Quantize::Q8`], with the amplitudes in 5-bit steps, packed.
+    Q5,
+    /// As [`Quantize::Q8`], with the amplitudes in 4-bit steps, packed.
+    Q4,
+}
+
+impl Quantize {
+    /// The names `quantize=` takes.
+    pub const NAMES: [&'static str; 5] = ["f32", "q8", "q6", "q5", "q4"];
+    /// Every form, in the order of [`Quantize::NAMES`].
+    pub const ALL: [Quantize; 5] = [Self::F32, Self::Q8, Self::Q6, Self::Q5, Self::Q4];
+
+    /// The form's name.
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// Bits per amplitude code; `None` for f32.
+    pub fn amplitude_bits(self) -> Option<u8> {
+        match self {
+            Self::F32 => None,
+            Self::Q8 => Some(8),
+            Self::Q6 => Some(6),
+            Self::Q5 => Some(5),
+            Self::Q4 => Some(4),
+        }
+    }
 }
 
 /// Unchecked parameters of the SG backend. Call [`SgParams::check`] to use them.

@@ -1,5 +1,5 @@
-//! The 8-bit stored form (`quantize=q8`): what it costs in accuracy, and that it reads back
-//! exactly and refuses damage.
+//! The coded stored forms (`quantize=q8|q6|q5|q4`): what they cost in accuracy, and that they
+//! read back exactly and refuse damage.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use plf_color::ColorSpace;
@@ -45,33 +45,54 @@ fn bytes(repr: &dyn Representation) -> Vec<u8> {
     postcard::to_allocvec::<dyn Representation>(repr).unwrap()
 }
 
+/// The coded forms.
+const CODED: [Quantize; 4] = [Quantize::Q8, Quantize::Q6, Quantize::Q5, Quantize::Q4];
+
 #[test]
-fn the_8_bit_form_is_a_quarter_of_the_bytes_within_an_8_bit_step() {
-    let (full, q8) = (field(Quantize::F32), field(Quantize::Q8));
-    assert!(q8.describe().contains("q8"), "{}", q8.describe());
-    assert!(
-        4 * q8.stored_bytes() < 2 * full.stored_bytes(),
-        "{} against {}",
-        q8.stored_bytes(),
-        full.stored_bytes()
-    );
-    // The stored ranges here span about 0.8 in value: half a step is 1.6e-3, and the lobes'
-    // steps add a little more.
-    let mut worst = 0.0f32;
-    for p in 0..20 {
-        for k in 0..50 {
-            let t = k as f32 * 0.37;
-            let d = Vec3::new(0.4 * t.cos(), 0.4 * t.sin(), 0.8);
-            let (a, b) = (full.reconstruct_local(p, d), q8.reconstruct_local(p, d));
-            worst = (0..3).map(|c| (a[c] - b[c]).abs()).fold(worst, f32::max);
+fn the_coded_forms_are_a_quarter_of_the_bytes_or_less_within_their_steps() {
+    let full = field(Quantize::F32);
+    let mut last = u64::MAX;
+    for form in CODED {
+        let q = field(form);
+        assert!(q.describe().contains(form.name()), "{}", q.describe());
+        assert!(
+            4 * q.stored_bytes() < 2 * full.stored_bytes() && q.stored_bytes() < last,
+            "{form:?}: {} against {} (f32) and {last}",
+            q.stored_bytes(),
+            full.stored_bytes()
+        );
+        last = q.stored_bytes();
+        // The stored ranges here span about 0.8 in value: half an 8-bit step is 1.6e-3, and
+        // the lobes' steps add a little more; an amplitude step of b bits is 255 / (2^b - 1)
+        // times the 8-bit one.
+        let bits = form.amplitude_bits().unwrap();
+        let bound = 1.2e-2 * 255.0 / f32::from((1u16 << bits) - 1);
+        let mut worst = 0.0f32;
+        for p in 0..20 {
+            for k in 0..50 {
+                let t = k as f32 * 0.37;
+                let d = Vec3::new(0.4 * t.cos(), 0.4 * t.sin(), 0.8);
+                let (a, b) = (full.reconstruct_local(p, d), q.reconstruct_local(p, d));
+                worst = (0..3).map(|c| (a[c] - b[c]).abs()).fold(worst, f32::max);
+            }
         }
+        println!("{form:?}: worst difference {worst} (bound {bound})");
+        assert!(
+            worst < bound,
+            "{form:?}: worst difference {worst} >= {bound}"
+        );
     }
-    assert!(worst < 1.2e-2, "worst difference {worst}");
 }
 
 #[test]
-fn the_8_bit_form_reads_back_bit_for_bit() {
-    let q8 = field(Quantize::Q8);
+fn every_coded_form_reads_back_bit_for_bit() {
+    for form in CODED {
+        reads_back_bit_for_bit(form);
+    }
+}
+
+fn reads_back_bit_for_bit(form: Quantize) {
+    let q8 = field(form);
     let stored = bytes(q8.as_ref());
     let mut de = postcard::Deserializer::from_bytes(&stored);
     let mut erased = <dyn plf_core::erased_serde::Deserializer<'_>>::erase(&mut de);
@@ -85,8 +106,14 @@ fn the_8_bit_form_reads_back_bit_for_bit() {
 }
 
 #[test]
-fn a_truncated_or_bit_flipped_8_bit_payload_is_an_error_or_a_valid_field_never_a_panic() {
-    let stored = bytes(field(Quantize::Q8).as_ref());
+fn a_truncated_or_bit_flipped_coded_payload_is_an_error_or_a_valid_field_never_a_panic() {
+    for form in [Quantize::Q8, Quantize::Q5] {
+        damage_is_refused(form);
+    }
+}
+
+fn damage_is_refused(form: Quantize) {
+    let stored = bytes(field(form).as_ref());
     let reg = registry();
     for cut in 0..stored.len() {
         let mut de = postcard::Deserializer::from_bytes(&stored[..cut]);

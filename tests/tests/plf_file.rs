@@ -622,7 +622,11 @@ fn a_morton_ordered_file_holds_every_point_with_its_colours_bit_for_bit() {
         p.quantize = quantize;
         all.push(field_of(&SvdFitter::new(p.check().unwrap()).unwrap()));
     }
-    for quantize in [plf_sg::Quantize::F32, plf_sg::Quantize::Q8] {
+    for quantize in [
+        plf_sg::Quantize::F32,
+        plf_sg::Quantize::Q8,
+        plf_sg::Quantize::Q5,
+    ] {
         let mut p = plf_sg::SgParams::new(2, ColorSpace::Rgb);
         p.quantize = quantize;
         all.push(field_of(

@@ -55,8 +55,8 @@ pub struct Args {
     #[arg(long)]
     pub plan: Option<String>,
     /// How the coefficients are stored (the `quantize` option): SH `f32|f16|q8|q6|q5|q4`, SVD
-    /// `f32|q8|q6|q5|q4`, SG `f32|q8` (`docs/FORMAT.md`; q8 keeps the PSNR of the development
-    /// capture within 0.01 dB at a third to a quarter of the bytes).
+    /// `f32|q8|q6|q5|q4`, SG `f32|q8|q6|q5|q4` (`docs/FORMAT.md`; q8 keeps the PSNR of the
+    /// development capture within 0.01 dB at a third to a quarter of the bytes).
     #[arg(long, value_name = "FORM")]
     pub quantize: Option<String>,
     /// SH only (the `codebook` option): the bands above the mean of every point as the index of
