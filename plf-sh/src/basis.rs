@@ -306,7 +306,7 @@ impl<T: Real> ShBasis<T> {
 ///
 /// # Panics
 /// When `order > 4` or `out` is too short.
-#[inline(always)]
+#[cfg_attr(not(plf_unoptimized), inline(always))]
 pub(crate) fn closed_form<T: Arith>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
     assert!(order <= CLOSED_FORM_MAX_ORDER);
     let k = |v: f64| x.konst(v);

@@ -553,7 +553,11 @@ impl ShField {
     /// others in it (a form passed as a value made one instance that tested it in every block).
     /// Blocks of order 4 or less take a copy of the kernel made for their order (the basis in
     /// closed form, every loop over bands and coefficients of known length).
-    #[inline(always)]
+    ///
+    /// Forced inline, as the functions per order and per form below it, except in unoptimised
+    /// builds (`cfg(plf_unoptimized)`, `build.rs`), where inlining them all into one function
+    /// made its stack frame 11 MB.
+    #[cfg_attr(not(plf_unoptimized), inline(always))]
     fn batch<L: ShLane, C>(
         &self,
         isa: L::Isa,
@@ -567,7 +571,7 @@ impl ShField {
         C: Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
     {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
-        #[inline(always)]
+        #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
             colour: &impl Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
             top: usize,
@@ -626,7 +630,7 @@ impl ShField {
 
     /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`
     /// (`sums` is room for the band sums), from the coefficients in `form`.
-    #[inline(always)]
+    #[cfg_attr(not(plf_unoptimized), inline(always))]
     fn block_colour<L: ShLane>(
         &self,
         form: Form<'_>,
@@ -759,7 +763,7 @@ impl ShField {
 
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
     /// `ac` (`stride - 3` per block) by `decode`.
-    #[inline(always)]
+    #[cfg_attr(not(plf_unoptimized), inline(always))]
     fn coded_block<L: ShLane, U>(
         &self,
         b: usize,
@@ -914,7 +918,7 @@ impl ShField {
 /// summed over two independent accumulators (even and odd k) so the additions are not one
 /// dependent chain. The scalar and the lane path add in the same order, so they agree bit for
 /// bit.
-#[inline(always)]
+#[cfg_attr(not(plf_unoptimized), inline(always))]
 fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
     let n = count.min(basis.len());
     let zero = basis[0].konst(0.0);
@@ -930,7 +934,7 @@ fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -
 }
 
 /// Per band l <= `order`, the sum of the band's basis values (in index order), into `sums[l]`.
-#[inline(always)]
+#[cfg_attr(not(plf_unoptimized), inline(always))]
 fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
     for (l, sum) in sums.iter_mut().enumerate().take(order + 1) {
         let mut s = basis[l * l];
@@ -949,7 +953,7 @@ fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
 ///
 /// The codes of a band are read as one slice beside the band's basis values, so the loop over a
 /// band carries no bounds check.
-#[inline(always)]
+#[cfg_attr(not(plf_unoptimized), inline(always))]
 #[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
 fn coded_dot<T: Arith, U>(
     order: usize,
