@@ -18,7 +18,8 @@ use crate::framed::{unframe, write_framed};
 
 /// Magic of a samples file.
 pub const SAMPLES_MAGIC: [u8; 8] = *b"PLFSAMP\x1a";
-const SAMPLES_VERSION: u32 = 2;
+/// Format version of the samples files this crate writes (it reads 1 to this one).
+pub const SAMPLES_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct SamplesData {
