@@ -119,7 +119,7 @@ fn colours(field: &Field, eyes: &[[f32; 3]]) -> Vec<[f32; 3]> {
     })
 }
 
-/// How far a colour may move between the kernel that recorded it and today's: a few roundings
+/// How far a colour may move between the kernel that recorded it and today's: one rounding
 /// of each of the at most `TERMS` products a colour sums (the kernels have been rewritten since
 /// version 1, with the same arithmetic in another order), relative to the colour's own size.
 /// The recorded display values are about 1 or below, and every golden's largest difference is
