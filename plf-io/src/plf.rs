@@ -473,9 +473,34 @@ struct Checked<'a> {
     payload: std::ops::Range<usize>,
 }
 
+/// The body in the zstd `frame`, which states that it holds `len` bytes, decompressed: at most
+/// `len + 1` bytes of it (one more, so that a frame holding more than it states is told from
+/// one that holds exactly that). The room for it grows with what the frame yields, not with
+/// `len`, which a damaged or hostile file may state far above what its frame holds (a
+/// reservation of `len` up front made a 1,263-byte file stating 1 GiB reserve 1 GiB).
+///
+/// # Errors
+/// [`PlfError::Payload`] when the frame does not decompress.
+fn decompress(frame: &[u8], len: u64) -> std::result::Result<Vec<u8>, PlfError> {
+    use std::io::Read;
+    let bad = |e: std::io::Error| {
+        PlfError::Payload(format!("the compressed body does not decompress: {e}"))
+    };
+    // A first reservation that no stated length can make larger than the frame justifies
+    // (zstd at level 19 rarely passes 64 to 1 on a field's bodies), then growth as needed.
+    let first = len.min(64 * frame.len() as u64 + 4096) as usize;
+    let mut body = Vec::with_capacity(first);
+    zstd::stream::read::Decoder::with_buffer(frame)
+        .map_err(bad)?
+        .take(len.saturating_add(1))
+        .read_to_end(&mut body)
+        .map_err(bad)?;
+    Ok(body)
+}
+
 /// Check a whole file's structure and checksum (and decompress it). Allocates nothing
-/// proportional to any length read from the file, except a compressed body, whose stated
-/// length is checked against the memory limit first.
+/// proportional to any length read from the file: a compressed body's room grows with what
+/// its frame yields, up to its stated length, which is checked against the memory limit first.
 fn check(bytes: &[u8]) -> std::result::Result<Checked<'_>, PlfError> {
     let mut c = Cursor { bytes, at: 0 };
     let magic = c.take(8, "magic").map_err(|_| PlfError::BadMagic)?;
@@ -579,14 +604,16 @@ fn check(bytes: &[u8]) -> std::result::Result<Checked<'_>, PlfError> {
                 )));
             }
             let frame = &bytes[c.at..bytes.len() - 4];
-            let body = zstd::bulk::decompress(frame, len as usize).map_err(|e| {
-                PlfError::Payload(format!("the compressed body does not decompress: {e}"))
-            })?;
+            let body = decompress(frame, len)?;
             if body.len() as u64 != len {
-                return Err(PlfError::Payload(format!(
-                    "the compressed body decompresses to {} bytes, not the {len} stated",
-                    body.len()
-                )));
+                return Err(PlfError::Payload(if body.len() as u64 > len {
+                    format!("the compressed body decompresses to more than the {len} bytes stated")
+                } else {
+                    format!(
+                        "the compressed body decompresses to {} bytes, not the {len} stated",
+                        body.len()
+                    )
+                }));
             }
             std::borrow::Cow::Owned(body)
         }
