@@ -10,9 +10,13 @@ use libfuzzer_sys::fuzz_target;
 const SPECS: [&str; 3] = ["svd:20x20:20%", "sh:2:2560", "sg:2"];
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&pick, fits)) = data.split_first() else { return };
+    let Some((&pick, fits)) = data.split_first() else {
+        return;
+    };
     let spec = SPECS[usize::from(pick) % SPECS.len()];
-    let Ok(encoder) = plf_eval::backends::parse_spec(spec, &Default::default()) else { return };
+    let Ok(encoder) = plf_eval::backends::parse_spec(spec, &Default::default()) else {
+        return;
+    };
     if let Ok(repr) = encoder.assemble(&[fits]) {
         for p in 0..repr.point_count().min(64) {
             let _ = repr.reconstruct_local(p, plf_core::glam::Vec3::new(0.3, 0.4, 0.866));

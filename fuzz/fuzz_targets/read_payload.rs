@@ -6,7 +6,9 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&pick, payload)) = data.split_first() else { return };
+    let Some((&pick, payload)) = data.split_first() else {
+        return;
+    };
     let registry = plf_eval::backends::registry();
     let backends = plf_eval::backends::BACKENDS;
     let kind = backends[usize::from(pick) % backends.len()].kind();

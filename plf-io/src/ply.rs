@@ -72,7 +72,17 @@ fn index_list(p: &Property) -> Option<Vec<i64>> {
 /// [`crate::files::max_binary_bytes`].
 pub fn read_ply(path: &Path) -> Result<PlyData> {
     let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
-    check_element_counts(&bytes, path)?;
+    ply_from_bytes(&bytes, path)
+}
+
+/// As [`read_ply`], from a whole file's bytes already in memory; `path` names the source in
+/// errors. The header's element counts are checked against the bytes that follow it before
+/// the parser allocates for them.
+///
+/// # Errors
+/// As [`read_ply`], less the file's own [`IoError::Io`] and [`IoError::Limit`].
+pub fn ply_from_bytes(bytes: &[u8], path: &Path) -> Result<PlyData> {
+    check_element_counts(bytes, path)?;
     read_ply_from(&mut &bytes[..], path)
 }
 

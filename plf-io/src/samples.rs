@@ -92,8 +92,17 @@ pub fn write_samples(
 /// [`IoError::Data`] for invalid samples (naming the point and sample).
 pub fn read_samples(path: &Path) -> Result<SamplesFile> {
     let bytes = crate::files::read_regular(path, crate::files::max_binary_bytes())?;
+    samples_from_bytes(&bytes, path)
+}
+
+/// As [`read_samples`], from a whole file's bytes already in memory; `path` names the source
+/// in errors.
+///
+/// # Errors
+/// As [`read_samples`], less the file's own [`IoError::Io`] and [`IoError::Limit`].
+pub fn samples_from_bytes(bytes: &[u8], path: &Path) -> Result<SamplesFile> {
     let bad = |m: &str| IoError::format(path, m.to_owned());
-    let (version, payload) = unframe(path, &bytes, SAMPLES_MAGIC, SAMPLES_VERSION, "samples")?;
+    let (version, payload) = unframe(path, bytes, SAMPLES_MAGIC, SAMPLES_VERSION, "samples")?;
     let end = bytes.len() - 4;
     let decoded = if version == 1 {
         postcard::take_from_bytes::<SamplesDataV1>(payload).map(|(d, rest)| {
