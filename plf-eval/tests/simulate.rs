@@ -451,3 +451,23 @@ fn chunk_errors_pass_through_the_chunked_encode_unchanged() {
         "{err}"
     );
 }
+
+#[test]
+fn the_fuzz_seeds_of_the_scene_simulator_are_scenes_it_simulates() {
+    // fuzz/seeds/simulate_scene: the three reference scenes cut down, their mesh paths
+    // resolved against fuzz/seeds/read_ply as the target does. A seed the format no longer
+    // takes would leave the fuzzer starting from text the parser refuses.
+    let fuzz = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(fuzz.join("seeds/simulate_scene")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let file = SceneFile::parse(&text, &path).unwrap_or_else(|e| panic!("{e}"));
+        let scene = Scene::build(file, &fuzz.join("seeds/read_ply"), &path)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let sim = simulate(&scene, true).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert!(sim.samples.sample_count() > 0, "{}", path.display());
+        seen += 1;
+    }
+    assert_eq!(seen, 3);
+}

@@ -497,6 +497,53 @@ fn the_fuzz_seeds_are_valid_payloads_of_the_backend_they_pick() {
     assert!(seen >= 8, "{seen} seeds in {}", dir.display());
 }
 
+#[test]
+fn the_fuzz_seeds_of_the_ply_reader_are_files_it_reads() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/read_ply");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let ply = plf_io::ply::ply_from_bytes(&std::fs::read(&path).unwrap(), &path)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(!ply.positions.is_empty(), "{}", path.display());
+        seen += 1;
+    }
+    assert!(seen >= 3, "{seen} seeds in {}", dir.display());
+}
+
+#[test]
+fn every_matrix_row_encodes_the_awkward_fuzz_inputs_to_finite_colours_the_same_in_batch() {
+    // fuzz/seeds/encode_samples (and any crash input the target found, kept there): the first
+    // byte picks a matrix row as the target does, the rest is `awkward_samples`, valid sets
+    // every row must encode. Every row of every backend runs on every seed, not only the one
+    // its byte picks.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = root.join("../fuzz/seeds/encode_samples");
+    let rows: Vec<_> = plf_eval::backends::BACKENDS
+        .iter()
+        .flat_map(|b| (b.matrix_rows)())
+        .collect();
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let data = std::fs::read(&path).unwrap();
+        let set = plf_tests::awkward_samples(&data[1..])
+            .unwrap_or_else(|| panic!("{}: not a sample set", path.display()));
+        for row in &rows {
+            let encoder = plf_eval::backends::parse_spec(&row.spec, &row.options).unwrap();
+            let at = format!("{}: {} {:?}", path.display(), row.spec, row.options);
+            let (field, _) = encoder
+                .encode(&set, &|_| {})
+                .unwrap_or_else(|e| panic!("{at}: {e}"));
+            let eyes = &plf_tests::AWKWARD_EYES;
+            plf_tests::check_batch_against_single_points(&*field, set.points(), eyes)
+                .unwrap_or_else(|e| panic!("{at}: {e}"));
+        }
+        seen += 1;
+    }
+    assert!(seen >= 2, "{seen} seeds in {}", dir.display());
+}
+
 /// `b` with its checksum made right again, so that a reader gets past it to the damage.
 fn reseal(mut b: Vec<u8>) -> Vec<u8> {
     let end = b.len() - 4;
