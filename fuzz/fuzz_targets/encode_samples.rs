@@ -6,7 +6,8 @@
 //! grazing directions are common: the hard cases of DESIGN.md section 6) and a colour.
 //! Anything must be an error naming what is wrong, or a field whose reconstruction from every
 //! eye is finite and the same bits in the batch (the lane kernels) as point by point (the
-//! scalar path): never a panic, never a silent NaN. Seeds (`seeds/encode_samples/`): one
+//! scalar path), and which writes a `.plf` file that reads back to the same bits: never a
+//! panic, never a silent NaN. Seeds (`seeds/encode_samples/`): one
 //! point seen from a ring; two seen along one line and from one direction ten times.
 //! Run: `cargo fuzz run encode_samples corpus/encode_samples` from this folder.
 #![no_main]
@@ -43,6 +44,11 @@ fuzz_target!(|data: &[u8]| {
         set.points(),
         &plf_tests::AWKWARD_EYES,
     ) {
+        panic!("{} {:?}: {e}", row.spec, row.options);
+    }
+    let registry = plf_eval::backends::registry();
+    let eyes = &plf_tests::AWKWARD_EYES;
+    if let Err(e) = plf_tests::check_file_round_trip(field, set.points(), &registry, eyes) {
         panic!("{} {:?}: {e}", row.spec, row.options);
     }
 });

@@ -778,7 +778,9 @@ impl Store {
                         "band-0 step of channel {c} is {st}, not a finite value >= 0"
                     )));
                 }
-                if !entries.len().is_multiple_of(dim) || entries.is_empty() {
+                // A field of no points has an empty codebook (k-means of nothing); any point
+                // needs an entry to index.
+                if !entries.len().is_multiple_of(dim) || (entries.is_empty() && !dc.is_empty()) {
                     return Err(layout(format!(
                         "{} codebook values is not a whole number of entries of {dim}",
                         entries.len()

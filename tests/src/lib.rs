@@ -127,3 +127,43 @@ pub fn check_batch_against_single_points(
     }
     Ok(())
 }
+
+/// Write `representation` with the points of `cloud` to `.plf` bytes (exact points, no
+/// compression), read them back through `registry`, and reconstruct both from each eye: `Err`
+/// describes a field that does not write, bytes that do not read, or the first colour whose
+/// bits differ between the field and its file.
+pub fn check_file_round_trip(
+    representation: Box<dyn plf_core::Representation>,
+    cloud: &plf_core::PointCloud,
+    registry: &plf_core::Registry,
+    eyes: &[Vec3],
+) -> Result<(), String> {
+    let path = std::path::Path::new("round-trip.plf");
+    let field = plf_io::plf::Field {
+        points: cloud.clone(),
+        representation,
+        source: "plf-tests".into(),
+        encoding: plf_color::ColorEncoding::Display,
+    };
+    let bytes = plf_io::plf::to_bytes(&field, path).map_err(|e| format!("write: {e}"))?;
+    let read = plf_io::plf::from_bytes(&bytes, registry).map_err(|e| format!("read: {e}"))?;
+    let n = cloud.len();
+    let (mut before, mut after) = (vec![[0.0f32; 3]; n], vec![[0.0f32; 3]; n]);
+    for &eye in eyes {
+        let from = |f: &plf_io::plf::Field, out: &mut [[f32; 3]]| {
+            f.representation
+                .reconstruct_all(&f.points, eye, out)
+                .map_err(|e| format!("from {eye}: {e}"))
+        };
+        from(&field, &mut before)?;
+        from(&read, &mut after)?;
+        if let Some(p) = (0..n).find(|&p| before[p].map(f32::to_bits) != after[p].map(f32::to_bits))
+        {
+            return Err(format!(
+                "point {p} from {eye}: the field gives {:?}, its file {:?}",
+                before[p], after[p]
+            ));
+        }
+    }
+    Ok(())
+}

@@ -512,7 +512,7 @@ fn the_fuzz_seeds_of_the_ply_reader_are_files_it_reads() {
 }
 
 #[test]
-fn every_matrix_row_encodes_the_awkward_fuzz_inputs_to_finite_colours_the_same_in_batch() {
+fn every_matrix_row_encodes_the_awkward_fuzz_inputs_to_finite_colours_the_same_in_batch_and_file() {
     // fuzz/seeds/encode_samples (and any crash input the target found, kept there): the first
     // byte picks a matrix row as the target does, the rest is `awkward_samples`, valid sets
     // every row must encode. Every row of every backend runs on every seed, not only the one
@@ -537,6 +537,8 @@ fn every_matrix_row_encodes_the_awkward_fuzz_inputs_to_finite_colours_the_same_i
                 .unwrap_or_else(|e| panic!("{at}: {e}"));
             let eyes = &plf_tests::AWKWARD_EYES;
             plf_tests::check_batch_against_single_points(&*field, set.points(), eyes)
+                .unwrap_or_else(|e| panic!("{at}: {e}"));
+            plf_tests::check_file_round_trip(field, set.points(), &registry(), eyes)
                 .unwrap_or_else(|e| panic!("{at}: {e}"));
         }
         seen += 1;
