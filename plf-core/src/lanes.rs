@@ -606,7 +606,7 @@ pub fn dispatch_on<T: LaneTask>(isa: LaneIsa, task: T) -> T::Output {
     task.run_wide()
 }
 
-/// Local view directions (unit, z >= 0, as [`view_direction`] returns) of the points of one
+/// Local view directions (unit, z >= 0, as [`crate::frame::view_direction`] returns) of the points of one
 /// block, one lane per point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewLanes<L = f32x8> {

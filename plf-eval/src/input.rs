@@ -269,9 +269,10 @@ impl Input {
 
     /// Encode shard `index` of `shards` of this input's points (contiguous ranges,
     /// [`plf_io::part::shard_range`]) with `encoder` (parsed from `spec` and `options`) into a
-    /// part: the fits of the shard's points, the input's identity ([`input_identity`]) and
-    /// everything a merge checks. Only the shard's points are simulated, captured or fitted (a
-    /// capture still reads every image: any camera may see them).
+    /// part: the fits of the shard's points, the input's identity ([`scene_identity`],
+    /// [`dataset_identity`] or [`samples_identity`]) and everything a merge checks. Only the
+    /// shard's points are simulated, captured or fitted (a capture still reads every image: any
+    /// camera may see them).
     ///
     /// # Errors
     /// The input's error or the encode's, naming the file and the point (in the whole input).

@@ -79,7 +79,7 @@ pub(crate) fn check_parent(path: &Path) -> Result<()> {
 /// fsynced and renamed over `path`; then the folder is fsynced. A failure at any step (including
 /// one returned by `write`) leaves any earlier file at `path` intact and removes the temporary.
 /// The new file takes the umask's permissions; stale temporaries of this program in the folder
-/// are removed first ([`remove_stale_temporaries`]). An existing `path` that is not a regular
+/// (older than an hour) are removed first. An existing `path` that is not a regular
 /// file (a FIFO, a device) is refused, never replaced.
 ///
 /// # Errors

@@ -5,7 +5,7 @@
 //! refitted to degree-3 SH in display values from its own reconstruction ([`refit_display_sh3`]).
 //!
 //! Per point: the coefficients are converted to RGB, rotated from the local frame to world axes
-//! ([`plf_sh::ShRotation`], exact), then to the 3DGS convention: their real basis carries
+//! ([`crate::ShRotation`], exact), then to the 3DGS convention: their real basis carries
 //! (-1)^m, their direction points from the camera to the point, their colour is 0.5 + sum; so
 //! c' = (-1)^(l+m) c, f_dc = c'_0 - 0.5 / C0, and f_rest is channel-major (R for coefficients 1 to
 //! 15, then G, then B), zero-padded to degree 3.

@@ -29,7 +29,7 @@ pub struct Args {
     /// samples file (.plfs: every eighth sample of each point held out). Without it, the
     /// embedded reference sphere (scenes/sphere.toml).
     pub input: Option<PathBuf>,
-    /// A MATRIX.toml choosing other rows: [[rows]] backend = "svd:40x40:20%", and optionally
+    /// A MATRIX.toml choosing other rows: `[[rows]]` backend = "svd:40x40:20%", and optionally
     /// options = "color=yiq,lookup=bilinear" (the backend's, as `encode -O`), name, baseline.
     #[arg(long)]
     pub spec: Option<PathBuf>,

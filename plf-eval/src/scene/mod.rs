@@ -15,7 +15,8 @@ use plf_core::glam::Vec3;
 pub use camera::Camera;
 pub use error::SceneError;
 pub use file::{
-    CameraLayout, CameraSpec, Effect, GeometrySpec, HeldOutSpec, LightSpec, Material, SceneFile,
+    CameraLayout, CameraSpec, DEFAULT_CHUNK_POINTS, Effect, GeometrySpec, HeldOutSpec, LightSpec,
+    Material, SceneFile,
 };
 pub use geometry::{Hit, Mesh, Occluder, SplitMix64, cup_mesh, fibonacci};
 pub use light::{Light, LightSample};
