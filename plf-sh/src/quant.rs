@@ -653,7 +653,6 @@ impl Store {
         // Coefficients a point of order o holds.
         let held = |o: usize| -> usize { bands.iter().filter(|&&l| l <= o).count() };
         let held_ac = |o: usize| held(o) - 3;
-        // The point count: the orders' when given, else what the lengths say.
         // The point count of `len` stored coefficients: the orders' when given (and then the
         // coefficients they hold), else whole points of `stride`.
         let points_of = |len: usize, what: &str| -> Result<usize> {
@@ -778,9 +777,9 @@ impl Store {
                         "band-0 step of channel {c} is {st}, not a finite value >= 0"
                     )));
                 }
-                // A field of no points has an empty codebook (k-means of nothing); any point
-                // needs an entry to index.
-                if !entries.len().is_multiple_of(dim) || (entries.is_empty() && !dc.is_empty()) {
+                // A field of no points has an empty codebook (k-means of nothing); a point of a
+                // field with none is refused below, by its index past the entries.
+                if !entries.len().is_multiple_of(dim) {
                     return Err(layout(format!(
                         "{} codebook values is not a whole number of entries of {dim}",
                         entries.len()
@@ -986,6 +985,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains(needle), "{e} does not say {needle:?}");
+    }
+
+    #[test]
+    fn an_empty_codebook_reads_for_no_points_and_is_refused_for_one() {
+        let stored = |dc: Vec<u8>, index: Vec<u8>| StoredCoeffs::Codebook {
+            bits: 1,
+            steps: vec![0.0; 3],
+            entries: Vec::new(),
+            dc,
+            index,
+        };
+        let (_, points) =
+            Store::from_stored([4, 4, 1], stored(Vec::new(), Vec::new()), &[]).unwrap();
+        assert_eq!(points, 0);
+        refused(
+            stored(vec![0; 6], vec![0]),
+            "point 0's codebook index 0 is past the 0 entries",
+        );
     }
 
     #[test]
