@@ -156,6 +156,21 @@ pub trait Lane:
 /// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
 const F16_SCALE: f32 = 5.192_297e33;
 
+/// The IEEE binary16 bits every f16 form stores for `v` (nearest, ties to even; the inverse of
+/// [`f16_scalar`] on what it returns): 0 for a magnitude below 2^-14, the smallest normal f16
+/// (so that the lanes never meet a subnormal, which [`Lane::from_f16s`] does not read), and
+/// `None` for a value f16 cannot hold (a magnitude that rounds beyond 65504, or not finite).
+pub fn f16_bits(v: f32) -> Option<u16> {
+    let h = half::f16::from_f32(v);
+    if !h.is_finite() {
+        None
+    } else if v.abs() < f32::from(half::f16::MIN_POSITIVE) {
+        Some(0)
+    } else {
+        Some(h.to_bits())
+    }
+}
+
 /// One lane of [`Lane::from_f16s`], by the same operations: the magnitude bits moved into an
 /// f32's place and scaled by 2^112 (exact for normal numbers and zeros), the sign put back.
 #[inline]

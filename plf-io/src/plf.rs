@@ -19,7 +19,9 @@ pub const MAGIC: [u8; 8] = *b"PLFIELD\x1a";
 /// Version 4 added the point order to the header. Version 5 added the `svd` payload's packed
 /// codes of 6, 5 and 4 bits and the `sg` payload's packed amplitudes (a variant of each; the
 /// payloads of versions 4 and 5 are otherwise the same, so version 4 files read as they are).
-pub const VERSION: u32 = 5;
+/// Version 6 added the `sg` payload's half floats (`quantize=f16`, a fourth variant; otherwise
+/// the same again).
+pub const VERSION: u32 = 6;
 /// Bytes of the fixed part before the header: magic, version, header length.
 pub const PREAMBLE_BYTES: usize = 8 + 4 + 4;
 /// Bytes per point: position and normal, 6 x f32.

@@ -38,9 +38,9 @@ const OPTIONS: [OptionDoc; 5] = [
     },
     OptionDoc {
         name: "quantize",
-        values: "f32|q8|q6|q5|q4",
+        values: "f32|f16|q8|q6|q5|q4",
         default: "f32",
-        help: "q8: means and amplitudes in 8-bit steps of their ranges, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28); q6, q5, q4: the amplitudes in 6-, 5- or 4-bit steps, packed, the rest as q8",
+        help: "f16: means and amplitudes as half floats (error relative to each value, so a bright highlight costs no dim point its precision, as it widens the ranges of q8 to q4), axes octahedral in 2 x 16 bits, sharpness in 16-bit log steps (6 + 6 + 6 bytes for a mean and an RGB lobe); q8: means and amplitudes in 8-bit steps of their ranges over the field, axes octahedral in 2 x 16 bits, sharpness in 8-bit log steps (3 + 3 + 5 bytes for a mean and an RGB lobe, against 12 + 28); q6, q5, q4: the amplitudes in 6-, 5- or 4-bit steps, packed, the rest as q8",
     },
     BUDGET_OPTION,
 ];
@@ -159,7 +159,8 @@ fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {
 }
 
 /// One to four lobes in RGB; YIQ with the lobes on the luminance only and with a lobe of chroma;
-/// the greedy start alone; adaptive lobe counts; and the 8-bit form of one to three lobes.
+/// the greedy start alone; adaptive lobe counts; the 8-bit form of one to three lobes, and the
+/// half floats of two.
 fn matrix_rows() -> Vec<MatrixRow> {
     let mut rows: Vec<MatrixRow> = (1..=4)
         .map(|k| MatrixRow::new(&format!("sg:{k}"), ""))
@@ -179,6 +180,7 @@ fn matrix_rows() -> Vec<MatrixRow> {
     }
     rows.push(MatrixRow::new("sg:2", "plan=Y:2,I:1,Q:1,quantize=q8"));
     rows.push(MatrixRow::new("sg:3", "budget=auto:0.5dB,quantize=q8"));
+    rows.push(MatrixRow::new("sg:2", "quantize=f16"));
     rows
 }
 
@@ -190,6 +192,12 @@ pub const BACKEND: Backend = Backend {
     paper_options: "",
     parse: parse_boxed,
     matrix_rows,
-    bench_specs: &["sg:1", "sg:1 quantize=q8", "sg:2", "sg:2 quantize=q8"],
+    bench_specs: &[
+        "sg:1",
+        "sg:1 quantize=q8",
+        "sg:2",
+        "sg:2 quantize=q8",
+        "sg:2 quantize=f16",
+    ],
     paper_ns_per_point: None,
 };

@@ -11,7 +11,10 @@ use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result}
 use serde::{Deserialize, Serialize};
 
 use crate::params::{LobeRule, MAX_LOBES, MIN_SHARPNESS, Quantize, SHARPNESS_LIMIT, SgFit};
-use crate::quant::{CodeLanes, CodedData, PackedData, dequantize};
+use crate::quant::{
+    CodeLanes, Coded, CodedData, HalfData, LaneCode, LaneCodes, PackedData, dequantize,
+    dequantize_half,
+};
 
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sg";
@@ -112,7 +115,7 @@ pub struct SgField {
     points: Vec<PointSg>,
     /// The quantised stored form, when the field is quantised (its `points` are what it reads
     /// back as).
-    coded: Option<CodedData>,
+    coded: Option<Coded>,
     /// The per-point budget rule the lobe counts were chosen by (recorded for `inspect`; the
     /// counts themselves are stored).
     budget: Budget,
@@ -126,7 +129,7 @@ pub struct SgField {
     block_lobes: Vec<f32x8>,
     /// The quantised form's codes, which its kernel reads (amplitudes and means decoded in
     /// the lanes).
-    codes: Option<CodeLanes>,
+    codes: Option<LaneCodes>,
     rgb: [[f32; 3]; 3],
     identity: bool,
 }
@@ -170,12 +173,13 @@ impl TryFrom<SgFieldDataV3> for SgField {
 }
 
 /// The stored numbers: f32, or a coded form of [`crate::quant`] (the narrower amplitudes
-/// packed, format version 5 on).
+/// packed, format version 5 on; half floats, version 6 on).
 #[derive(Serialize, Deserialize)]
 enum Payload {
     F32 { means: Vec<f32>, lobes: Vec<f32> },
     Q8(CodedData),
     Packed(PackedData),
+    Half(HalfData),
 }
 
 /// The channels of the plan that have an amplitude for lobe `j`.
@@ -187,8 +191,9 @@ impl From<SgField> for SgFieldData {
     fn from(f: SgField) -> Self {
         let budgets = f.budgets();
         let payload = match f.coded {
-            Some(q) if q.amp_bits == 8 => Payload::Q8(q),
-            Some(q) => Payload::Packed(q.into()),
+            Some(Coded::Steps(q)) if q.amp_bits == 8 => Payload::Q8(q),
+            Some(Coded::Steps(q)) => Payload::Packed(q.into()),
+            Some(Coded::Half(h)) => Payload::Half(h),
             None => {
                 let mut means = Vec::with_capacity(3 * f.points.len());
                 let mut lobes = Vec::new();
@@ -287,11 +292,21 @@ impl TryFrom<SgFieldData> for SgField {
         }
         let (points, coded) = match d.payload {
             Payload::F32 { means, lobes } => (read_f32(&d.counts, &means, &lobes, budgets)?, None),
-            Payload::Q8(q) => (dequantize(&q, &d.counts, budgets, s_max)?, Some(q)),
+            Payload::Q8(q) => (
+                dequantize(&q, &d.counts, budgets, s_max)?,
+                Some(Coded::Steps(q)),
+            ),
             Payload::Packed(p) => {
                 let q = p.unpacked(CodedData::amplitude_count(&d.counts, budgets))?;
-                (dequantize(&q, &d.counts, budgets, s_max)?, Some(q))
+                (
+                    dequantize(&q, &d.counts, budgets, s_max)?,
+                    Some(Coded::Steps(q)),
+                )
             }
+            Payload::Half(h) => (
+                dequantize_half(&h, &d.counts, budgets, s_max)?,
+                Some(Coded::Half(h)),
+            ),
         };
         for (p, point) in points.iter().enumerate() {
             if let Some(m) = point.mean.iter().find(|m| !m.is_finite()) {
@@ -333,7 +348,7 @@ impl SgField {
         rule: LobeRule,
         max_sharpness: f32,
         points: Vec<PointSg>,
-        coded: Option<CodedData>,
+        coded: Option<Coded>,
     ) -> Self {
         let counts: Vec<u8> = points.iter().map(|p| p.lobes.len() as u8).collect();
         let nb = block_count(points.len());
@@ -451,12 +466,15 @@ impl SgField {
     }
     /// How the field's numbers are stored.
     pub fn quantize(&self) -> Quantize {
-        match self.coded.as_ref().map(|q| q.amp_bits) {
+        match &self.coded {
             None => Quantize::F32,
-            Some(6) => Quantize::Q6,
-            Some(5) => Quantize::Q5,
-            Some(4) => Quantize::Q4,
-            Some(_) => Quantize::Q8,
+            Some(Coded::Half(_)) => Quantize::F16,
+            Some(Coded::Steps(q)) => match q.amp_bits {
+                6 => Quantize::Q6,
+                5 => Quantize::Q5,
+                4 => Quantize::Q4,
+                _ => Quantize::Q8,
+            },
         }
     }
     /// The number of lobes of every point.
@@ -468,8 +486,10 @@ impl SgField {
     /// on lanes `L` (the same operations on every kind, so the same bits).
     #[inline(always)]
     fn eval_block<L: Lane>(&self, b: usize, x: L, y: L, z: L) -> [L; 3] {
-        if let Some(q) = &self.codes {
-            return self.eval_block_codes(q, b, x, y, z);
+        match &self.codes {
+            Some(LaneCodes::Steps(q)) => return self.eval_block_codes(q, b, x, y, z),
+            Some(LaneCodes::Half(q)) => return self.eval_block_codes(q, b, x, y, z),
+            None => {}
         }
         let isa = x.isa();
         let w = |v: f32x8| L::from_wide(isa, v);
@@ -503,15 +523,21 @@ impl SgField {
 
 impl SgField {
     /// The kernel of a quantised field: the same lobes, with the means and amplitudes decoded
-    /// from their codes in the lanes (lo + q step, the operations of the stored form's
-    /// reading), so its colours are those of the f32 kernel on the field as it reads back.
+    /// from their codes in the lanes (lo + q step, or the half float, the operations of the
+    /// stored form's reading), so its colours are those of the f32 kernel on the field as it
+    /// reads back.
     #[inline(always)]
-    fn eval_block_codes<L: Lane>(&self, q: &CodeLanes, b: usize, x: L, y: L, z: L) -> [L; 3] {
+    fn eval_block_codes<L: Lane, C: LaneCode>(
+        &self,
+        q: &CodeLanes<C>,
+        b: usize,
+        x: L,
+        y: L,
+        z: L,
+    ) -> [L; 3] {
         let isa = x.isa();
         let w = |v: f32x8| L::from_wide(isa, v);
-        let decode = |code: [u8; LANES], [lo, step]: &[f32x8; 2]| {
-            w(*lo) + L::from_bytes(isa, code) * w(*step)
-        };
+        let decode = |code: [C; LANES], lo_step: &[f32x8; 2]| C::read::<L>(isa, code, lo_step);
         // + 0.0: no mean is -0, so no sum is (as in the f32 form).
         let zero = L::zero(isa);
         let mut c = [
@@ -600,7 +626,8 @@ impl Batch<'_> {
                     i += 2;
                 }
                 match &field.codes {
-                    Some(q) => prefetch(&q.means[3 * b]),
+                    Some(LaneCodes::Steps(q)) => prefetch(&q.means[3 * b]),
+                    Some(LaneCodes::Half(q)) => prefetch(&q.means[3 * b]),
                     None => prefetch(&field.block_means[3 * b]),
                 }
                 v
@@ -727,7 +754,7 @@ impl Representation for SgField {
         let codes = self
             .codes
             .as_ref()
-            .map_or(0, |q| (q.means.len() + q.amps.len()) * LANES);
+            .map_or(0, |q| q.bytes_per_point() * LANES);
         Some((vectors * LANES * 4 + codes) as f64 / self.points.len().max(1) as f64)
     }
 }
@@ -758,14 +785,14 @@ mod tests {
     fn lobes(d: &mut SgFieldData) -> &mut Vec<f32> {
         match &mut d.payload {
             Payload::F32 { lobes, .. } => lobes,
-            Payload::Q8(_) | Payload::Packed(_) => panic!("an f32 payload"),
+            Payload::Q8(_) | Payload::Packed(_) | Payload::Half(_) => panic!("an f32 payload"),
         }
     }
 
     fn means(d: &mut SgFieldData) -> &mut Vec<f32> {
         match &mut d.payload {
             Payload::F32 { means, .. } => means,
-            Payload::Q8(_) | Payload::Packed(_) => panic!("an f32 payload"),
+            Payload::Q8(_) | Payload::Packed(_) | Payload::Half(_) => panic!("an f32 payload"),
         }
     }
 
@@ -861,14 +888,14 @@ mod tests {
 
     #[test]
     fn every_coded_kernel_reads_the_codes_and_equals_the_f32_kernel_on_every_kind_of_lanes() {
-        // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes, the
-        // amplitudes at every width.
-        for (plan, bits) in [
+        // 37 points (a partial last block) of 0 to 3 lobes, RGB and luma-only YIQ lobes, every
+        // coded form: half floats and the amplitudes at every width.
+        for (plan, form) in [
             ChannelPlan::rgb(3),
             ChannelPlan::paper(plf_color::ColorSpace::Yiq, 3),
         ]
         .into_iter()
-        .flat_map(|p| [8u8, 6, 5, 4].map(|b| (p, b)))
+        .flat_map(|p| Quantize::ALL[1..].iter().map(move |&f| (p, f)))
         {
             let budgets = plan.budgets().map(|b| b as usize);
             let points: Vec<PointSg> = (0..37)
@@ -896,7 +923,16 @@ mod tests {
                     }
                 })
                 .collect();
-            let (q, back) = crate::quant::quantize(&points, budgets, 256.0, bits).unwrap();
+            let (q, back) = match form.amplitude_bits() {
+                Some(bits) => {
+                    let (q, back) = crate::quant::quantize(&points, budgets, 256.0, bits).unwrap();
+                    (Coded::Steps(q), back)
+                }
+                None => {
+                    let (h, back) = crate::quant::quantize_half(&points, budgets, 256.0).unwrap();
+                    (Coded::Half(h), back)
+                }
+            };
             let coded = SgField::assemble(
                 plan,
                 SgFit::Refined,
@@ -907,12 +943,13 @@ mod tests {
             );
             let plain = SgField::assemble(plan, SgFit::Refined, LobeRule::Fixed, 256.0, back, None);
             assert!(coded.codes.is_some() && coded.block_means.is_empty());
-            let name = format!(" q{bits}");
+            assert_eq!(coded.quantize(), form);
+            let name = format!(" {}", form.name());
             assert!(coded.describe().contains(&name), "{}", coded.describe());
             // The stored form (packed below 8 bits) reads back as the same field.
             let stored = postcard::to_allocvec(&coded).unwrap();
             let read: SgField = postcard::from_bytes(&stored).unwrap();
-            assert_eq!(read, coded, "{bits} bits");
+            assert_eq!(read, coded, "{form:?}");
             assert!(coded.bytes_read_per_point() < plain.bytes_read_per_point());
             let cloud = PointCloud::new(
                 (0..37)

@@ -499,10 +499,14 @@ impl Fitter for SgFitter {
         let max = self.params.max_sharpness() as f32;
         let (points, coded) = match self.params.quantize() {
             Quantize::F32 => (fits, None),
+            Quantize::F16 => {
+                let (h, points) = crate::quant::quantize_half(&fits, self.params.budgets(), max)?;
+                (points, Some(crate::quant::Coded::Half(h)))
+            }
             form => {
                 let bits = form.amplitude_bits().unwrap_or(8);
                 let (q, points) = crate::quant::quantize(&fits, self.params.budgets(), max, bits)?;
-                (points, Some(q))
+                (points, Some(crate::quant::Coded::Steps(q)))
             }
         };
         Ok(SgField::assemble(

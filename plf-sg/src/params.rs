@@ -73,6 +73,11 @@ impl LobeRule {
 pub enum Quantize {
     /// Every number as f32 (the default).
     F32,
+    /// Means and amplitudes as IEEE half floats (binary16: three significant decimals at any
+    /// magnitude up to 65504, so a bright highlight costs no other point its precision), axes
+    /// octahedral on two 16-bit integers, sharpness as 16-bit steps of its logarithm (within
+    /// 1e-4 relative): 6 bytes per mean, 6 + two per amplitude per lobe.
+    F16,
     /// Means and amplitudes as 8-bit steps of their per-channel ranges over the field, axes
     /// octahedral on two 16-bit integers (below 1e-4 rad), sharpness as 8-bit steps of its
     /// logarithm (within 1.4 %): 3 bytes per mean, 3 + one per amplitude per lobe.
@@ -87,19 +92,19 @@ pub enum Quantize {
 
 impl Quantize {
     /// The names `quantize=` takes.
-    pub const NAMES: [&'static str; 5] = ["f32", "q8", "q6", "q5", "q4"];
+    pub const NAMES: [&'static str; 6] = ["f32", "f16", "q8", "q6", "q5", "q4"];
     /// Every form, in the order of [`Quantize::NAMES`].
-    pub const ALL: [Quantize; 5] = [Self::F32, Self::Q8, Self::Q6, Self::Q5, Self::Q4];
+    pub const ALL: [Quantize; 6] = [Self::F32, Self::F16, Self::Q8, Self::Q6, Self::Q5, Self::Q4];
 
     /// The form's name.
     pub fn name(self) -> &'static str {
         Self::NAMES[self as usize]
     }
 
-    /// Bits per amplitude code; `None` for f32.
+    /// Bits per amplitude code of the forms of range steps; `None` for f32 and f16.
     pub fn amplitude_bits(self) -> Option<u8> {
         match self {
-            Self::F32 => None,
+            Self::F32 | Self::F16 => None,
             Self::Q8 => Some(8),
             Self::Q6 => Some(6),
             Self::Q5 => Some(5),

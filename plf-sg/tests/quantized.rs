@@ -1,5 +1,5 @@
-//! The coded stored forms (`quantize=q8|q6|q5|q4`): what they cost in accuracy, and that they
-//! read back exactly and refuse damage.
+//! The coded stored forms (`quantize=f16|q8|q6|q5|q4`): what they cost in accuracy, and that
+//! they read back exactly and refuse damage.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use plf_color::ColorSpace;
@@ -45,8 +45,36 @@ fn bytes(repr: &dyn Representation) -> Vec<u8> {
     postcard::to_allocvec::<dyn Representation>(repr).unwrap()
 }
 
-/// The coded forms.
+/// The forms of range steps.
 const CODED: [Quantize; 4] = [Quantize::Q8, Quantize::Q6, Quantize::Q5, Quantize::Q4];
+
+#[test]
+fn half_floats_take_seven_tenths_of_the_bytes_within_their_rounding() {
+    let full = field(Quantize::F32);
+    let h = field(Quantize::F16);
+    assert!(h.describe().contains(" f16"), "{}", h.describe());
+    // Of the 40 bytes of a mean and an RGB lobe in f32, 18 (6 + 6 + 6); the counts, the points'
+    // header and the plan stay.
+    assert!(
+        10 * h.stored_bytes() < 7 * full.stored_bytes(),
+        "{} against {} (f32)",
+        h.stored_bytes(),
+        full.stored_bytes()
+    );
+    // Values below 1 round by at most 2^-12; the sharpness by 1e-4 relative, the axes by 1e-4
+    // rad: a colour moves by about 1e-4 (8e-5 here).
+    let mut worst = 0.0f32;
+    for p in 0..20 {
+        for k in 0..50 {
+            let t = k as f32 * 0.37;
+            let d = Vec3::new(0.4 * t.cos(), 0.4 * t.sin(), 0.8);
+            let (a, b) = (full.reconstruct_local(p, d), h.reconstruct_local(p, d));
+            worst = (0..3).map(|c| (a[c] - b[c]).abs()).fold(worst, f32::max);
+        }
+    }
+    println!("f16: worst difference {worst}");
+    assert!(worst < 5e-4, "worst difference {worst}");
+}
 
 #[test]
 fn the_coded_forms_are_a_quarter_of_the_bytes_or_less_within_their_steps() {
@@ -86,7 +114,7 @@ fn the_coded_forms_are_a_quarter_of_the_bytes_or_less_within_their_steps() {
 
 #[test]
 fn every_coded_form_reads_back_bit_for_bit() {
-    for form in CODED {
+    for form in CODED.into_iter().chain([Quantize::F16]) {
         reads_back_bit_for_bit(form);
     }
 }
@@ -107,7 +135,7 @@ fn reads_back_bit_for_bit(form: Quantize) {
 
 #[test]
 fn a_truncated_or_bit_flipped_coded_payload_is_an_error_or_a_valid_field_never_a_panic() {
-    for form in [Quantize::Q8, Quantize::Q5] {
+    for form in [Quantize::Q8, Quantize::Q5, Quantize::F16] {
         damage_is_refused(form);
     }
 }

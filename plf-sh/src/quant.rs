@@ -16,7 +16,7 @@
 //! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
 
 use plf_core::bits::{BitReader, BitWriter};
-use plf_core::lanes::{LANES, Lane, block_count, f16_scalar};
+use plf_core::lanes::{LANES, Lane, block_count, f16_bits, f16_scalar};
 use plf_core::wide::f32x8;
 use plf_core::{Error, Result};
 
@@ -403,15 +403,17 @@ impl Store {
                     .iter()
                     .enumerate()
                     .map(|(i, &c)| {
-                        to_f16(c).ok_or_else(|| Error::InvalidParameter {
-                            name: "quantize",
-                            reason: format!(
-                                "sh: coefficient {} of point {} is {c}, beyond f16's range \
+                        f16_bits(c)
+                            .map(u32::from)
+                            .ok_or_else(|| Error::InvalidParameter {
+                                name: "quantize",
+                                reason: format!(
+                                    "sh: coefficient {} of point {} is {c}, beyond f16's range \
                                  (65504): use q8 or f32",
-                                i % stride,
-                                i / stride
-                            ),
-                        })
+                                    i % stride,
+                                    i / stride
+                                ),
+                            })
                     })
                     .collect::<Result<Vec<u32>>>()?;
                 Ok(Self::from_codes(form, counts, Vec::new(), &codes))
@@ -945,19 +947,6 @@ fn channel_of(counts: [usize; 3], j: usize) -> usize {
         1
     } else {
         2
-    }
-}
-
-/// The f16 bits of `c` (nearest, ties to even), 0 for magnitudes below 2^-14, `None` beyond the
-/// format's range.
-fn to_f16(c: f32) -> Option<u32> {
-    let h = half::f16::from_f32(c);
-    if h.is_infinite() || h.is_nan() {
-        None
-    } else if c.abs() < f32::from(half::f16::MIN_POSITIVE) {
-        Some(0)
-    } else {
-        Some(u32::from(h.to_bits()))
     }
 }
 

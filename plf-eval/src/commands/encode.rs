@@ -54,9 +54,10 @@ pub struct Args {
     /// `R:3,G:3,B:3` (SVD rank caps under the threshold; SH orders, the largest being L).
     #[arg(long)]
     pub plan: Option<String>,
-    /// How the coefficients are stored (the `quantize` option): SH `f32|f16|q8|q6|q5|q4`, SVD
-    /// `f32|q8|q6|q5|q4`, SG `f32|q8|q6|q5|q4` (`docs/FORMAT.md`; q8 keeps the PSNR of the
-    /// development capture within 0.01 dB at a third to a quarter of the bytes).
+    /// How the coefficients are stored (the `quantize` option): SH and SG
+    /// `f32|f16|q8|q6|q5|q4`, SVD `f32|q8|q6|q5|q4` (`docs/FORMAT.md`; q8 keeps the PSNR of the
+    /// development capture within 0.01 dB at a third to a quarter of the bytes; f16's error is
+    /// relative to each value, for linear-light fields whose highlights widen q8's ranges).
     #[arg(long, value_name = "FORM")]
     pub quantize: Option<String>,
     /// SH only (the `codebook` option): the bands above the mean of every point as the index of
