@@ -158,7 +158,7 @@ const F16_SCALE: f32 = 5.192_297e33;
 
 /// The IEEE binary16 bits every f16 form stores for `v` (nearest, ties to even; the inverse of
 /// [`f16_scalar`] on what it returns): 0 for a magnitude below 2^-14, the smallest normal f16
-/// (so that the lanes never meet a subnormal, which [`Lane::from_f16s`] does not read), and
+/// (so that a field holds no subnormal, though [`Lane::from_f16s`] reads them exactly), and
 /// `None` for a value f16 cannot hold (a magnitude that rounds beyond 65504, or not finite).
 pub fn f16_bits(v: f32) -> Option<u16> {
     let h = half::f16::from_f32(v);
@@ -171,13 +171,20 @@ pub fn f16_bits(v: f32) -> Option<u16> {
     }
 }
 
-/// One lane of [`Lane::from_f16s`], by the same operations: the magnitude bits moved into an
-/// f32's place and scaled by 2^112 (exact for normal numbers and zeros), the sign put back.
+/// Kept of a sign-extended half float shifted 13 bits left: the sign (bit 31, where the shift
+/// puts it) and the exponent and mantissa (bits 13 to 27); bits 28 to 30 hold copies of the
+/// sign, and are cleared.
+const F16_KEEP: u32 = 0x8fff_ffff;
+
+/// One lane of [`Lane::from_f16s`], by the same operations: the half float sign-extended, its
+/// exponent and mantissa moved into an f32's place beside its sign, and the whole scaled by
+/// 2^112 (exact for every finite f16, subnormals included, since Rust's floats keep
+/// subnormals; the product carries the sign). Four operations a lane, where putting the sign
+/// back after the scale took seven, to the same bits.
 #[inline]
 pub fn f16_scalar(h: u16) -> f32 {
-    let h = u32::from(h);
-    let magnitude = f32::from_bits((h & 0x7fff) << 13) * F16_SCALE;
-    f32::from_bits(magnitude.to_bits() | ((h & 0x8000) << 16))
+    let bits = (i32::from(h.cast_signed()) << 13).cast_unsigned() & F16_KEEP;
+    f32::from_bits(bits) * F16_SCALE
 }
 
 impl Lane for f32x8 {
@@ -276,11 +283,9 @@ impl Lane for f32x8 {
     }
     #[inline(always)]
     fn from_f16s((): (), h: [u16; LANES]) -> Self {
-        let h = i32x8::from_u16x8(u16x8::new(h));
-        let magnitude =
-            cast::<_, f32x8>((h & i32x8::splat(0x7fff)) << 13) * f32x8::splat(F16_SCALE);
-        let sign = (h & i32x8::splat(0x8000)) << 16;
-        cast(cast::<_, i32x8>(magnitude) | sign)
+        let h = i32x8::from_i16x8(i16x8::new(h.map(u16::cast_signed)));
+        let bits = (h << 13) & i32x8::splat(F16_KEEP.cast_signed());
+        cast::<_, f32x8>(bits) * f32x8::splat(F16_SCALE)
     }
 }
 
@@ -296,7 +301,7 @@ mod v3 {
     use wide::bytemuck::cast;
     use wide::f32x8;
 
-    use super::{F16_SCALE, LANES, Lane};
+    use super::{F16_KEEP, F16_SCALE, LANES, Lane};
 
     /// Eight lanes in one AVX register, every operation one AVX or AVX2 instruction through
     /// the token of x86-64-v3 it carries ([`pulp::x86::V3`], which exists only on a CPU that
@@ -546,13 +551,9 @@ mod v3 {
         #[inline(always)]
         fn from_f16s(simd: V3, h: [u16; LANES]) -> Self {
             let (avx, avx2) = (simd.avx, simd.avx2);
-            let h = avx2._mm256_cvtepu16_epi32(cast(h));
-            let bits = avx2
-                ._mm256_slli_epi32::<13>(avx2._mm256_and_si256(h, avx._mm256_set1_epi32(0x7fff)));
-            let magnitude = Self::from_bits(simd, bits) * Self::splat(simd, F16_SCALE);
-            let sign = avx2
-                ._mm256_slli_epi32::<16>(avx2._mm256_and_si256(h, avx._mm256_set1_epi32(0x8000)));
-            Self::from_bits(simd, avx2._mm256_or_si256(magnitude.bits(), sign))
+            let h = avx2._mm256_slli_epi32::<13>(avx2._mm256_cvtepi16_epi32(cast(h)));
+            let bits = avx2._mm256_and_si256(h, avx._mm256_set1_epi32(F16_KEEP.cast_signed()));
+            Self::from_bits(simd, bits) * Self::splat(simd, F16_SCALE)
         }
     }
 }
@@ -1343,10 +1344,9 @@ mod tests {
                     bits(L::from_u16s(isa, q)),
                     q.map(|q| f32::from(q).to_bits())
                 );
-                // Half floats: the normal numbers and zeros (the only ones a field stores).
-                let h = q.map(|h| if h & 0x7c00 == 0 { h & 0x8000 } else { h });
-                let want = h.map(|h| f16_scalar(h).to_bits());
-                assert_eq!(bits(L::from_f16s(isa, h)), want, "f16 from {base:#x}");
+                // Half floats: every bit pattern, the same operations on every kind of lanes.
+                let want = q.map(|h| f16_scalar(h).to_bits());
+                assert_eq!(bits(L::from_f16s(isa, q)), want, "f16 from {base:#x}");
                 let b: [u8; LANES] =
                     std::array::from_fn(|k| (base as u8).wrapping_add(k as u8 * 31));
                 assert_eq!(

@@ -1109,9 +1109,9 @@ mod tests {
 
     #[test]
     fn the_lane_f16_decoding_is_exact_for_every_value_a_field_stores() {
+        // Every finite f16, subnormals too (a field stores none, but a file may hold them).
         for h in 0..=u16::MAX {
-            let e = (h >> 10) & 31;
-            if e == 31 || (e == 0 && h & 0x3ff != 0) {
+            if (h >> 10) & 31 == 31 {
                 continue;
             }
             let want = half::f16::from_bits(h).to_f32();
