@@ -24,6 +24,31 @@ pub fn parse_spec(spec: &str, options: &SpecOptions) -> plf_core::Result<Box<dyn
     plf_core::parse_spec(BACKENDS, spec, options)
 }
 
+/// A specification with its options in one string, as `encode --backend`, `bench --spec` and
+/// the matrix's `spec` column write it: the backend's specification (`sh:4:2560`), then, after
+/// whitespace, its options in `-O` syntax, separated by commas or by spaces
+/// (`sh:4:2560 quantize=q8,codebook=256`, `sg:2 quantize=q8 color=yiq`). Returns the
+/// specification and the options as `-O` takes them (empty when there are none).
+///
+/// ```
+/// use plf_eval::backends::split_spec;
+/// assert_eq!(split_spec("sg:2"), ("sg:2", String::new()));
+/// assert_eq!(
+///     split_spec(" sh:4:2560  quantize=q8 plan=Y:4,I:1,Q:1 "),
+///     ("sh:4:2560", "quantize=q8,plan=Y:4,I:1,Q:1".to_owned())
+/// );
+/// ```
+pub fn split_spec(text: &str) -> (&str, String) {
+    let text = text.trim();
+    match text.split_once(char::is_whitespace) {
+        Some((spec, options)) => (
+            spec,
+            options.split_whitespace().collect::<Vec<_>>().join(","),
+        ),
+        None => (text, String::new()),
+    }
+}
+
 /// The `--help` text of every backend's specification forms and options.
 pub fn spec_help() -> String {
     let line = |o: &plf_core::OptionDoc| {

@@ -9,7 +9,7 @@ use plf_core::{PointCloud, Representation, backend_of};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::backends::{BACKENDS, parse_spec};
+use crate::backends::{BACKENDS, parse_spec, split_spec};
 use crate::error::{Context, Error, Result};
 use crate::scene::sphere_scene;
 use crate::simulate::{simulate, simulate_chunks};
@@ -147,13 +147,13 @@ pub fn default_specs() -> Vec<&'static str> {
         .collect()
 }
 
-/// A bench configuration, `SPEC` or `SPEC OPTIONS` (`sh:2:2560 quantize=q8`): the backend's
-/// paper options with `OPTIONS` on top.
+/// A bench configuration, `SPEC` or `SPEC OPTIONS` (`sh:2:2560 quantize=q8`, as
+/// [`split_spec`] reads it): the backend's paper options with `OPTIONS` on top.
 ///
 /// # Errors
 /// As [`parse_spec`].
 pub fn parse_bench_spec(text: &str) -> plf_core::Result<Box<dyn plf_core::Encoder>> {
-    let (spec, options) = text.trim().split_once(' ').unwrap_or((text.trim(), ""));
+    let (spec, options) = split_spec(text);
     let options = backend_of(BACKENDS, spec)?.paper().with(&options.parse()?);
     parse_spec(spec, &options)
 }

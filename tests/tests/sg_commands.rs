@@ -179,3 +179,61 @@ fn the_default_matrix_and_bench_hold_the_sg_rows() {
     }
     assert!(plf_eval::bench::default_specs().contains(&"sg:2"));
 }
+
+/// `plf-eval encode` of `backend` with `options` (as `-O`) into `out`; the file's bytes.
+fn encode_bytes(data: &Path, backend: &str, options: &[&str], out: &Path) -> Vec<u8> {
+    encode::run(encode::Args {
+        input: data.to_path_buf(),
+        backend: backend.into(),
+        options: options.iter().map(|o| (*o).to_owned()).collect(),
+        color: None,
+        plan: None,
+        quantize: None,
+        codebook: None,
+        budget: None,
+        color_space: EncodingArg::Display,
+        output: out.to_path_buf(),
+        chunk_points: 128,
+        quiet: true,
+        dataset_args: DatasetArgs::default(),
+        layout: LayoutArgs::default(),
+        shard: None,
+    })
+    .unwrap_or_else(|e| panic!("encode --backend `{backend}` -O {options:?}: {e}"));
+    std::fs::read(out).unwrap()
+}
+
+#[test]
+fn a_matrix_rows_spec_given_to_encode_writes_that_rows_file() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    let data = small_dataset(dir);
+    let rows = plf_eval::matrix::default_rows();
+    // Per backend, its first row that stores its field in a compact form.
+    for kind in ["svd", "sh", "sg"] {
+        let row = rows
+            .iter()
+            .find(|r| r.backend.starts_with(kind) && r.options.contains("quantize="))
+            .unwrap_or_else(|| panic!("a compact {kind} row in the default matrix"));
+        let full = row.full_spec();
+        assert!(full.contains("quantize="), "{full}");
+        let whole = encode_bytes(&data, &full, &[], &dir.join("whole.plf"));
+        let split = encode_bytes(&data, &row.backend, &[&row.options], &dir.join("split.plf"));
+        assert!(
+            whole == split,
+            "`{full}` and `{}` -O `{}`",
+            row.backend,
+            row.options
+        );
+    }
+    // -O overrides what the specification carries.
+    let over = encode_bytes(
+        &data,
+        "sg:2 quantize=q8",
+        &["quantize=f32"],
+        &dir.join("o.plf"),
+    );
+    let plain = encode_bytes(&data, "sg:2", &[], &dir.join("p.plf"));
+    assert!(over == plain, "-O quantize=f32 over `sg:2 quantize=q8`");
+    assert!(plain != encode_bytes(&data, "sg:2 quantize=q8", &[], &dir.join("q.plf")));
+}

@@ -7,7 +7,7 @@ use plf_color::ColorSpace;
 use plf_core::SpecOptions;
 use plf_io::files::check_output_file;
 
-use crate::backends::{parse_spec, spec_help};
+use crate::backends::{parse_spec, spec_help, split_spec};
 use crate::error::{Context, Error, Result};
 use crate::input::{CompressArg, DatasetArgs, EncodingArg, Input, LayoutArgs, PointsArg};
 
@@ -37,8 +37,10 @@ pub struct Args {
     /// A scene file (.toml, simulated on the fly), a dataset folder (its train split is
     /// captured) or a samples file (.plfs, from `capture`).
     pub input: PathBuf,
-    /// The backend specification: svd:MxN:T% (e.g. svd:40x40:20%), svd:MxN:k=K, or sh:L:N
-    /// (order L, about N sphere directions); see --help for every form.
+    /// The backend specification: svd:MxN:T% (e.g. svd:40x40:20%), svd:MxN:k=K, sh:L:N
+    /// (order L, about N sphere directions) or sg:K; see --help for every form. Options may
+    /// follow it after a space, as a matrix row's `spec` writes them (`"sg:2 quantize=q8"`);
+    /// -O and the option flags override them.
     #[arg(long)]
     pub backend: String,
     /// The backend's options, key=value separated by commas (repeatable): for example
@@ -127,8 +129,14 @@ pub fn parse_shard(text: &str) -> Result<(u32, u32)> {
 pub fn run(a: Args) -> Result<()> {
     let input = Input::new(Some(&a.input), &a.dataset_args);
     check_output_file(&a.output, &input.files())?;
+    // The specification's own options first (`--backend "sg:2 quantize=q8"`, as the matrix's
+    // `spec` column writes a row), then -O and the flags on top of them.
+    let (backend, own) = split_spec(&a.backend);
+    let given: Vec<String> = std::iter::once(own)
+        .chain(a.options.iter().cloned())
+        .collect();
     let options = spec_options(
-        &a.options,
+        &given,
         &[
             ("color", a.color.map(|c| c.to_string())),
             ("plan", a.plan.clone()),
@@ -137,7 +145,7 @@ pub fn run(a: Args) -> Result<()> {
             ("budget", a.budget.clone()),
         ],
     )?;
-    let encoder = parse_spec(&a.backend, &options)?;
+    let encoder = parse_spec(backend, &options)?;
     let t = Instant::now();
     let chunk = usize::try_from(a.chunk_points).unwrap_or(usize::MAX);
     if let Some(shard) = &a.shard {
@@ -149,7 +157,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         let part = input.encode_shard(
             encoder.as_ref(),
-            &a.backend,
+            backend,
             &options,
             shard,
             chunk,

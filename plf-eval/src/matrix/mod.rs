@@ -89,6 +89,19 @@ impl RowSpec {
             .map_or_else(|_| "rgb".to_owned(), |(space, _)| space.to_string())
     }
 
+    /// The row as one specification with its options (`sg:2 quantize=q8,color=rgb`), which
+    /// `encode --backend` takes as it is to write the row's file.
+    pub fn full_spec(&self) -> String {
+        let options = self
+            .options()
+            .map_or_else(|_| self.options.trim().to_owned(), |o| o.to_string());
+        if options.is_empty() {
+            self.backend.trim().to_owned()
+        } else {
+            format!("{} {options}", self.backend.trim())
+        }
+    }
+
     /// A short label: the row's name, or backend, colour (or plan), `paper` for the paper's
     /// pipeline, else every other option.
     pub fn label(&self) -> String {
@@ -336,7 +349,7 @@ pub fn run_row(
         result: RowResult {
             label,
             backend: repr.kind().to_owned(),
-            spec: spec.backend.clone(),
+            spec: spec.full_spec(),
             parameters: repr.describe(),
             color: spec.color(),
             role: if spec.baseline {
@@ -373,4 +386,33 @@ pub fn run_row(
         representation: repr,
         report,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backends::split_spec;
+
+    #[test]
+    fn every_default_row_spec_names_its_encoder_whole() {
+        let rows = default_rows();
+        assert!(rows.iter().any(|r| !r.options.is_empty()));
+        for row in rows {
+            let full = row.full_spec();
+            let (spec, options) = split_spec(&full);
+            let got = parse_spec(spec, &options.parse().unwrap()).unwrap();
+            assert_eq!(
+                format!("{got:?}"),
+                format!("{:?}", row.encoder().unwrap()),
+                "row `{}`: `{full}`",
+                row.label()
+            );
+        }
+        // A row without options is its backend's specification alone.
+        assert_eq!(RowSpec::new("sg:2", "").full_spec(), "sg:2");
+        assert_eq!(
+            RowSpec::new("sh:4:2560", "plan=Y:4,I:1,Q:1, quantize=q8").full_spec(),
+            "sh:4:2560 plan=Y:4,I:1,Q:1,quantize=q8"
+        );
+    }
 }

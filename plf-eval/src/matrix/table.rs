@@ -9,7 +9,8 @@ pub struct RowResult {
     pub label: String,
     /// Backend kind (`svd`, `sh`).
     pub backend: String,
-    /// The specification as given.
+    /// The specification with its options ([`super::RowSpec::full_spec`]): given to
+    /// `plf-eval encode --backend`, it writes this row's file.
     pub spec: String,
     /// The representation's parameters.
     pub parameters: String,
