@@ -26,7 +26,7 @@ use numpy::{
 use plf_color::ColorEncoding;
 use plf_core::glam::Vec3;
 use plf_core::{EncodeReport, PointCloud, SampleSet, SpecOptions};
-use plf_eval::backends::{parse_spec, registry};
+use plf_eval::backends::{parse_spec, registry, split_spec};
 use plf_eval::input::{
     DatasetArgs, Input, capture_source, encode_sample_chunks, simulation_source,
 };
@@ -478,6 +478,22 @@ fn report_dict<'py>(
     Ok(d)
 }
 
+/// The encoder of `backend`, a specification optionally followed by its options as `plf-eval
+/// encode --backend` takes it (`"sg:2 quantize=q8"`), with `options` set on top: the bare
+/// specification, the options and the encoder.
+fn encoder_of(
+    backend: &str,
+    options: &[(String, String)],
+) -> PyResult<(String, SpecOptions, Box<dyn plf_core::Encoder>)> {
+    let (spec, own) = split_spec(backend);
+    let mut spec_options: SpecOptions = own.parse().map_err(|e| core_error(&e))?;
+    for (k, v) in options {
+        spec_options.set(k, v);
+    }
+    let encoder = parse_spec(spec, &spec_options).map_err(|e| core_error(&e))?;
+    Ok((spec.to_owned(), spec_options, encoder))
+}
+
 /// Encode flat sample arrays with a backend (see `plf.encode`, which checks and converts them).
 #[pyfunction]
 #[pyo3(signature = (positions, normals, offsets, directions, colours, backend, options, color_space, encoding, source, quiet))]
@@ -498,11 +514,7 @@ fn encode<'py>(
 ) -> PyResult<(PyField, Bound<'py, PyDict>)> {
     let to = encoding_of(color_space, "color_space")?;
     let from = encoding_of(encoding, "encoding")?;
-    let mut spec_options = SpecOptions::default();
-    for (k, v) in &options {
-        spec_options.set(k, v);
-    }
-    let encoder = parse_spec(backend, &spec_options).map_err(|e| core_error(&e))?;
+    let (_, _, encoder) = encoder_of(backend, &options)?;
     let v = |name: &str, a: &PyReadonlyArray2<'py, f32>| -> PyResult<Vec<Vec3>> {
         Ok(rows3(name, a)?.into_iter().map(Vec3::from_array).collect())
     };
@@ -676,11 +688,8 @@ fn encode_shard<'py>(
             "shard {index} of {shards}: expected 0 <= index < shards"
         )));
     }
-    let mut spec_options = SpecOptions::default();
-    for (k, v) in &options {
-        spec_options.set(k, v);
-    }
-    let encoder = parse_spec(backend, &spec_options).map_err(|e| core_error(&e))?;
+    let (backend, spec_options, encoder) = encoder_of(backend, &options)?;
+    let backend = backend.as_str();
     let args = DatasetArgs {
         no_manifest,
         allow_outside,

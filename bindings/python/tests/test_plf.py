@@ -134,6 +134,8 @@ def test_export_3dgs_writes_the_same_ply_as_plf_eval_export(cli_fields, tmp_path
         ("sh:4:2560", ["-O", "quantize=q8,budget=auto:0.5"], {"quantize": "q8", "budget": "auto:0.5"}),
         ("svd:40x40:20%", ["--color", "yiq"], {"color": "yiq"}),
         ("sg:2", ["--plan", "R:2,G:2,B:1"], {"plan": "R:2,G:2,B:1"}),
+        # A specification with its options, as a matrix row's `spec` writes it.
+        ("sg:2 quantize=q8,color=yiq", [], {}),
     ],
 )
 def test_encode_of_captured_samples_writes_the_cli_file_byte_for_byte(

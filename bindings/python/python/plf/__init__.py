@@ -136,10 +136,12 @@ def encode(
 
     ``backend`` is a specification as ``plf-eval encode --backend`` takes it:
     ``sh:L:N`` (order L, about N sphere directions), ``svd:MxN:T%`` or ``svd:MxN:k=K``,
-    ``sg:K``; :func:`backends_help` lists every form and option. ``options`` are the backend's
-    options as keywords (``quantize="q8"``, ``budget="auto:0.5"``, ``lookup="bilinear"``,
-    ``fit="projection"``, ...); ``color`` (``"rgb"`` or ``"yiq"``) and ``plan``
-    (``"Y:4,I:1,Q:1"``) choose the colour model and the budget per channel.
+    ``sg:K``, optionally followed by its options as a matrix row's ``spec`` writes them
+    (``"sg:2 quantize=q8"``); :func:`backends_help` lists every form and option. ``options``
+    are the backend's options as keywords, set on top of those (``quantize="q8"``,
+    ``budget="auto:0.5"``, ``lookup="bilinear"``, ``fit="projection"``, ...); ``color``
+    (``"rgb"`` or ``"yiq"``) and ``plan`` (``"Y:4,I:1,Q:1"``) choose the colour model and the
+    budget per channel.
 
     ``encoding`` says what the input colours are (``"display"``, the default, or
     ``"linear"``); ``color_space`` which values the field is fitted and stored in (the
