@@ -1,0 +1,100 @@
+//! How many bytes the SVD batch of `plf-eval bench` must move, counted in the cache lines a
+//! memory moves rather than in the bytes the batch uses.
+//!
+//! `plf-eval bench` counts, per point, the bytes a nearest-lookup batch reads (its
+//! `bytes_read_per_point`): the streams (position and normal, mean, ranks, the block's mask and
+//! first triplet, the weights of a coded form) and, per ranked point, its row of U and column
+//! of Sigma V^T, K values each. Those two runs lie about (m + n) K values apart from the next
+//! point's, so each is a line (or two, when it straddles one) of its own, of which a lookup
+//! uses K values. This example fits the bench's SVD fields (the sphere scene with each bench
+//! configuration), tiles them to the bench's 1,000,000 points, works out every point's cell
+//! toward the bench's eye with `plf_core::frame::local_view` and `plf_svd::nearest_cell` (the
+//! lookup's own rules), and counts the distinct 64-byte lines of the factor array those runs
+//! fall in (offsets from the array's start: where the allocation starts moves which runs
+//! straddle a line, not how many do over a million points). It prints the bench's count, the
+//! count with the runs as whole lines and their ratio, and both over this machine's streaming
+//! bandwidth (measured as the bench measures it) beside the 1.5x budget of `plf-eval bench`'s
+//! rule.
+//!
+//! `cargo run --release -p plf-eval --example svd_lines`
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::HashSet;
+
+use plf_core::Reconstructor;
+use plf_core::glam::Vec3;
+use plf_eval::bench::{parse_bench_spec, probe_bytes, stream_bandwidth, tile};
+
+/// The bench's point count and eye (`plf_eval::bench::bench`).
+const POINTS: usize = 1_000_000;
+const EYE: Vec3 = Vec3::new(3.0, 2.0, 4.0);
+const LINE: usize = 64;
+
+fn main() {
+    let scene = plf_eval::scene::sphere_scene(None).unwrap();
+    let sim = plf_eval::simulate::simulate(&scene, true).unwrap();
+    let mut fields = Vec::new();
+    for spec in plf_svd::BACKEND.bench_specs {
+        let (repr, _) = parse_bench_spec(spec)
+            .unwrap()
+            .encode(&sim.samples, &|_| {})
+            .unwrap();
+        let (cloud, tiled) = tile(sim.samples.points(), repr.as_ref(), POINTS).unwrap();
+        fields.push((spec, cloud, tiled));
+    }
+    let (stream, _) = stream_bandwidth(probe_bytes(POINTS as f64 * 160.0));
+    println!("streaming read bandwidth, one thread: {stream:.1} GB/s\n");
+    println!(
+        "| row | ranked points | mean K of a ranked point | bytes/pt (bench) | of them, the row and column runs | lines of those runs a point | bytes/pt with the runs as lines | over the bench's bytes | rule's budget (1.5 x bench bytes / stream), ns | the lines' bytes / stream, ns |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (spec, cloud, repr) in &fields {
+        let any: &dyn std::any::Any = repr.as_ref();
+        let field = any
+            .downcast_ref::<plf_svd::SvdField>()
+            .expect("an SVD field");
+        let (m, n) = (field.rows(), field.cols());
+        // Bytes a value of the factors takes in memory (a code is a byte at every width).
+        let value = if field.quantize() == plf_svd::SvdQuantize::F32 {
+            4
+        } else {
+            1
+        };
+        let mut lines = HashSet::new();
+        let (mut ranked, mut runs, mut first) = (0usize, 0usize, 0usize);
+        for p in 0..field.point_count() {
+            let k: usize = field.ranks()[p].iter().map(|&k| usize::from(k)).sum();
+            if k == 0 {
+                continue;
+            }
+            ranked += 1;
+            let local = plf_core::frame::local_view(cloud.positions()[p], cloud.normals()[p], EYE);
+            let (i, j) = (
+                plf_svd::nearest_cell(local.y, m),
+                plf_svd::nearest_cell(local.x, n),
+            );
+            let base = first * (m + n);
+            for start in [base + i * k, base + (m + j) * k] {
+                let (a, b) = (start * value, (start + k) * value - 1);
+                for line in a / LINE..=b / LINE {
+                    lines.insert(line);
+                }
+            }
+            runs += 2 * k * value;
+            first += k;
+        }
+        let points = field.point_count() as f64;
+        let bench = 24.0 + plf_core::Representation::bytes_read_per_point(field).unwrap();
+        let per_runs = runs as f64 / points;
+        let per_lines = lines.len() as f64 / points;
+        let with_lines = bench - per_runs + per_lines * LINE as f64;
+        println!(
+            "| {spec} | {:.1} % | {:.2} | {bench:.1} | {per_runs:.1} | {per_lines:.2} | {with_lines:.1} | {:.2} | {:.2} | {:.2} |",
+            100.0 * ranked as f64 / points,
+            (first as f64) / (ranked.max(1) as f64),
+            with_lines / bench,
+            1.5 * bench / stream,
+            with_lines / stream,
+        );
+    }
+}
