@@ -13,9 +13,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::hint::black_box;
-use std::time::Instant;
 
-use plf_eval::bench::{probe_bytes, stream_bandwidth};
+use plf_eval::bench::{median_time, probe_bytes, stream_bandwidth};
 
 /// The bench's point count.
 const POINTS: usize = 1_000_000;
@@ -31,18 +30,13 @@ fn add16(acc: &mut [f32; 16], b: &[f32]) {
     }
 }
 
-/// Median of 10 timed runs after one warm-up, seconds.
+/// The bench's median of timed runs of `f` ([`median_time`]), seconds.
 fn median(mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..10)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    median_time(&mut || {
+        f();
+        Ok(())
+    })
+    .expect("a loop that cannot fail")
 }
 
 fn main() {

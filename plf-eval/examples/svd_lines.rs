@@ -22,12 +22,10 @@
 use std::collections::HashSet;
 
 use plf_core::Reconstructor;
-use plf_core::glam::Vec3;
-use plf_eval::bench::{parse_bench_spec, probe_bytes, stream_bandwidth, tile};
+use plf_eval::bench::{EYE, bytes_touched, parse_bench_spec, probe_bytes, stream_bandwidth, tile};
 
-/// The bench's point count and eye (`plf_eval::bench::bench`).
+/// The bench's default point count.
 const POINTS: usize = 1_000_000;
-const EYE: Vec3 = Vec3::new(3.0, 2.0, 4.0);
 const LINE: usize = 64;
 
 fn main() {
@@ -84,7 +82,7 @@ fn main() {
             first += k;
         }
         let points = field.point_count() as f64;
-        let bench = 24.0 + plf_core::Representation::bytes_read_per_point(field).unwrap();
+        let bench = bytes_touched(field);
         let per_runs = runs as f64 / points;
         let per_lines = lines.len() as f64 / points;
         let with_lines = bench - per_runs + per_lines * LINE as f64;

@@ -120,13 +120,20 @@ pub fn tile(
     Ok((cloud, repr))
 }
 
-/// Bytes a batch reconstruction reads per point: position and normal, and the field's data.
-fn bytes_touched(repr: &dyn Representation) -> f64 {
+/// The eye every field of the reconstruction bench is reconstructed toward.
+pub const EYE: Vec3 = Vec3::new(3.0, 2.0, 4.0);
+
+/// Bytes a batch reconstruction reads per point: position and normal, and the field's data
+/// (the bench's "bytes/pt read").
+pub fn bytes_touched(repr: &dyn Representation) -> f64 {
     24.0 + repr.bytes_read_per_point().unwrap_or(0.0)
 }
 
 /// Median of 9 timed runs of `f` after one warm-up run, seconds.
-fn median_time(f: &mut dyn FnMut() -> plf_core::Result<()>) -> plf_core::Result<f64> {
+///
+/// # Errors
+/// The first error `f` returns.
+pub fn median_time(f: &mut dyn FnMut() -> plf_core::Result<()>) -> plf_core::Result<f64> {
     f()?;
     let mut t = Vec::with_capacity(9);
     for _ in 0..9 {
@@ -187,7 +194,7 @@ pub fn bench(n: usize, specs: &[&str]) -> Result<(Vec<BenchRow>, (f64, f64))> {
         .fold(0.0, f64::max);
     check_points(n, 60.0 + 2.0 * per_point)?;
     let stream = stream_bandwidth(probe_bytes(n as f64 * (24.0 + per_point)));
-    let eye = Vec3::new(3.0, 2.0, 4.0);
+    let eye = EYE;
     let mut rows = Vec::new();
     for repr in fitted {
         let stored = 24.0 + repr.stored_bytes() as f64 / base;
