@@ -128,21 +128,6 @@ proptest! {
         prop_assert!(err < 1e-12, "max error {:e}", err);
     }
 
-    /// The paired kernel's weights round(Y 2^15) of the f32 basis up to its largest order
-    /// (`quant::PAIRED_MAX_ORDER`) are 16-bit integers for every unit direction: the largest
-    /// |Y| there is 0.847 (band 4 at its extremes), 27,750 as a weight.
-    #[test]
-    fn paired_weights_fit_sixteen_bits_for_every_unit_direction(z in -1.0f64..=1.0, phi in 0.0f64..6.3) {
-        let order = crate::quant::PAIRED_MAX_ORDER;
-        let d = unit(z, phi).map(|c| c as f32);
-        let mut y = vec![0.0f32; sh_count(order)];
-        ShBasis::<f32>::new(order).eval(d, &mut y);
-        for (j, &v) in y.iter().enumerate() {
-            let w = (v * crate::quant::PAIR_WEIGHT_SCALE).round_ties_even();
-            prop_assert!(w.abs() <= 28_000.0, "basis value {} is {} (weight {})", j, v, w);
-        }
-    }
-
     #[test]
     fn f32_agrees_with_f64(z in -1.0f64..=1.0, phi in 0.0f64..6.3) {
         let d = unit(z, phi);

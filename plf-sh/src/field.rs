@@ -12,10 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
-use crate::quant::{
-    Ac, Lanes, PAIR_WEIGHT_SCALE, PAIRED_MAX_ORDER, PairPlan, ShLane, ShQuantize, Store,
-    StoredCoeffs, pair_bands, pair_count,
-};
+use crate::quant::{Ac, Lanes, ShLane, ShQuantize, Store, StoredCoeffs};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 use plf_core::Budget;
 
@@ -108,8 +105,6 @@ enum Form<'a> {
     Bytes(Coded<'a, [u8; LANES]>),
     /// 4-bit codes above band 0.
     Nibbles(Coded<'a, [u8; LANES / 2]>),
-    /// Byte codes above band 0 in pairs, multiplied in integers.
-    Pairs(Paired<'a>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
     Empty,
 }
@@ -120,16 +115,6 @@ enum Form<'a> {
 struct Coded<'a, U> {
     dc: &'a [[u16; LANES]],
     ac: &'a [U],
-    plan: CodePlan,
-}
-
-/// The codes of a byte form held in pairs ([`Ac::Pairs`]): band 0's (three per block) and the
-/// pairs above it (`pair.per_block` per block), with their plans.
-#[derive(Clone, Copy)]
-struct Paired<'a> {
-    dc: &'a [[u16; LANES]],
-    pairs: &'a [[i8; 2 * LANES]],
-    pair: &'a PairPlan,
     plan: CodePlan,
 }
 
@@ -146,8 +131,6 @@ struct CodePlan {
     /// The order of every channel when all three hold the same (their codes and steps then
     /// lie at multiples of one channel's), else `usize::MAX`.
     uniform: usize,
-    /// The smallest of the channels' orders.
-    least: usize,
 }
 
 /// The stored form (format version 3 on).
@@ -489,28 +472,7 @@ impl ShField {
         let mut colour = [0.0f32; 3];
         let mut at = 0;
         let form = self.store.form;
-        if let Some(pair) = self.store.pairs() {
-            // The paired kernel's operations ([`ShField::paired_block`]) on one lane.
-            let weight = |j: usize| (basis[j] * PAIR_WEIGHT_SCALE).round_ties_even() as i32;
-            let (z0, z) = (form.zero(0) as f32, form.zero(1) as i32);
-            let mut slot = 0;
-            for (c, &count) in self.counts.iter().enumerate() {
-                let full = self.plan.budgets()[c] as usize;
-                let dc = self.store.code(p, at) as f32;
-                let mut acc = (dc - z0) * (self.store.steps()[slot] * basis[0]);
-                // Every band to the block's order, as the lanes add them (a band the channel
-                // does not hold sums to 0 and has a step of 0).
-                for l in 1..=top {
-                    let sum: i32 = (l * l..((l + 1) * (l + 1)).min(count))
-                        .map(|j| (self.store.code(p, at + j) as i32 - z) * weight(j))
-                        .sum();
-                    acc += pair.steps[c][l] * sum as f32;
-                }
-                colour[c] = acc;
-                at += count;
-                slot += full + 1;
-            }
-        } else if matches!(form, ShQuantize::F32 | ShQuantize::F16) {
+        if matches!(form, ShQuantize::F32 | ShQuantize::F16) {
             for (c, &count) in self.counts.iter().enumerate() {
                 colour[c] = channel_dot(count.min(n), basis, |k| self.store.value(p, at + k));
                 at += count;
@@ -576,18 +538,6 @@ impl ShField {
             ) => Form::Nibbles(Coded {
                 dc,
                 ac,
-                plan: self.code_plan(),
-            }),
-            (
-                Lanes::Q {
-                    dc,
-                    ac: Ac::Pairs(pairs, pair),
-                },
-                _,
-            ) => Form::Pairs(Paired {
-                dc,
-                pairs,
-                pair,
                 plan: self.code_plan(),
             }),
         }
@@ -711,10 +661,6 @@ impl ShField {
                 prefetch_run(c.dc, ahead * 3, 3);
                 prefetch_run(c.ac, ahead * c.plan.per_block, c.plan.per_block);
             }
-            Form::Pairs(c) => {
-                prefetch_run(c.dc, ahead * 3, 3);
-                prefetch_run(c.pairs, ahead * c.pair.per_block, c.pair.per_block);
-            }
             Form::Empty => {}
         }
         let mut colour = [L::zero(isa); 3];
@@ -811,86 +757,6 @@ impl ShField {
                     |&q| L::from_nibbles(isa, q),
                 );
             }
-            Form::Pairs(codes) => {
-                colour = if codes.plan.least >= top {
-                    self.paired_block::<L, true>(b, top, basis, codes)
-                } else {
-                    self.paired_block::<L, false>(b, top, basis, codes)
-                };
-            }
-        }
-        colour
-    }
-
-    /// [`ShField::block_colour`] of byte codes in pairs ([`Ac::Pairs`]): per channel, band 0 as
-    /// (q - z) (step_0 Y_0), and per band l above it the exact integer sum of its codes q - z
-    /// times the basis values' 16-bit weights round(Y 2^15), converted once and scaled by
-    /// step_l 2^-15 ([`PairPlan::steps`]), added band after band up to `top` (the steps of the
-    /// bands a channel does not hold are 0). [`ShField::eval_with`] runs the same operations on
-    /// one lane.
-    ///
-    /// Pair after pair, each pair's weights made once and used by the three channels at once,
-    /// so that no weight outlives its pair and every index is known to the compiler (`top` is,
-    /// in an order's own kernel): with every channel of order `top` or more (`UNIFORM`) the
-    /// loops unroll into straight code; otherwise a channel reads only its own pairs.
-    #[cfg_attr(not(plf_unoptimized), inline(always))]
-    fn paired_block<L: ShLane, const UNIFORM: bool>(
-        &self,
-        b: usize,
-        top: usize,
-        basis: &[L],
-        codes: Paired<'_>,
-    ) -> [L; 3] {
-        let isa = basis[0].isa();
-        let zero = L::zero(isa);
-        let Paired {
-            dc,
-            pairs,
-            pair,
-            plan,
-        } = codes;
-        let run = &pairs[b * pair.per_block..(b + 1) * pair.per_block];
-        let n = basis.len().min(sh_count(top));
-        let scale = L::splat(isa, PAIR_WEIGHT_SCALE);
-        let weight = |j: usize| {
-            if j < n {
-                (basis[j] * scale).round_to_i32_bits()
-            } else {
-                zero
-            }
-        };
-        // Per channel, the pairs it holds of the block's, and its order there.
-        let order = plan.full.map(|f| if UNIFORM { top } else { f.min(top) });
-        let held = order.map(pair_count);
-        let mut sums = [[zero; PAIRED_MAX_ORDER + 1]; 3];
-        for k in 0..pair_count(top) {
-            let (lo, hi) = pair_bands(k);
-            let (wa, wb) = (weight(2 * k + 1), weight(2 * k + 2));
-            let (w_lo, w_hi) = if lo == hi {
-                (L::i16_pairs(wa, wb), zero)
-            } else {
-                (L::i16_pairs(wa, zero), L::i16_pairs(zero, wb))
-            };
-            for c in 0..3 {
-                if UNIFORM || k < held[c] {
-                    let q = run[pair.from[c] + k];
-                    sums[c][lo] = sums[c][lo].add_i32(w_lo.madd_i8_pairs(q));
-                    if lo != hi && (UNIFORM || hi <= order[c]) {
-                        sums[c][hi] = sums[c][hi].add_i32(w_hi.madd_i8_pairs(q));
-                    }
-                }
-            }
-        }
-        let dc = &dc[b * 3..b * 3 + 3];
-        let z0 = L::splat(isa, plan.zero[0]);
-        let mut colour = [zero; 3];
-        for (c, colour) in colour.iter_mut().enumerate() {
-            let step0 = L::from_wide(isa, self.store.step_lanes[plan.slot[c]]);
-            let mut acc = (L::from_u16s(isa, dc[c]) - z0) * (step0 * basis[0]);
-            for (sum, &step) in sums[c][1..=top].iter().zip(&pair.steps[c][1..=top]) {
-                acc = acc + L::splat(isa, step) * sum.i32_bits_to_f32();
-            }
-            *colour = acc;
         }
         colour
     }
@@ -999,7 +865,6 @@ impl ShField {
             from,
             per_block: self.stride() - 3,
             uniform,
-            least: full.into_iter().min().unwrap_or(0),
         }
     }
 
@@ -1199,7 +1064,6 @@ impl Batch<'_> {
             Form::Codebook(dc, index, cb) => with_form!(Form::Codebook(dc, index, cb)),
             Form::Bytes(c) => with_form!(Form::Bytes(c)),
             Form::Nibbles(c) => with_form!(Form::Nibbles(c)),
-            Form::Pairs(c) => with_form!(Form::Pairs(c)),
         }
     }
 }
@@ -1480,68 +1344,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    /// Byte codes of channels up to order 4 are multiplied in integers (`Ac::Pairs`); what
-    /// that reads differs from the float decoding of the same codes, sum_j c_j Y_j, only by
-    /// the weights' rounding (|Y - w 2^-15| <= 2^-16, so at most 2^-16 sum_{j > 0} |c_j|) and
-    /// the float roundings of a few terms. Orders above 4 keep the byte kernel.
-    #[test]
-    fn paired_codes_read_within_the_basis_rounding_of_the_float_decoding() {
-        let points = 21;
-        for orders in [[2, 2, 2], [4, 4, 4], [4, 2, 1], [3, 0, 1], [1, 1, 1]] {
-            let plan = ChannelPlan::new(plf_color::ColorSpace::Rgb, orders);
-            let stride: usize = orders.map(|o| sh_count(o as usize)).iter().sum();
-            let coeffs = (0..points * stride)
-                .map(|i| ((i * 53) % 97) as f32 / 97.0 - 0.5)
-                .collect();
-            let f = ShField::from_parts(
-                plan,
-                ShFit::Projection,
-                BandWindow::None,
-                SphereLayout::Vertices,
-                2,
-                coeffs,
-            )
-            .unwrap();
-            for form in [ShQuantize::Q8, ShQuantize::Q6, ShQuantize::Q5] {
-                let q = f.quantized(form).unwrap();
-                assert!(q.store.pairs().is_some(), "{orders:?} {form:?} is paired");
-                let basis = ShBasis::<f64>::new(q.max_order());
-                let mut y = vec![0.0f64; basis.len()];
-                let mut buf = vec![0.0f32; 3 * basis.len()];
-                for p in 0..points {
-                    let t = p as f32 * 0.61;
-                    let d = Vec3::new(t.cos() * 0.7, t.sin() * 0.7, 0.5).normalize();
-                    basis.eval(d.as_dvec3().to_array(), &mut y);
-                    let got = q.eval_with(p, d, &mut buf);
-                    let mut at = 0;
-                    for (c, &o) in orders.iter().enumerate() {
-                        let n = sh_count(o as usize);
-                        let c_j = |j: usize| f64::from(q.coefficient(p, at + j));
-                        let want: f64 = (0..n).map(|j| c_j(j) * y[j]).sum();
-                        let above: f64 = (1..n).map(|j| c_j(j).abs()).sum();
-                        let all: f64 = (0..n).map(|j| c_j(j).abs()).sum();
-                        let tol = above / 65536.0 + 64.0 * f64::from(f32::EPSILON) * all;
-                        let err = (f64::from(got[c]) - want).abs();
-                        assert!(
-                            err <= tol,
-                            "{orders:?} {form:?} point {p} channel {c}: {} vs {want} (off {err:e}, \
-                             allowed {tol:e})",
-                            got[c]
-                        );
-                        at += n;
-                    }
-                }
-            }
-        }
-        let wide = field([5, 3, 0], 9).quantized(ShQuantize::Q8).unwrap();
-        assert!(
-            wide.store.pairs().is_none(),
-            "order 5 keeps the byte kernel"
-        );
-        let q4 = field([2, 2, 2], 9).quantized(ShQuantize::Q4).unwrap();
-        assert!(q4.store.pairs().is_none(), "q4 keeps the nibble kernel");
     }
 
     #[test]

@@ -153,100 +153,6 @@ pub(crate) enum Lanes {
 pub(crate) enum Ac {
     Bytes(Vec<[u8; LANES]>),
     Nibbles(Vec<[u8; LANES / 2]>),
-    /// Byte codes (q8, q6, q5) of channels of order [`PAIRED_MAX_ORDER`] or less, as q - z in
-    /// signed bytes, two coefficients of a channel side by side for each point: pair k of a
-    /// channel (its coefficients 2k + 1 and 2k + 2; a 0 stands for the second when a channel
-    /// has an odd count) holds them in bytes 2i and 2i + 1 for lane i, so that one `vpmaddwd`
-    /// multiplies both by their 16-bit weights ([`PairPlan`]).
-    Pairs(Vec<[i8; 2 * LANES]>, PairPlan),
-}
-
-/// The largest channel order whose byte codes the kernel multiplies in integers ([`Ac::Pairs`]):
-/// up to it the basis is in closed form and within +-0.85 (`basis.rs`), so that every basis
-/// value's 16-bit weight round(Y [`PAIR_WEIGHT_SCALE`]) fits.
-pub(crate) const PAIRED_MAX_ORDER: usize = 4;
-
-/// The scale of the paired kernel's weights, 2^15: a basis value Y is multiplied as the
-/// integer round(Y 2^15) (ties to even), so it is off by at most 2^-16, and a coefficient c by
-/// at most |c| 2^-16 of its product.
-pub(crate) const PAIR_WEIGHT_SCALE: f32 = 32768.0;
-
-/// The pairs of a channel of order `order`: its (order + 1)^2 - 1 coefficients above band 0,
-/// two a pair.
-pub(crate) const fn pair_count(order: usize) -> usize {
-    (order * (order + 2)).div_ceil(2)
-}
-
-/// The bands of the two coefficients of pair `k` (a channel's coefficients 2k + 1 and 2k + 2):
-/// equal but for the pairs that straddle the start of an even band (k = 1: bands 1 and 2,
-/// k = 7: bands 3 and 4), whose halves are multiplied by weights of their own.
-///
-/// A table worked out at compile time, so that in the kernel, where `k` is known, the bands
-/// are constants (an integer square root there put a loop of its own in every copy of the
-/// kernel, which made its optimisation minutes long).
-#[inline(always)]
-pub(crate) const fn pair_bands(k: usize) -> (usize, usize) {
-    PAIR_BANDS[k]
-}
-
-/// [`pair_bands`] of every pair of the largest paired order.
-const PAIR_BANDS: [(usize, usize); pair_count(PAIRED_MAX_ORDER)] = {
-    let mut t = [(0, 0); pair_count(PAIRED_MAX_ORDER)];
-    let mut k = 0;
-    while k < t.len() {
-        t[k] = ((2 * k + 1).isqrt(), (2 * k + 2).isqrt());
-        k += 1;
-    }
-    t
-};
-
-/// Where the pairs of each channel lie in a block's, and the steps that scale their integer
-/// band sums.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct PairPlan {
-    /// Per channel, the index of its first pair within a block's.
-    pub(crate) from: [usize; 3],
-    /// Pairs per block.
-    pub(crate) per_block: usize,
-    /// Per channel and band l (1 ..= the channel's order; 0 elsewhere), the band's step times
-    /// 2^-15, which turns the band's integer sum of codes times weights into its share of the
-    /// colour.
-    pub(crate) steps: [[f32; PAIRED_MAX_ORDER + 1]; 3],
-}
-
-impl PairPlan {
-    /// The plan of byte codes of `form` for channels of `counts` coefficients with per-band
-    /// `steps`, when their codes can be held in pairs.
-    fn of(form: ShQuantize, counts: [usize; 3], steps: &[f32]) -> Option<Self> {
-        if !matches!(form, ShQuantize::Q8 | ShQuantize::Q6 | ShQuantize::Q5) {
-            return None;
-        }
-        let orders = counts.map(|n| n.isqrt() - 1);
-        if orders.iter().any(|&o| o > PAIRED_MAX_ORDER) {
-            return None;
-        }
-        let mut plan = Self {
-            from: [0; 3],
-            per_block: 0,
-            steps: [[0.0; PAIRED_MAX_ORDER + 1]; 3],
-        };
-        let mut slot = 0;
-        for (c, &order) in orders.iter().enumerate() {
-            plan.from[c] = plan.per_block;
-            plan.per_block += pair_count(order);
-            for l in 1..=order {
-                plan.steps[c][l] = steps[slot + l] * (1.0 / PAIR_WEIGHT_SCALE);
-            }
-            slot += order + 1;
-        }
-        Some(plan)
-    }
-
-    /// Where coefficient `k` above band 0 of channel `c` lies: its pair's index within a
-    /// block's, and its byte within the pair for lane `lane`.
-    fn at(&self, c: usize, k: usize, lane: usize) -> (usize, usize) {
-        (self.from[c] + k / 2, 2 * lane + k % 2)
-    }
 }
 
 /// The coefficients of a field: the codes in lane blocks with what decodes them.
@@ -355,21 +261,7 @@ impl Store {
                         bytes[b * ac_stride + j - c - 1][lane] = q as u8;
                     }
                 }
-                let ac = if let Some(plan) = PairPlan::of(form, counts, &steps) {
-                    let mut pairs = vec![[0i8; 2 * LANES]; blocks * plan.per_block];
-                    for (i, &q) in codes.iter().enumerate() {
-                        let (p, j) = (i / stride, i % stride);
-                        if bands[j] > 0 {
-                            let c = channel_of(counts, j);
-                            let first: usize = counts[..c].iter().sum();
-                            let (pair, byte) = plan.at(c, j - first - 1, p % LANES);
-                            // Codes run 0 ..= 2z with z <= 127: q - z fits a signed byte.
-                            pairs[(p / LANES) * plan.per_block + pair][byte] =
-                                (i32::from(q as u8) - i32::from(z)) as i8;
-                        }
-                    }
-                    Ac::Pairs(pairs, plan)
-                } else if form == ShQuantize::Q4 {
+                let ac = if form == ShQuantize::Q4 {
                     Ac::Nibbles(
                         bytes
                             .iter()
@@ -580,17 +472,6 @@ impl Store {
         &self.steps
     }
 
-    /// The plan of the codes when they are held in pairs ([`Ac::Pairs`]).
-    pub(crate) fn pairs(&self) -> Option<&PairPlan> {
-        match &self.lanes {
-            Lanes::Q {
-                ac: Ac::Pairs(_, plan),
-                ..
-            } => Some(plan),
-            _ => None,
-        }
-    }
-
     /// Coefficients per point.
     pub(crate) fn stride(&self) -> usize {
         self.stride
@@ -612,12 +493,6 @@ impl Store {
                     match ac {
                         Ac::Bytes(a) => u32::from(a[at][lane]),
                         Ac::Nibbles(n) => u32::from((n[at][lane / 2] >> (4 * (lane % 2))) & 15),
-                        Ac::Pairs(v, plan) => {
-                            let first: usize = self.counts[..c].iter().sum();
-                            let (pair, byte) = plan.at(c, j - first - 1, lane);
-                            let q = i32::from(v[b * plan.per_block + pair][byte]);
-                            (q + self.form.zero(1) as i32) as u32
-                        }
                     }
                 }
             }
@@ -690,10 +565,6 @@ impl Store {
         if self.codebook.is_some() {
             // Band 0 and the index; the entries are shared (and cached).
             return 8.0;
-        }
-        if let Some(plan) = self.pairs() {
-            // Band 0, and 16 bytes a pair for eight points.
-            return 6.0 + 2.0 * plan.per_block as f64;
         }
         match self.form {
             ShQuantize::F32 => 4.0 * st,
