@@ -117,6 +117,9 @@ pub trait Lane:
     fn trunc_to_i32s(self) -> [i32; LANES];
     /// Bytes as floats (0 to 255), the decoding of 8-bit codes.
     fn from_bytes(isa: Self::Isa, q: [u8; LANES]) -> Self;
+    /// Signed bytes as floats (-128 to 127): the decoding of codes held as their distance
+    /// from the zero code.
+    fn from_i8s(isa: Self::Isa, q: [i8; LANES]) -> Self;
     /// 16-bit codes as floats (0 to 65535).
     fn from_u16s(isa: Self::Isa, q: [u16; LANES]) -> Self;
     /// Nibbles as floats (0 to 15): lane 2i from the low half of byte i, lane 2i + 1 from its
@@ -267,6 +270,11 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn from_bytes((): (), q: [u8; LANES]) -> Self {
         byte_lanes(q)
+    }
+    #[inline(always)]
+    fn from_i8s((): (), q: [i8; LANES]) -> Self {
+        // r + 128 as an unsigned byte (r with its sign bit flipped), less 128: exact.
+        byte_lanes(q.map(|r| r.cast_unsigned() ^ 0x80)) - f32x8::splat(128.0)
     }
     #[inline(always)]
     fn from_u16s((): (), q: [u16; LANES]) -> Self {
@@ -485,6 +493,11 @@ mod v3 {
         fn from_bytes(simd: V3, q: [u8; LANES]) -> Self {
             let q: __m128i = cast([u64::from_le_bytes(q), 0]);
             Self::ints(simd, simd.avx2._mm256_cvtepu8_epi32(q))
+        }
+        #[inline(always)]
+        fn from_i8s(simd: V3, q: [i8; LANES]) -> Self {
+            let q: __m128i = cast([u64::from_le_bytes(q.map(i8::cast_unsigned)), 0]);
+            Self::ints(simd, simd.avx2._mm256_cvtepi8_epi32(q))
         }
         #[inline(always)]
         fn from_u16s(simd: V3, q: [u16; LANES]) -> Self {
@@ -969,13 +982,15 @@ pub const STREAM_AHEAD: usize = 4;
 /// a stream of consecutive runs (a kernel's blocks) prefetches a block later.
 #[inline(always)]
 pub fn prefetch_run<T>(v: &[T], start: usize, len: usize) {
-    let end = (start + len).min(v.len());
     let step = (64 / std::mem::size_of::<T>().max(1)).max(1);
-    // A plain loop (an iterator adapter may be left as a call in a large kernel).
-    let mut i = start;
-    while i < end {
-        prefetch(&v[i]);
-        i += step;
+    // A plain loop (an iterator adapter may be left as a call in a large kernel), over the
+    // run's length: for a length the compiler knows, a few prefetches in a row.
+    let mut k = 0;
+    while k < len {
+        if let Some(x) = v.get(start + k) {
+            prefetch(x);
+        }
+        k += step;
     }
 }
 
@@ -1352,6 +1367,12 @@ mod tests {
                 assert_eq!(
                     bits(L::from_bytes(isa, b)),
                     b.map(|b| f32::from(b).to_bits())
+                );
+                let r = b.map(u8::cast_signed);
+                assert_eq!(
+                    bits(L::from_i8s(isa, r)),
+                    r.map(|r| f32::from(r).to_bits()),
+                    "signed bytes {r:?}"
                 );
                 let n = [b[0], b[1], b[2], b[3]];
                 let want: [u32; LANES] =

@@ -101,8 +101,8 @@ enum Form<'a> {
         &'a [[u16; LANES]],
         &'a crate::quant::Codebook,
     ),
-    /// 8-bit (or narrower, in a byte) codes above band 0.
-    Bytes(Coded<'a, [u8; LANES]>),
+    /// 8-bit (or narrower, in a byte) codes above band 0, as z - q ([`Ac::Bytes`]).
+    Bytes(Coded<'a, [i8; LANES]>),
     /// 4-bit codes above band 0.
     Nibbles(Coded<'a, [u8; LANES / 2]>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
@@ -478,8 +478,15 @@ impl ShField {
                 at += count;
             }
         } else {
-            band_sums(top, basis, sums);
-            let zero = [form.zero(0) as f32, form.zero(1) as f32];
+            // Codes of up to 8 bits held as z - q (the kernel's `Ac::Bytes`), or 4-bit codes q.
+            let signed = form != ShQuantize::Q4;
+            let z = form.zero(1) as f32;
+            let zero = if signed {
+                AcZero::Signed
+            } else {
+                band_sums(top, basis, sums);
+                AcZero::Codes(sums, z)
+            };
             let mut slot = 0;
             for (c, &count) in self.counts.iter().enumerate() {
                 let full = self.plan.budgets()[c] as usize;
@@ -487,10 +494,13 @@ impl ShField {
                 let steps = &self.store.steps()[slot..];
                 let dc = self.store.code(p, at) as f32;
                 let ac = &mut codes[..sh_count(order) - 1];
-                for (i, q) in ac.iter_mut().enumerate() {
-                    *q = self.store.code(p, at + 1 + i) as f32;
+                for (i, v) in ac.iter_mut().enumerate() {
+                    let q = self.store.code(p, at + 1 + i) as f32;
+                    *v = if signed { z - q } else { q };
                 }
-                colour[c] = coded_dot(order, basis, sums, |l| steps[l], zero, dc, ac, |&q| q);
+                let step = |l: usize| if signed && l > 0 { -steps[l] } else { steps[l] };
+                let dc_zero = form.zero(0) as f32;
+                colour[c] = coded_dot(order, basis, zero, step, dc_zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }
@@ -653,14 +663,8 @@ impl ShField {
                 prefetch_run(dc, ahead * 3, 3);
                 prefetch_run(index, ahead, 1);
             }
-            Form::Bytes(c) => {
-                prefetch_run(c.dc, ahead * 3, 3);
-                prefetch_run(c.ac, ahead * c.plan.per_block, c.plan.per_block);
-            }
-            Form::Nibbles(c) => {
-                prefetch_run(c.dc, ahead * 3, 3);
-                prefetch_run(c.ac, ahead * c.plan.per_block, c.plan.per_block);
-            }
+            // (In their kernel, by the length of a block's codes.)
+            Form::Bytes(_) | Form::Nibbles(_) => {}
             Form::Empty => {}
         }
         let mut colour = [L::zero(isa); 3];
@@ -742,8 +746,9 @@ impl ShField {
                     basis,
                     sums,
                     codes,
+                    true,
                     #[inline(always)]
-                    |&q| L::from_bytes(isa, q),
+                    |&q| L::from_i8s(isa, q),
                 );
             }
             Form::Nibbles(codes) => {
@@ -753,6 +758,7 @@ impl ShField {
                     basis,
                     sums,
                     codes,
+                    false,
                     #[inline(always)]
                     |&q| L::from_nibbles(isa, q),
                 );
@@ -762,8 +768,10 @@ impl ShField {
     }
 
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
-    /// `ac` (`stride - 3` per block) by `decode`.
+    /// `ac` (`stride - 3` per block) by `decode`, which reads them as z - q with the steps of
+    /// their bands negated when `signed` ([`Ac::Bytes`]), or as codes q less the zero code.
     #[cfg_attr(not(plf_unoptimized), inline(always))]
+    #[allow(clippy::too_many_arguments)] // a kernel's inputs as they lie in memory
     fn coded_block<L: ShLane, U>(
         &self,
         b: usize,
@@ -771,21 +779,29 @@ impl ShField {
         basis: &[L],
         sums: &mut [L],
         codes: Coded<'_, U>,
+        signed: bool,
         decode: impl Fn(&U) -> L,
     ) -> [L; 3] {
-        band_sums(top, basis, sums);
-        let Coded { dc, ac, plan } = codes;
-        let block = b * plan.per_block;
         let isa = basis[0].isa();
-        // (Not `map`: a call the compiler may leave in the kernel.)
-        let zero = [L::splat(isa, plan.zero[0]), L::splat(isa, plan.zero[1])];
+        let Coded { dc, ac, plan } = codes;
+        let zero = if signed {
+            AcZero::Signed
+        } else {
+            band_sums(top, basis, sums);
+            AcZero::Codes(sums, L::splat(isa, plan.zero[1]))
+        };
+        let block = b * plan.per_block;
+        let dc_zero = L::splat(isa, plan.zero[0]);
         let mut colour = [L::zero(isa); 3];
+        // The block this batch will read STREAM_AHEAD blocks on, on its way.
+        prefetch_run(dc, (b + STREAM_AHEAD) * 3, 3);
         let dc = &dc[b * 3..b * 3 + 3];
         if top == plan.uniform {
             // Every channel of the block's order (`top`, known to the compiler in an order's
             // own kernel): the block's codes and the steps sliced once, each channel's at a
             // known place in them, so no bounds check per channel.
             let m = sh_count(top) - 1;
+            prefetch_run(ac, (b + STREAM_AHEAD) * 3 * m, 3 * m);
             let run = &ac[block..block + 3 * m];
             let steps = &self.store.step_lanes[..3 * (top + 1)];
             for (c, colour) in colour.iter_mut().enumerate() {
@@ -793,10 +809,10 @@ impl ShField {
                 *colour = coded_dot(
                     top,
                     basis,
-                    sums,
+                    zero,
                     #[inline(always)]
                     |l| L::from_wide(isa, steps[l]),
-                    zero,
+                    dc_zero,
                     L::from_u16s(isa, dc[c]),
                     &run[c * m..(c + 1) * m],
                     &decode,
@@ -804,6 +820,7 @@ impl ShField {
             }
             return colour;
         }
+        prefetch_run(ac, block + STREAM_AHEAD * plan.per_block, plan.per_block);
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
@@ -811,32 +828,18 @@ impl ShField {
             let from = block + plan.from[c];
             // A channel holding the block's whole order runs `top` (known to the compiler in an
             // order's own kernel) bands.
-            *colour = if full >= top {
-                let ac = &ac[from..from + sh_count(top) - 1];
-                coded_dot(
-                    top,
-                    basis,
-                    sums,
-                    #[inline(always)]
-                    |l| L::from_wide(isa, steps[l]),
-                    zero,
-                    dc,
-                    ac,
-                    &decode,
-                )
-            } else {
-                coded_dot(
-                    full,
-                    basis,
-                    sums,
-                    #[inline(always)]
-                    |l| L::from_wide(isa, steps[l]),
-                    zero,
-                    dc,
-                    &ac[from..],
-                    &decode,
-                )
-            };
+            let order = if full >= top { top } else { full };
+            *colour = coded_dot(
+                order,
+                basis,
+                zero,
+                #[inline(always)]
+                |l| L::from_wide(isa, steps[l]),
+                dc_zero,
+                dc,
+                &ac[from..from + sh_count(order) - 1],
+                &decode,
+            );
         }
         colour
     }
@@ -945,36 +948,56 @@ fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
     }
 }
 
-/// One channel of order `order` stored as codes (`dc` for band 0 as a float, `ac[i]` decoded by
-/// `decode` for the i-th coefficient above it) with per-band steps `steps[l]` and zero codes
-/// `zero` (band 0, bands above): the sum over bands of step_l (sum_m q Y - z sum_m Y), which is
-/// sum (q - z) step Y with one multiply by the step per band instead of per coefficient. The
-/// scalar and the lane path run the same operations, so they agree bit for bit.
+/// How the kernel reads the codes above band 0 (see [`coded_dot`]).
+#[derive(Clone, Copy)]
+enum AcZero<'a, T> {
+    /// Codes q with the zero code given: per band, its basis sum (`sums[l]`) times the zero
+    /// code is subtracted.
+    Codes(&'a [T], T),
+    /// Codes held as z - q: nothing to subtract (their steps are negated instead).
+    Signed,
+}
+
+/// One channel of order `order` stored as codes (`dc` for band 0 as a float with zero code
+/// `dc_zero`, `ac[i]` decoded by `decode` for the i-th coefficient above it) with per-band
+/// steps `steps[l]`: the sum over bands of step_l (sum_m q Y - z sum_m Y), which is sum (q - z)
+/// step Y with one multiply by the step per band instead of per coefficient; or, for codes held
+/// as z - q ([`AcZero::Signed`]) with the steps above band 0 negated, of step_l sum_m (z - q) Y.
+/// The scalar and the lane path run the same operations, so they agree bit for bit.
 ///
-/// The codes of a band are read as one slice beside the band's basis values, so the loop over a
-/// band carries no bounds check.
+/// The codes and basis values of a band are read as slices of the channel's, so the loops
+/// carry no bounds check once `order` is known.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 #[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
 fn coded_dot<T: Arith, U>(
     order: usize,
     basis: &[T],
-    sums: &[T],
+    zero: AcZero<'_, T>,
     steps: impl Fn(usize) -> T,
-    zero: [T; 2],
+    dc_zero: T,
     dc: T,
     ac: &[U],
     decode: impl Fn(&U) -> T,
 ) -> T {
-    let mut acc = steps(0) * (dc * basis[0] - zero[0] * sums[0]);
-    // (Not `skip`, a call the compiler may leave in the kernel.)
-    for (&sum, l) in sums[1..=order].iter().zip(1..) {
+    let n = sh_count(order);
+    let (basis, ac) = (&basis[..n], &ac[..n - 1]);
+    // (Band 0's basis sum is its one value.)
+    let mut acc = steps(0) * (dc * basis[0] - dc_zero * basis[0]);
+    // (Not `1..=order`: an inclusive range's loop may be left rolled.)
+    #[allow(clippy::range_plus_one)]
+    for l in 1..order + 1 {
         let (lo, hi) = (l * l, (l + 1) * (l + 1));
+        let (ys, qs) = (&basis[lo..hi], &ac[lo - 1..hi - 1]);
         // The band's first product starts its sum (not a zero it is added to).
-        let mut band = decode(&ac[lo - 1]) * basis[lo];
-        for (&y, q) in basis[lo + 1..hi].iter().zip(&ac[lo..hi - 1]) {
+        let mut band = decode(&qs[0]) * ys[0];
+        for (&y, q) in ys[1..].iter().zip(&qs[1..]) {
             band = band + decode(q) * y;
         }
-        acc = acc + steps(l) * (band - zero[1] * sum);
+        let band = match zero {
+            AcZero::Codes(sums, z) => band - z * sums[l],
+            AcZero::Signed => band,
+        };
+        acc = acc + steps(l) * band;
     }
     acc
 }

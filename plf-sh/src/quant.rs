@@ -151,7 +151,10 @@ pub(crate) enum Lanes {
 
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Ac {
-    Bytes(Vec<[u8; LANES]>),
+    /// Codes of up to 8 bits as their distance below the zero code, z - q (-128 to 127 for 8
+    /// bits, whose zero code is 127), so that the kernel reads them as values with nothing to
+    /// subtract; the padding lanes hold 0.
+    Bytes(Vec<[i8; LANES]>),
     Nibbles(Vec<[u8; LANES / 2]>),
 }
 
@@ -162,7 +165,8 @@ pub(crate) struct Store {
     pub(crate) lanes: Lanes,
     /// Per channel, per band, the step (code forms only).
     steps: Vec<f32>,
-    /// Per channel and band, the step as lanes (code forms only).
+    /// Per channel and band, the step as lanes (code forms only), as the kernel multiplies by
+    /// it: for codes held as z - q ([`Ac::Bytes`]), those of the bands above band 0 negated.
     pub(crate) step_lanes: Vec<f32x8>,
     /// Per coefficient index j, the index of its band's step.
     slots: Vec<usize>,
@@ -234,7 +238,19 @@ impl Store {
         let blocks = block_count(points);
         let bands = bands_of(counts);
         let slots = band_slots(counts);
-        let step_lanes = steps.iter().map(|&s| f32x8::splat(s)).collect();
+        let signed = !matches!(form, ShQuantize::F32 | ShQuantize::F16 | ShQuantize::Q4);
+        // Which steps are of a band above band 0 (none for f16, which has no steps).
+        let mut above = vec![false; steps.len()];
+        for (&slot, &band) in slots.iter().zip(&bands) {
+            if let Some(a) = above.get_mut(slot) {
+                *a |= band > 0;
+            }
+        }
+        let step_lanes = steps
+            .iter()
+            .zip(&above)
+            .map(|(&s, &above)| f32x8::splat(if signed && above { -s } else { s }))
+            .collect();
         let lanes = match form {
             ShQuantize::F32 => unreachable!("f32 coefficients are not codes"),
             ShQuantize::F16 => {
@@ -269,7 +285,13 @@ impl Store {
                             .collect(),
                     )
                 } else {
-                    Ac::Bytes(bytes)
+                    let z = i16::from(z);
+                    Ac::Bytes(
+                        bytes
+                            .iter()
+                            .map(|l| l.map(|q| (z - i16::from(q)) as i8))
+                            .collect(),
+                    )
                 };
                 Lanes::Q { dc, ac }
             }
@@ -491,7 +513,7 @@ impl Store {
                 } else {
                     let at = b * (st - 3) + j - c - 1;
                     match ac {
-                        Ac::Bytes(a) => u32::from(a[at][lane]),
+                        Ac::Bytes(a) => (self.form.zero(1) as i32 - i32::from(a[at][lane])) as u32,
                         Ac::Nibbles(n) => u32::from((n[at][lane / 2] >> (4 * (lane % 2))) & 15),
                     }
                 }
