@@ -80,10 +80,6 @@ pub trait Lane:
     fn to_wide(self) -> f32x8;
     /// Correctly rounded square root per lane.
     fn sqrt(self) -> Self;
-    /// `self * a + b` rounded once per lane (IEEE fused multiply-add, as [`f32::mul_add`]),
-    /// on every kind of lanes: one instruction on AVX2 and FMA, `f32::mul_add` per lane on
-    /// portable lanes built without a fused instruction.
-    fn mul_add(self, a: Self, b: Self) -> Self;
     /// The mask of `self > other`.
     fn simd_gt(self, other: Self) -> Self;
     /// The mask of `self < other`.
@@ -221,26 +217,6 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         f32x8::sqrt(self)
-    }
-    #[inline(always)]
-    fn mul_add(self, a: Self, b: Self) -> Self {
-        // `wide` fuses only where the build has the instruction; elsewhere it would round
-        // twice, so then one lane at a time.
-        #[cfg(any(
-            all(target_feature = "avx", target_feature = "fma"),
-            all(target_arch = "aarch64", target_feature = "neon")
-        ))]
-        {
-            f32x8::mul_add(self, a, b)
-        }
-        #[cfg(not(any(
-            all(target_feature = "avx", target_feature = "fma"),
-            all(target_arch = "aarch64", target_feature = "neon")
-        )))]
-        {
-            let (x, a, b) = (self.to_array(), a.to_array(), b.to_array());
-            f32x8::new(std::array::from_fn(|k| x[k].mul_add(a[k], b[k])))
-        }
     }
     #[inline(always)]
     fn simd_gt(self, other: Self) -> Self {
@@ -430,10 +406,6 @@ mod v3 {
         #[inline(always)]
         fn sqrt(self) -> Self {
             self.of(self.simd.avx._mm256_sqrt_ps(self.v))
-        }
-        #[inline(always)]
-        fn mul_add(self, a: Self, b: Self) -> Self {
-            self.of(self.simd.fma._mm256_fmadd_ps(self.v, a.v, b.v))
         }
         #[inline(always)]
         fn simd_gt(self, other: Self) -> Self {
@@ -1376,8 +1348,7 @@ mod tests {
     }
 
     /// The decodings of stored codes, every kind of lanes against the scalar reading, over
-    /// every value a lane can hold; the fused multiply-add (one rounding); and the three-way
-    /// sum on every kind.
+    /// every value a lane can hold; and the three-way sum on every kind.
     #[test]
     fn code_decodings_and_sums_agree_on_every_kind_of_lanes() {
         fn on<L: Lane>(isa: L::Isa) {
@@ -1408,22 +1379,6 @@ mod tests {
                     std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
                 assert_eq!(bits(L::from_nibbles(isa, n)), want);
             }
-            // Fused multiply-adds round once: (1 + 2^-12)^2 - (1 + 2^-11) is 2^-24 exactly,
-            // and 0 when the product is rounded first.
-            let e = 1.0 + 2f32.powi(-12);
-            let fused =
-                L::splat(isa, e).mul_add(L::splat(isa, e), L::splat(isa, -(1.0 + 2f32.powi(-11))));
-            assert_eq!(fused.to_array(), [2f32.powi(-24); LANES]);
-            let x: [f32; LANES] = std::array::from_fn(|k| 0.1 + k as f32 / 3.0);
-            let y: [f32; LANES] = std::array::from_fn(|k| 7.0 - k as f32 / 7.0);
-            let z: [f32; LANES] = std::array::from_fn(|k| -(k as f32).exp());
-            assert_eq!(
-                L::new(isa, x)
-                    .mul_add(L::new(isa, y), L::new(isa, z))
-                    .to_array()
-                    .map(f32::to_bits),
-                std::array::from_fn::<u32, LANES, _>(|k| x[k].mul_add(y[k], z[k]).to_bits())
-            );
             // Three sums, of values whose sum depends on the order of the additions.
             let v: [L; 3] = std::array::from_fn(|c| {
                 L::new(

@@ -78,36 +78,6 @@ impl Arith for plf_core::lanes::V3Lanes {
     }
 }
 
-/// The fused multiply-add of the code forms' kernel: `self * a + b` rounded once, on the
-/// scalar path (`f32`, [`f32::mul_add`]) as on every kind of lanes
-/// ([`plf_core::lanes::Lane::mul_add`]), so that both paths give the same bits.
-pub(crate) trait Fused: Copy {
-    /// `self * a + b`, rounded once.
-    fn fma(self, a: Self, b: Self) -> Self;
-}
-
-impl Fused for f32 {
-    #[inline(always)]
-    fn fma(self, a: Self, b: Self) -> Self {
-        self.mul_add(a, b)
-    }
-}
-
-impl Fused for plf_core::wide::f32x8 {
-    #[inline(always)]
-    fn fma(self, a: Self, b: Self) -> Self {
-        plf_core::lanes::Lane::mul_add(self, a, b)
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-impl Fused for plf_core::lanes::V3Lanes {
-    #[inline(always)]
-    fn fma(self, a: Self, b: Self) -> Self {
-        plf_core::lanes::Lane::mul_add(self, a, b)
-    }
-}
-
 /// Number of coefficients of order L: (L + 1)^2.
 #[inline]
 pub const fn sh_count(order: usize) -> usize {

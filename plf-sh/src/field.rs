@@ -10,7 +10,7 @@ use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, Fused, ShBasis, closed_form, sh_count};
+use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::quant::{Ac, Lanes, ShLane, ShQuantize, Store, StoredCoeffs};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
@@ -963,15 +963,13 @@ enum AcZero<'a, T> {
 /// steps `steps[l]`: the sum over bands of step_l (sum_m q Y - z sum_m Y), which is sum (q - z)
 /// step Y with one multiply by the step per band instead of per coefficient; or, for codes held
 /// as z - q ([`AcZero::Signed`]) with the steps above band 0 negated, of step_l sum_m (z - q) Y.
-/// Each product is added to its band's sum, and each band's scaled sum to the channel's, by a
-/// fused multiply-add ([`Fused`]); the scalar and the lane path run the same operations, so
-/// they agree bit for bit.
+/// The scalar and the lane path run the same operations, so they agree bit for bit.
 ///
 /// The codes and basis values of a band are read as slices of the channel's, so the loops
 /// carry no bounds check once `order` is known.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 #[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
-fn coded_dot<T: Arith + Fused, U>(
+fn coded_dot<T: Arith, U>(
     order: usize,
     basis: &[T],
     zero: AcZero<'_, T>,
@@ -983,8 +981,8 @@ fn coded_dot<T: Arith + Fused, U>(
 ) -> T {
     let n = sh_count(order);
     let (basis, ac) = (&basis[..n], &ac[..n - 1]);
-    // (The difference of two 16-bit codes is exact.)
-    let mut acc = steps(0) * ((dc - dc_zero) * basis[0]);
+    // (Band 0's basis sum is its one value.)
+    let mut acc = steps(0) * (dc * basis[0] - dc_zero * basis[0]);
     // (Not `1..=order`: an inclusive range's loop may be left rolled.)
     #[allow(clippy::range_plus_one)]
     for l in 1..order + 1 {
@@ -993,13 +991,13 @@ fn coded_dot<T: Arith + Fused, U>(
         // The band's first product starts its sum (not a zero it is added to).
         let mut band = decode(&qs[0]) * ys[0];
         for (&y, q) in ys[1..].iter().zip(&qs[1..]) {
-            band = decode(q).fma(y, band);
+            band = band + decode(q) * y;
         }
         let band = match zero {
             AcZero::Codes(sums, z) => band - z * sums[l],
             AcZero::Signed => band,
         };
-        acc = steps(l).fma(band, acc);
+        acc = acc + steps(l) * band;
     }
     acc
 }

@@ -20,7 +20,7 @@ use plf_core::lanes::{LANES, Lane, block_count, f16_bits, f16_scalar};
 use plf_core::wide::f32x8;
 use plf_core::{Error, Result};
 
-use crate::basis::{Arith, Fused};
+use crate::basis::Arith;
 use serde::{Deserialize, Serialize};
 
 /// How an SH field stores its coefficients.
@@ -202,9 +202,9 @@ fn band_slots(counts: [usize; 3]) -> Vec<usize> {
 
 /// The lanes the SH kernels run on ([`plf_core::lanes::dispatch`]): the arithmetic and the
 /// decodings of the stored forms of [`Lane`], with the arithmetic of the basis ([`Arith`]).
-pub(crate) trait ShLane: Lane + Arith + Fused {}
+pub(crate) trait ShLane: Lane + Arith {}
 
-impl<L: Lane + Arith + Fused> ShLane for L {}
+impl<L: Lane + Arith> ShLane for L {}
 
 impl Store {
     /// f32 coefficients, point after point (`stride` each), in lane blocks.
