@@ -478,8 +478,8 @@ impl ShField {
                 at += count;
             }
         } else {
-            // Codes of up to 8 bits held as z - q (the kernel's `Ac::Bytes`), or 4-bit codes q.
-            let signed = form != ShQuantize::Q4;
+            // The codes as the kernel holds them: z - q, or q less the zero code.
+            let signed = Store::holds_signed(form);
             let z = form.zero(1) as f32;
             let zero = if signed {
                 AcZero::Signed
@@ -487,20 +487,19 @@ impl ShField {
                 band_sums(top, basis, sums);
                 AcZero::Codes(sums, z)
             };
+            let dc_zero = form.zero(0) as f32;
             let mut slot = 0;
             for (c, &count) in self.counts.iter().enumerate() {
                 let full = self.plan.budgets()[c] as usize;
                 let order = full.min(top);
-                let steps = &self.store.steps()[slot..];
+                let steps = &self.store.kernel_steps()[slot..];
                 let dc = self.store.code(p, at) as f32;
                 let ac = &mut codes[..sh_count(order) - 1];
                 for (i, v) in ac.iter_mut().enumerate() {
                     let q = self.store.code(p, at + 1 + i) as f32;
                     *v = if signed { z - q } else { q };
                 }
-                let step = |l: usize| if signed && l > 0 { -steps[l] } else { steps[l] };
-                let dc_zero = form.zero(0) as f32;
-                colour[c] = coded_dot(order, basis, zero, step, dc_zero, dc, ac, |&q| q);
+                colour[c] = coded_dot(order, basis, zero, |l| steps[l], dc_zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }

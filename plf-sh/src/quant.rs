@@ -165,8 +165,10 @@ pub(crate) struct Store {
     pub(crate) lanes: Lanes,
     /// Per channel, per band, the step (code forms only).
     steps: Vec<f32>,
-    /// Per channel and band, the step as lanes (code forms only), as the kernel multiplies by
-    /// it: for codes held as z - q ([`Ac::Bytes`]), those of the bands above band 0 negated.
+    /// Per channel and band, the step as the kernel multiplies by it (code forms only): for
+    /// codes held as z - q ([`Ac::Bytes`]), those of the bands above band 0 negated.
+    kernel_steps: Vec<f32>,
+    /// [`Store::kernel_steps`] as lanes.
     pub(crate) step_lanes: Vec<f32x8>,
     /// Per coefficient index j, the index of its band's step.
     slots: Vec<usize>,
@@ -222,6 +224,7 @@ impl Store {
             form: ShQuantize::F32,
             lanes: Lanes::F32(blocks),
             steps: Vec::new(),
+            kernel_steps: Vec::new(),
             step_lanes: Vec::new(),
             slots: band_slots(counts),
             bands: bands_of(counts),
@@ -238,19 +241,17 @@ impl Store {
         let blocks = block_count(points);
         let bands = bands_of(counts);
         let slots = band_slots(counts);
-        let signed = !matches!(form, ShQuantize::F32 | ShQuantize::F16 | ShQuantize::Q4);
-        // Which steps are of a band above band 0 (none for f16, which has no steps).
-        let mut above = vec![false; steps.len()];
-        for (&slot, &band) in slots.iter().zip(&bands) {
-            if let Some(a) = above.get_mut(slot) {
-                *a |= band > 0;
+        // The steps of the bands above band 0 negated where those codes are held as z - q
+        // (f16 has no steps).
+        let mut kernel_steps = steps.clone();
+        if Self::holds_signed(form) {
+            for (&slot, &band) in slots.iter().zip(&bands) {
+                if band > 0 {
+                    kernel_steps[slot] = -steps[slot];
+                }
             }
         }
-        let step_lanes = steps
-            .iter()
-            .zip(&above)
-            .map(|(&s, &above)| f32x8::splat(if signed && above { -s } else { s }))
-            .collect();
+        let step_lanes = kernel_steps.iter().map(|&s| f32x8::splat(s)).collect();
         let lanes = match form {
             ShQuantize::F32 => unreachable!("f32 coefficients are not codes"),
             ShQuantize::F16 => {
@@ -277,7 +278,7 @@ impl Store {
                         bytes[b * ac_stride + j - c - 1][lane] = q as u8;
                     }
                 }
-                let ac = if form == ShQuantize::Q4 {
+                let ac = if !Self::holds_signed(form) {
                     Ac::Nibbles(
                         bytes
                             .iter()
@@ -300,6 +301,7 @@ impl Store {
             form,
             lanes,
             steps,
+            kernel_steps,
             step_lanes,
             slots,
             bands,
@@ -337,6 +339,7 @@ impl Store {
             form: ShQuantize::F32,
             lanes: Lanes::Codebook { dc, index },
             step_lanes: steps.iter().map(|&s| f32x8::splat(s)).collect(),
+            kernel_steps: steps.clone(),
             steps,
             slots: band_slots(counts),
             bands,
@@ -489,9 +492,17 @@ impl Store {
         self.slots[first]
     }
 
-    /// Per channel and band, the step (code forms; empty otherwise).
-    pub(crate) fn steps(&self) -> &[f32] {
-        &self.steps
+    /// Whether the codes above band 0 of `form` are held as z - q ([`Ac::Bytes`]: the code
+    /// forms of 5 to 8 bits), so that the kernel reads them with its steps of those bands
+    /// negated ([`Store::kernel_steps`]); otherwise as codes q less the zero code.
+    pub(crate) fn holds_signed(form: ShQuantize) -> bool {
+        !matches!(form, ShQuantize::F32 | ShQuantize::F16 | ShQuantize::Q4)
+    }
+
+    /// Per channel and band, the step as the kernel multiplies by it: [`Store::steps`], with
+    /// those of the bands above band 0 negated where the codes are held as z - q.
+    pub(crate) fn kernel_steps(&self) -> &[f32] {
+        &self.kernel_steps
     }
 
     /// Coefficients per point.
