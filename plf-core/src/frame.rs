@@ -83,26 +83,33 @@ pub fn unit_normal(point: usize, normal: Vec3) -> Result<Vec3> {
     })
 }
 
-/// The local view direction used for reconstruction (CONVENTIONS 2), always with z >= 0.
+/// The unit local view direction used for reconstruction (CONVENTIONS 2) of a local direction
+/// `local` of any length, always with z >= 0.
 ///
-/// Above the horizon (z > 0) it is the direction itself; its tangent-plane position is
+/// Above the horizon (z > 0) it is `local` normalised; its tangent-plane position is
 /// (u, v) = (x, y). At or below the horizon it is the horizon point in the same azimuth,
 /// (x, y, 0) / |(x, y)|; for the one direction with no azimuth (straight down, x = y = 0) it is
 /// (1, 0, 0), the t axis on the horizon. A zero input (the eye exactly at the point) gives
 /// (0, 0, 1), the view along the normal. The result's (x, y) lies in the closed unit disk.
+///
+/// Both cases are one normalisation of (x, y, max(z, 0)), as glam's `try_normalize` does it
+/// (`r = 1 / sqrt(x x + y y + z z)`, then each coordinate times `r`): one square root and one
+/// division, the arithmetic the batch lanes do ([`crate::lanes::ViewLanes`]), so that a
+/// direction below the horizon costs no more than one above it. A direction whose squared
+/// length is not a finite normal-range f32 (longer than about 1.8e19 or shorter than about
+/// 1e-19, or not finite) has no normalisation: it counts as zero, except that a direction
+/// below the horizon with no azimuth still gives (1, 0, 0).
 #[inline]
 pub fn view_direction(local: Vec3) -> Vec3 {
-    if local.z > 0.0 {
-        local
+    let z = if local.z > 0.0 { local.z } else { 0.0 };
+    let rcp = 1.0 / (local.x * local.x + local.y * local.y + z * z).sqrt();
+    if rcp.is_finite() && rcp > 0.0 {
+        Vec3::new(local.x * rcp, local.y * rcp, z * rcp)
+    } else if rcp > 0.0 && local.z < 0.0 {
+        // rcp is infinite: no azimuth, below the horizon.
+        Vec3::X
     } else {
-        let r = (local.x * local.x + local.y * local.y).sqrt();
-        if r > 0.0 {
-            Vec3::new(local.x / r, local.y / r, 0.0)
-        } else if local.z < 0.0 {
-            Vec3::X
-        } else {
-            Vec3::Z
-        }
+        Vec3::Z
     }
 }
 
@@ -115,16 +122,13 @@ pub fn direction_to_eye(position: Vec3, eye: Vec3) -> Option<Vec3> {
     (eye - position).try_normalize()
 }
 
-/// The local view direction of a point at `position` with unit `normal` seen from `eye`: the
-/// direction to the eye in the point's frame under the horizon rule ([`view_direction`]), or
-/// the view along the normal when the eye is at the point. The one definition every
-/// reconstruction path uses (the batch driver, the lane kernels' reference).
+/// The local view direction of a point at `position` with unit `normal` seen from `eye`:
+/// `eye - position` in the point's frame, unnormalised, under the horizon rule and normalised
+/// there ([`view_direction`]); the view along the normal when the eye is at the point. The one
+/// definition every reconstruction path uses (the batch driver, the lane kernels' reference).
 #[inline]
 pub fn local_view(position: Vec3, normal: Vec3, eye: Vec3) -> Vec3 {
-    match direction_to_eye(position, eye) {
-        Some(d) => view_direction(LocalFrame::from_unit_normal(normal).to_local(d)),
-        None => Vec3::Z,
-    }
+    view_direction(LocalFrame::from_unit_normal(normal).to_local(eye - position))
 }
 
 #[cfg(test)]
@@ -250,6 +254,11 @@ mod tests {
         let d = view_direction(Vec3::new(0.6, 0.8, 0.0));
         assert!((d - Vec3::new(0.6, 0.8, 0.0)).length() < 1e-6);
         let up = Vec3::new(0.1, 0.2, 0.97);
-        assert_eq!(view_direction(up), up);
+        assert_eq!(view_direction(up), up.normalize());
+        // Any length: the same directions, and below the horizon the same horizon point.
+        assert_eq!(view_direction(Vec3::new(0.0, -3.0, -9.5)), Vec3::NEG_Y);
+        assert_eq!(view_direction(Vec3::new(0.0, 0.0, -1e-30)), Vec3::X);
+        let far = view_direction(Vec3::new(6.0, 8.0, -2.0));
+        assert!((far - Vec3::new(0.6, 0.8, 0.0)).length() < 1e-6);
     }
 }

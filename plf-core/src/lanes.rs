@@ -12,7 +12,7 @@
 //! when the CPU has AVX2 (`PLF_SIMD=portable` turns that off). A kernel written over [`Lane`] is
 //! built for both. The view directions either computes are bit-identical to the scalar path
 //! ([`crate::frame`]): the same IEEE operations in the same order (no fused multiply-adds), with
-//! the branches of the horizon rule turned into lane selects.
+//! the cases of the horizon rule turned into lane selects.
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
@@ -680,46 +680,36 @@ impl<L: Lane> ViewLanes<L> {
     pub fn from_parts([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
         let one = L::one(dx.isa());
         let zero = L::zero(dx.isa());
-        // glam's try_normalize: rcp = 1 / sqrt(d.d); valid when finite and positive.
-        let rcp = one / (dx * dx + dy * dy + dz * dz).sqrt();
-        let valid = rcp.is_finite() & rcp.simd_gt(zero);
-        let (dx, dy, dz) = (dx * rcp, dy * rcp, dz * rcp);
         // LocalFrame::from_unit_normal (Duff et al.).
         let sign = one.copysign(nz);
         let a = -one / (sign + nz);
         let c = nx * ny * a;
         let (tx, ty, tz) = (one + sign * nx * nx * a, sign * c, -sign * nx);
         let (bx, by, bz) = (c, sign + ny * ny * a, -ny);
+        // The unnormalised direction's local coordinates, normalised once under the horizon
+        // rule (frame::view_direction): (x, y, max(z, 0)) / |(x, y, max(z, 0))|, so that a
+        // block below the horizon takes the same square root and division as one above it.
         let x = dx * tx + dy * ty + dz * tz;
         let y = dx * bx + dy * by + dz * bz;
         let z = dx * nx + dy * ny + dz * nz;
-        // The horizon rule: above it as is; below, the horizon direction of the same azimuth;
-        // straight down, +x; the view along the normal when the eye is at the point.
-        let above = z.simd_gt(zero);
-        // Most blocks face the eye whole: then the horizon rule selects nothing, and its
-        // square root and divisions are skipped (the same lanes either way).
-        let (x, y, z) = if above.all() {
-            (x, y, z)
-        } else {
-            let r = (x * x + y * y).sqrt();
-            let has_azimuth = r.simd_gt(zero);
-            let down = z.simd_lt(zero);
-            let hx = has_azimuth.select(x / r, down.select(one, zero));
-            let hy = has_azimuth.select(y / r, zero);
-            let hz = (has_azimuth | down).select(zero, one);
-            (
-                above.select(x, hx),
-                above.select(y, hy),
-                above.select(z, hz),
-            )
-        };
+        let up = z.simd_gt(zero).select(z, zero);
+        let rcp = one / (x * x + y * y + up * up).sqrt();
+        let valid = rcp.is_finite() & rcp.simd_gt(zero);
+        let (vx, vy, vz) = (x * rcp, y * rcp, up * rcp);
         if valid.all() {
-            return Self { x, y, z };
+            return Self {
+                x: vx,
+                y: vy,
+                z: vz,
+            };
         }
+        // No normalisation: straight down (rcp infinite, below the horizon) is +x, anything
+        // else (the eye at the point, a length out of range) the view along the normal.
+        let down = z.simd_lt(zero) & rcp.simd_gt(zero);
         Self {
-            x: valid.select(x, zero),
-            y: valid.select(y, zero),
-            z: valid.select(z, one),
+            x: valid.select(vx, down.select(one, zero)),
+            y: valid.select(vy, zero),
+            z: valid.select(vz, down.select(zero, one)),
         }
     }
 
@@ -1250,7 +1240,7 @@ mod tests {
 
     #[test]
     fn a_block_facing_the_eye_whole_matches_the_scalar_path_bit_for_bit() {
-        // Every lane above its horizon (the horizon rule is skipped), then one lane below it.
+        // Every lane above its horizon, then one lane below it.
         let eye = Vec3::new(0.3, -0.2, 9.0);
         let mut positions: [Vec3; LANES] =
             std::array::from_fn(|k| Vec3::new(k as f32 * 0.1, 0.05 * k as f32, -0.01 * k as f32));

@@ -158,8 +158,8 @@ pub trait Reconstructor: Sync {
                 value: direction.to_array(),
             });
         }
-        let d = direction.normalize_or_zero();
-        Ok(self.reconstruct_local(point, view_direction(cloud.frame(point).to_local(d))))
+        let local = cloud.frame(point).to_local(direction);
+        Ok(self.reconstruct_local(point, view_direction(local)))
     }
 }
 
