@@ -967,20 +967,22 @@ pub fn prefetch<T>(value: &T) {
 pub const STREAM_AHEAD: usize = 4;
 
 /// [`prefetch`] the cache lines of `v[start .. start + len]` from the one holding `v[start]`
-/// on, one per 64 bytes (what of it exists; nothing past the end of `v`). The last line of a
-/// run that does not start on a line may be left out: it is the first of the next run, which
-/// a stream of consecutive runs (a kernel's blocks) prefetches a block later.
+/// on, one per 64 bytes, when the run lies wholly in `v` (nothing otherwise: the last runs of
+/// a stream, whose lines the runs before it have partly brought in). The last line of a run
+/// that does not start on a line may be left out: it is the first of the next run, which a
+/// stream of consecutive runs (a kernel's blocks) prefetches a block later.
 #[inline(always)]
 pub fn prefetch_run<T>(v: &[T], start: usize, len: usize) {
     let step = (64 / std::mem::size_of::<T>().max(1)).max(1);
-    // A plain loop (an iterator adapter may be left as a call in a large kernel), over the
-    // run's length: for a length the compiler knows, a few prefetches in a row.
-    let mut k = 0;
-    while k < len {
-        if let Some(x) = v.get(start + k) {
-            prefetch(x);
+    // One bounds check for the run; within it, for a length the compiler knows, a few
+    // prefetches in a row with none (a plain loop: an iterator adapter may be left as a call
+    // in a large kernel).
+    if let Some(run) = v.get(start..).and_then(|v| v.get(..len)) {
+        let mut k = 0;
+        while k < len {
+            prefetch(&run[k]);
+            k += step;
         }
-        k += step;
     }
 }
 
@@ -1200,6 +1202,17 @@ mod tests {
                 normals[k]
             );
         }
+    }
+
+    #[test]
+    fn prefetch_runs_anywhere_in_or_out_of_range_without_a_panic() {
+        let v = [7u32; 100];
+        for start in [0, 1, 50, 99, 100, 101, usize::MAX] {
+            for len in [0, 1, 16, 17, 100, 101, usize::MAX] {
+                prefetch_run(&v, start, len);
+            }
+        }
+        assert_eq!(v, [7; 100]);
     }
 
     #[test]
