@@ -125,6 +125,9 @@ pub trait Lane:
     /// Nibbles as floats (0 to 15): lane 2i from the low half of byte i, lane 2i + 1 from its
     /// high half.
     fn from_nibbles(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
+    /// Nibbles as four-bit two's complement integers, as floats (-8 to 7), in the lanes of
+    /// [`Lane::from_nibbles`].
+    fn from_i4s(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
     /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
     /// fields store; see [`f16_scalar`]).
     fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
@@ -288,6 +291,11 @@ impl Lane for f32x8 {
         let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
         let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
         f32x8::from_i32x8(((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even))
+    }
+    #[inline(always)]
+    fn from_i4s((): (), n: [u8; LANES / 2]) -> Self {
+        // u with its sign bit flipped, less 8: exact.
+        Self::from_nibbles((), n.map(|b| b ^ 0x88)) - f32x8::splat(8.0)
     }
     #[inline(always)]
     fn from_f16s((): (), h: [u16; LANES]) -> Self {
@@ -518,6 +526,19 @@ mod v3 {
                 simd.avx2
                     ._mm256_and_si256(x, simd.avx._mm256_set1_epi32(15)),
             )
+        }
+        #[inline(always)]
+        fn from_i4s(simd: V3, n: [u8; LANES / 2]) -> Self {
+            let b: __m128i = cast([u64::from(u32::from_le_bytes(n)), 0]);
+            // Every byte twice, then per lane its nibble shifted to the top four bits (by 28
+            // in the even lanes, 24 in the odd) and shifted back arithmetically: as many
+            // instructions as the unsigned nibbles.
+            let x = simd
+                .avx2
+                ._mm256_cvtepu8_epi32(simd.sse2._mm_unpacklo_epi8(b, b));
+            let shift = simd.avx._mm256_setr_epi32(28, 24, 28, 24, 28, 24, 28, 24);
+            let x = simd.avx2._mm256_sllv_epi32(x, shift);
+            Self::ints(simd, simd.avx2._mm256_srai_epi32::<28>(x))
         }
         #[inline(always)]
         fn from_xyz(simd: V3, c: &[f32; 3 * LANES]) -> [Self; 3] {
@@ -1381,6 +1402,11 @@ mod tests {
                 let want: [u32; LANES] =
                     std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
                 assert_eq!(bits(L::from_nibbles(isa, n)), want);
+                let want: [u32; LANES] = std::array::from_fn(|k| {
+                    let u = (n[k / 2] >> (4 * (k % 2))) & 15;
+                    f32::from((u.cast_signed() ^ 8) - 8).to_bits()
+                });
+                assert_eq!(bits(L::from_i4s(isa, n)), want, "signed nibbles {n:?}");
             }
             // Three sums, of values whose sum depends on the order of the additions.
             let v: [L; 3] = std::array::from_fn(|c| {

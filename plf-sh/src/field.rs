@@ -34,13 +34,13 @@ const ORDER_HISTOGRAM_REST: &str = "points_above_order_8";
 /// The stable kind tag of this backend.
 pub const KIND: &str = "sh";
 
-/// Basis values (and their band sums) kept on the stack in a single-point call; higher orders
-/// use one heap buffer per call.
+/// Basis values (and one channel's codes) kept on the stack in a single-point call; higher
+/// orders use one heap buffer per call.
 const STACK_BASIS: usize = 2048;
 
-/// Lane basis values (and their band sums) kept on the stack in a batch call (order 16); higher
-/// orders use one heap buffer per call.
-const STACK_LANE_BASIS: usize = 2 * 289;
+/// Lane basis values kept on the stack in a batch call (order 16); higher orders use one heap
+/// buffer per call.
+const STACK_LANE_BASIS: usize = 289;
 
 /// A whole field of SH coefficients: per point, channel after channel (in the plan's colour
 /// space), (L_c + 1)^2 coefficients in index order l^2 + l + m, as `f32` or in one of the
@@ -466,8 +466,7 @@ impl ShField {
         // The order of the point's block, as the batch kernel evaluates it.
         let top = usize::from(self.block_orders[p / LANES]);
         let n = sh_count(top);
-        let (basis, rest) = buf[..3 * n].split_at_mut(n);
-        let (sums, codes) = rest.split_at_mut(n);
+        let (basis, codes) = buf[..2 * n].split_at_mut(n);
         self.bases[top].eval(local.to_array(), basis);
         let mut colour = [0.0f32; 3];
         let mut at = 0;
@@ -478,15 +477,8 @@ impl ShField {
                 at += count;
             }
         } else {
-            // The codes as the kernel holds them: z - q, or q less the zero code.
-            let signed = Store::holds_signed(form);
+            // The codes as the kernel holds them: z - q.
             let z = form.zero(1) as f32;
-            let zero = if signed {
-                AcZero::Signed
-            } else {
-                band_sums(top, basis, sums);
-                AcZero::Codes(sums, z)
-            };
             let dc_zero = form.zero(0) as f32;
             let mut slot = 0;
             for (c, &count) in self.counts.iter().enumerate() {
@@ -496,10 +488,9 @@ impl ShField {
                 let dc = self.store.code(p, at) as f32;
                 let ac = &mut codes[..sh_count(order) - 1];
                 for (i, v) in ac.iter_mut().enumerate() {
-                    let q = self.store.code(p, at + 1 + i) as f32;
-                    *v = if signed { z - q } else { q };
+                    *v = z - self.store.code(p, at + 1 + i) as f32;
                 }
-                colour[c] = coded_dot(order, basis, zero, |l| steps[l], dc_zero, dc, ac, |&q| q);
+                colour[c] = coded_dot(order, basis, |l| steps[l], dc_zero, dc, ac, |&q| q);
                 at += count;
                 slot += full + 1;
             }
@@ -515,9 +506,9 @@ impl ShField {
     fn eval_block(&self, b: usize, x: f32x8, y: f32x8, z: f32x8, buf: &mut [f32x8]) -> [f32x8; 3] {
         let top = usize::from(self.block_orders[b]);
         let n = sh_count(top);
-        let (basis, sums) = buf[..2 * n].split_at_mut(n);
+        let basis = &mut buf[..n];
         self.lane_bases[top].eval([x, y, z], basis);
-        self.to_rgb_lanes(self.block_colour::<f32x8>(self.form(), b, top, basis, sums))
+        self.to_rgb_lanes(self.block_colour::<f32x8>(self.form(), b, top, basis))
     }
 
     /// The lane blocks of the stored form.
@@ -556,7 +547,7 @@ impl ShField {
     /// worked out [`plf_core::lanes::AHEAD`] blocks earlier, so that their chain of square
     /// roots and divisions overlaps an earlier block's sums), the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
-    /// in the plan's space, `colour(b, top, basis, sums)`, then the conversion to RGB. `colour`
+    /// in the plan's space, `colour(b, top, basis)`, then the conversion to RGB. `colour`
     /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
     /// that every form gets its own instance of this loop and of the driver with nothing of the
     /// others in it (a form passed as a value made one instance that tested it in every block).
@@ -577,21 +568,20 @@ impl ShField {
         out: &mut [[f32; 3]],
     ) -> Result<()>
     where
-        C: Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
+        C: Fn(usize, usize, &[L]) -> [L; 3],
     {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
-            colour: &impl Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
+            colour: &impl Fn(usize, usize, &[L]) -> [L; 3],
             top: usize,
             b: usize,
             dir: [L; 3],
         ) -> [L; 3] {
             let zero = L::zero(dir[0].isa());
             let mut basis = [zero; N];
-            let mut sums = [zero; 5];
             closed_form(top, dir, &mut basis);
-            colour(b, top, &basis, &mut sums)
+            colour(b, top, &basis)
         }
         let n = self.point_count();
         self.with_lane_buffer(
@@ -621,13 +611,13 @@ impl ShField {
                                 // Above the closed forms, the recurrence on the portable lanes
                                 // (the same operations, so the same bits), its values moved over.
                                 let n = sh_count(top);
-                                let (basis, sums) = buf[..2 * n].split_at_mut(n);
+                                let basis = &mut buf[..n];
                                 let wide = &mut wide[..n];
                                 self.lane_bases[top].eval(dir.map(L::to_wide), wide);
                                 for (y, w) in basis.iter_mut().zip(wide.iter()) {
                                     *y = L::from_wide(isa, *w);
                                 }
-                                colour(b, top, basis, sums)
+                                colour(b, top, basis)
                             }
                         };
                         self.to_rgb_lanes(c)
@@ -637,17 +627,10 @@ impl ShField {
         )
     }
 
-    /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`
-    /// (`sums` is room for the band sums), from the coefficients in `form`.
+    /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`,
+    /// from the coefficients in `form`.
     #[cfg_attr(not(plf_unoptimized), inline(always))]
-    fn block_colour<L: ShLane>(
-        &self,
-        form: Form<'_>,
-        b: usize,
-        top: usize,
-        basis: &[L],
-        sums: &mut [L],
-    ) -> [L; 3] {
+    fn block_colour<L: ShLane>(&self, form: Form<'_>, b: usize, top: usize, basis: &[L]) -> [L; 3] {
         let n = basis.len();
         let st = self.stride();
         let isa = basis[0].isa();
@@ -743,9 +726,7 @@ impl ShField {
                     b,
                     top,
                     basis,
-                    sums,
                     codes,
-                    true,
                     #[inline(always)]
                     |&q| L::from_i8s(isa, q),
                 );
@@ -755,11 +736,9 @@ impl ShField {
                     b,
                     top,
                     basis,
-                    sums,
                     codes,
-                    false,
                     #[inline(always)]
-                    |&q| L::from_nibbles(isa, q),
+                    |&q| L::from_i4s(isa, q),
                 );
             }
         }
@@ -767,28 +746,19 @@ impl ShField {
     }
 
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
-    /// `ac` (`stride - 3` per block) by `decode`, which reads them as z - q with the steps of
-    /// their bands negated when `signed` ([`Ac::Bytes`]), or as codes q less the zero code.
+    /// `ac` (`stride - 3` per block) by `decode`, which reads them as z - q ([`Ac`]), with the
+    /// steps of their bands negated ([`Store::kernel_steps`]).
     #[cfg_attr(not(plf_unoptimized), inline(always))]
-    #[allow(clippy::too_many_arguments)] // a kernel's inputs as they lie in memory
     fn coded_block<L: ShLane, U>(
         &self,
         b: usize,
         top: usize,
         basis: &[L],
-        sums: &mut [L],
         codes: Coded<'_, U>,
-        signed: bool,
         decode: impl Fn(&U) -> L,
     ) -> [L; 3] {
         let isa = basis[0].isa();
         let Coded { dc, ac, plan } = codes;
-        let zero = if signed {
-            AcZero::Signed
-        } else {
-            band_sums(top, basis, sums);
-            AcZero::Codes(sums, L::splat(isa, plan.zero[1]))
-        };
         let block = b * plan.per_block;
         let dc_zero = L::splat(isa, plan.zero[0]);
         let mut colour = [L::zero(isa); 3];
@@ -808,7 +778,6 @@ impl ShField {
                 *colour = coded_dot(
                     top,
                     basis,
-                    zero,
                     #[inline(always)]
                     |l| L::from_wide(isa, steps[l]),
                     dc_zero,
@@ -831,7 +800,6 @@ impl ShField {
             *colour = coded_dot(
                 order,
                 basis,
-                zero,
                 #[inline(always)]
                 |l| L::from_wide(isa, steps[l]),
                 dc_zero,
@@ -880,8 +848,8 @@ impl ShField {
     }
 
     fn with_buffer<R>(&self, f: impl FnOnce(&mut [f32]) -> R) -> R {
-        // The basis values, their band sums and one channel's codes.
-        let n = 3 * sh_count(self.max_order);
+        // The basis values and one channel's codes.
+        let n = 2 * sh_count(self.max_order);
         if n <= STACK_BASIS {
             let mut stack = [0.0f32; STACK_BASIS];
             f(&mut stack)
@@ -891,25 +859,25 @@ impl ShField {
         }
     }
 
-    /// Room for the basis values and band sums of the largest order as lanes `L`, and for the
-    /// basis values on the portable lanes (the recurrence's, above the closed forms).
+    /// Room for the basis values of the largest order as lanes `L`, and for them on the
+    /// portable lanes (the recurrence's, above the closed forms).
     #[inline(always)]
     fn with_lane_buffer<L: Lane, R>(
         &self,
         isa: L::Isa,
         f: impl FnOnce(&mut [L], &mut [f32x8]) -> R,
     ) -> R {
-        let n = 2 * sh_count(self.max_order);
+        let n = sh_count(self.max_order);
         if self.max_order <= CLOSED_FORM_MAX_ORDER {
             // Every block's basis is in closed form, on the kernel's own stack.
             f(&mut [], &mut [])
         } else if n <= STACK_LANE_BASIS {
             let mut stack = [L::zero(isa); STACK_LANE_BASIS];
-            let mut wide = [f32x8::ZERO; STACK_LANE_BASIS / 2];
+            let mut wide = [f32x8::ZERO; STACK_LANE_BASIS];
             f(&mut stack, &mut wide)
         } else {
             let mut heap = vec![L::zero(isa); n];
-            let mut wide = vec![f32x8::ZERO; n / 2];
+            let mut wide = vec![f32x8::ZERO; n];
             f(&mut heap, &mut wide)
         }
     }
@@ -935,34 +903,12 @@ fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -
     even + odd
 }
 
-/// Per band l <= `order`, the sum of the band's basis values (in index order), into `sums[l]`.
-#[cfg_attr(not(plf_unoptimized), inline(always))]
-fn band_sums<T: Arith>(order: usize, basis: &[T], sums: &mut [T]) {
-    for (l, sum) in sums.iter_mut().enumerate().take(order + 1) {
-        let mut s = basis[l * l];
-        for &y in &basis[l * l + 1..(l + 1) * (l + 1)] {
-            s = s + y;
-        }
-        *sum = s;
-    }
-}
-
-/// How the kernel reads the codes above band 0 (see [`coded_dot`]).
-#[derive(Clone, Copy)]
-enum AcZero<'a, T> {
-    /// Codes q with the zero code given: per band, its basis sum (`sums[l]`) times the zero
-    /// code is subtracted.
-    Codes(&'a [T], T),
-    /// Codes held as z - q: nothing to subtract (their steps are negated instead).
-    Signed,
-}
-
 /// One channel of order `order` stored as codes (`dc` for band 0 as a float with zero code
-/// `dc_zero`, `ac[i]` decoded by `decode` for the i-th coefficient above it) with per-band
-/// steps `steps[l]`: the sum over bands of step_l (sum_m q Y - z sum_m Y), which is sum (q - z)
-/// step Y with one multiply by the step per band instead of per coefficient; or, for codes held
-/// as z - q ([`AcZero::Signed`]) with the steps above band 0 negated, of step_l sum_m (z - q) Y.
-/// The scalar and the lane path run the same operations, so they agree bit for bit.
+/// `dc_zero`, `ac[i]` decoded by `decode` for the i-th coefficient above it, held as z - q)
+/// with per-band steps `steps[l]`, those above band 0 negated: the sum over bands of
+/// step_l sum_m (z - q) Y, which is sum (q - z) step Y with one multiply by the step per band
+/// instead of per coefficient. The scalar and the lane path run the same operations, so they
+/// agree bit for bit.
 ///
 /// The codes and basis values of a band are read as slices of the channel's, so the loops
 /// carry no bounds check once `order` is known.
@@ -971,7 +917,6 @@ enum AcZero<'a, T> {
 fn coded_dot<T: Arith, U>(
     order: usize,
     basis: &[T],
-    zero: AcZero<'_, T>,
     steps: impl Fn(usize) -> T,
     dc_zero: T,
     dc: T,
@@ -992,10 +937,6 @@ fn coded_dot<T: Arith, U>(
         for (&y, q) in ys[1..].iter().zip(&qs[1..]) {
             band = band + decode(q) * y;
         }
-        let band = match zero {
-            AcZero::Codes(sums, z) => band - z * sums[l],
-            AcZero::Signed => band,
-        };
         acc = acc + steps(l) * band;
     }
     acc
@@ -1069,9 +1010,7 @@ impl Batch<'_> {
                 field.batch::<L, _>(
                     isa,
                     #[inline(always)]
-                    |b, top, basis: &[L], sums: &mut [L]| {
-                        field.block_colour($form, b, top, basis, sums)
-                    },
+                    |b, top, basis: &[L]| field.block_colour($form, b, top, basis),
                     cloud,
                     eye,
                     start,

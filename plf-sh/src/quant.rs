@@ -137,7 +137,7 @@ pub(crate) enum Lanes {
     F32(Vec<f32x8>),
     F16(Vec<[u16; LANES]>),
     /// Band-0 codes (three per block, one per channel) and the codes above band 0 (`stride - 3`
-    /// per block), in bytes or in nibbles (lane 2i in the low half of byte i).
+    /// per block), as z - q in bytes or in nibbles ([`Ac`]).
     Q {
         dc: Vec<[u16; LANES]>,
         ac: Ac,
@@ -151,10 +151,12 @@ pub(crate) enum Lanes {
 
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Ac {
-    /// Codes of up to 8 bits as their distance below the zero code, z - q (-128 to 127 for 8
+    /// Codes of 5 to 8 bits as their distance below the zero code, z - q (-128 to 127 for 8
     /// bits, whose zero code is 127), so that the kernel reads them as values with nothing to
     /// subtract; the padding lanes hold 0.
     Bytes(Vec<[i8; LANES]>),
+    /// 4-bit codes as z - q too (-7 to 7; zero code 7), in four-bit two's complement, two a
+    /// byte: lane 2i in the low half of byte i, lane 2i + 1 in its high half.
     Nibbles(Vec<[u8; LANES / 2]>),
 }
 
@@ -278,21 +280,20 @@ impl Store {
                         bytes[b * ac_stride + j - c - 1][lane] = q as u8;
                     }
                 }
-                let ac = if !Self::holds_signed(form) {
+                let z = i16::from(z);
+                let signed = |l: &[u8; LANES]| l.map(|q| (z - i16::from(q)) as i8);
+                let ac = if form == ShQuantize::Q4 {
                     Ac::Nibbles(
                         bytes
                             .iter()
-                            .map(|l| std::array::from_fn(|i| l[2 * i] | (l[2 * i + 1] << 4)))
+                            .map(|l| {
+                                let r = signed(l).map(|r| r.cast_unsigned() & 15);
+                                std::array::from_fn(|i| r[2 * i] | (r[2 * i + 1] << 4))
+                            })
                             .collect(),
                     )
                 } else {
-                    let z = i16::from(z);
-                    Ac::Bytes(
-                        bytes
-                            .iter()
-                            .map(|l| l.map(|q| (z - i16::from(q)) as i8))
-                            .collect(),
-                    )
+                    Ac::Bytes(bytes.iter().map(signed).collect())
                 };
                 Lanes::Q { dc, ac }
             }
@@ -492,11 +493,11 @@ impl Store {
         self.slots[first]
     }
 
-    /// Whether the codes above band 0 of `form` are held as z - q ([`Ac::Bytes`]: the code
-    /// forms of 5 to 8 bits), so that the kernel reads them with its steps of those bands
-    /// negated ([`Store::kernel_steps`]); otherwise as codes q less the zero code.
+    /// Whether the codes above band 0 of `form` are held as z - q ([`Ac::Bytes`],
+    /// [`Ac::Nibbles`]: every code form), so that the kernel reads them with its steps of those
+    /// bands negated ([`Store::kernel_steps`]).
     pub(crate) fn holds_signed(form: ShQuantize) -> bool {
-        !matches!(form, ShQuantize::F32 | ShQuantize::F16 | ShQuantize::Q4)
+        !matches!(form, ShQuantize::F32 | ShQuantize::F16)
     }
 
     /// Per channel and band, the step as the kernel multiplies by it: [`Store::steps`], with
@@ -525,7 +526,12 @@ impl Store {
                     let at = b * (st - 3) + j - c - 1;
                     match ac {
                         Ac::Bytes(a) => (self.form.zero(1) as i32 - i32::from(a[at][lane])) as u32,
-                        Ac::Nibbles(n) => u32::from((n[at][lane / 2] >> (4 * (lane % 2))) & 15),
+                        Ac::Nibbles(n) => {
+                            // The four bits as a two's complement integer (-8 to 7).
+                            let u = (n[at][lane / 2] >> (4 * (lane % 2))) & 15;
+                            let r = i32::from(u ^ 8) - 8;
+                            (self.form.zero(1) as i32 - r) as u32
+                        }
                     }
                 }
             }
