@@ -125,9 +125,14 @@ pub trait Lane:
     /// Nibbles as floats (0 to 15): lane 2i from the low half of byte i, lane 2i + 1 from its
     /// high half.
     fn from_nibbles(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
-    /// Nibbles as four-bit two's complement integers, as floats (-8 to 7), in the lanes of
-    /// [`Lane::from_nibbles`].
-    fn from_i4s(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
+    /// Of two integers h and l in -7..=7 held as one signed byte e = 16 h + l per lane, l, as
+    /// floats: the low four bits of e as a two's complement integer (-8 to 7 for any byte).
+    fn from_low_i4s(isa: Self::Isa, e: [i8; LANES]) -> Self;
+    /// Of two integers h and l in -7..=7 held as one signed byte e = 16 h + l per lane, h, as
+    /// floats: (e + 8) >> 4 (arithmetic; -8 to 8 for any byte). With [`Lane::from_low_i4s`] of
+    /// the same bytes, one load and sign extension (the compiler shares them) and two integer
+    /// operations each.
+    fn from_high_i4s(isa: Self::Isa, e: [i8; LANES]) -> Self;
     /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
     /// fields store; see [`f16_scalar`]).
     fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
@@ -293,9 +298,12 @@ impl Lane for f32x8 {
         f32x8::from_i32x8(((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even))
     }
     #[inline(always)]
-    fn from_i4s((): (), n: [u8; LANES / 2]) -> Self {
-        // u with its sign bit flipped, less 8: exact.
-        Self::from_nibbles((), n.map(|b| b ^ 0x88)) - f32x8::splat(8.0)
+    fn from_low_i4s((): (), e: [i8; LANES]) -> Self {
+        Self::from_i8s((), e.map(|e| e.wrapping_shl(4) >> 4))
+    }
+    #[inline(always)]
+    fn from_high_i4s((): (), e: [i8; LANES]) -> Self {
+        Self::from_i8s((), e.map(|e| ((i16::from(e) + 8) >> 4) as i8))
     }
     #[inline(always)]
     fn from_f16s((): (), h: [u16; LANES]) -> Self {
@@ -528,17 +536,23 @@ mod v3 {
             )
         }
         #[inline(always)]
-        fn from_i4s(simd: V3, n: [u8; LANES / 2]) -> Self {
-            let b: __m128i = cast([u64::from(u32::from_le_bytes(n)), 0]);
-            // Every byte twice, then per lane its nibble shifted to the top four bits (by 28
-            // in the even lanes, 24 in the odd) and shifted back arithmetically: as many
-            // instructions as the unsigned nibbles.
-            let x = simd
-                .avx2
-                ._mm256_cvtepu8_epi32(simd.sse2._mm_unpacklo_epi8(b, b));
-            let shift = simd.avx._mm256_setr_epi32(28, 24, 28, 24, 28, 24, 28, 24);
-            let x = simd.avx2._mm256_sllv_epi32(x, shift);
+        fn from_low_i4s(simd: V3, e: [i8; LANES]) -> Self {
+            // The bytes sign-extended, their low four bits moved to the top and back
+            // arithmetically.
+            let e: __m128i = cast([u64::from_le_bytes(e.map(i8::cast_unsigned)), 0]);
+            let x = simd.avx2._mm256_cvtepi8_epi32(e);
+            let x = simd.avx2._mm256_slli_epi32::<28>(x);
             Self::ints(simd, simd.avx2._mm256_srai_epi32::<28>(x))
+        }
+        #[inline(always)]
+        fn from_high_i4s(simd: V3, e: [i8; LANES]) -> Self {
+            // The bytes sign-extended, plus 8 (then 16 h + l + 8 with l + 8 in 1..=15), shifted
+            // arithmetically by four. (The addition in 32 bits also keeps the compiler from
+            // narrowing the shift to bytes, which x86 has no instruction for.)
+            let e: __m128i = cast([u64::from_le_bytes(e.map(i8::cast_unsigned)), 0]);
+            let x = simd.avx2._mm256_cvtepi8_epi32(e);
+            let x = simd.avx2._mm256_add_epi32(x, simd.avx._mm256_set1_epi32(8));
+            Self::ints(simd, simd.avx2._mm256_srai_epi32::<4>(x))
         }
         #[inline(always)]
         fn from_xyz(simd: V3, c: &[f32; 3 * LANES]) -> [Self; 3] {
@@ -1237,6 +1251,24 @@ mod tests {
     }
 
     #[test]
+    fn every_pair_of_4_bit_values_decodes_back_on_every_kind_of_lanes() {
+        fn on<L: Lane>(isa: L::Isa) {
+            // Every h and l in -7..=7: l from -7 to 0, then from 0 to 7.
+            for (h, first) in (-7i8..=7).flat_map(|h| [(h, -7i8), (h, 0)]) {
+                let l: [i8; LANES] = std::array::from_fn(|k| first + k as i8);
+                let e = l.map(|l| 16 * h + l);
+                assert_eq!(L::from_high_i4s(isa, e).to_array(), [f32::from(h); LANES]);
+                assert_eq!(L::from_low_i4s(isa, e).to_array(), l.map(f32::from));
+            }
+        }
+        on::<f32x8>(());
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            on::<V3Lanes>(simd);
+        }
+    }
+
+    #[test]
     fn byte_lanes_are_the_bytes_as_floats() {
         for start in (0..=255u8).step_by(8) {
             let q: [u8; LANES] = std::array::from_fn(|k| start.wrapping_add(k as u8 * 31));
@@ -1402,11 +1434,19 @@ mod tests {
                 let want: [u32; LANES] =
                     std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
                 assert_eq!(bits(L::from_nibbles(isa, n)), want);
-                let want: [u32; LANES] = std::array::from_fn(|k| {
-                    let u = (n[k / 2] >> (4 * (k % 2))) & 15;
-                    f32::from((u.cast_signed() ^ 8) - 8).to_bits()
-                });
-                assert_eq!(bits(L::from_i4s(isa, n)), want, "signed nibbles {n:?}");
+                // Pairs 16 h + l: the low four bits in two's complement, and (e + 8) >> 4.
+                let low = |e: i8| f32::from(((e.cast_unsigned() & 15).cast_signed() ^ 8) - 8);
+                let high = |e: i8| f32::from((i16::from(e) + 8) >> 4);
+                assert_eq!(
+                    bits(L::from_low_i4s(isa, r)),
+                    r.map(|e| low(e).to_bits()),
+                    "low halves of {r:?}"
+                );
+                assert_eq!(
+                    bits(L::from_high_i4s(isa, r)),
+                    r.map(|e| high(e).to_bits()),
+                    "high halves of {r:?}"
+                );
             }
             // Three sums, of values whose sum depends on the order of the additions.
             let v: [L; 3] = std::array::from_fn(|c| {

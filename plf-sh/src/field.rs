@@ -104,7 +104,7 @@ enum Form<'a> {
     /// 8-bit (or narrower, in a byte) codes above band 0, as z - q ([`Ac::Bytes`]).
     Bytes(Coded<'a, [i8; LANES]>),
     /// 4-bit codes above band 0.
-    Nibbles(Coded<'a, [u8; LANES / 2]>),
+    Nibbles(Coded<'a, [i8; LANES]>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
     Empty,
 }
@@ -490,7 +490,7 @@ impl ShField {
                 for (i, v) in ac.iter_mut().enumerate() {
                     *v = z - self.store.code(p, at + 1 + i) as f32;
                 }
-                colour[c] = coded_dot(order, basis, |l| steps[l], dc_zero, dc, ac, |&q| q);
+                colour[c] = coded_dot(order, basis, |l| steps[l], dc_zero, dc, |i| ac[i]);
                 at += count;
                 slot += full + 1;
             }
@@ -722,23 +722,30 @@ impl ShField {
                 }
             }
             Form::Bytes(codes) => {
-                colour = self.coded_block(
+                colour = self.coded_block::<L, _, 1>(
                     b,
                     top,
                     basis,
                     codes,
                     #[inline(always)]
-                    |&q| L::from_i8s(isa, q),
+                    |run, i| L::from_i8s(isa, run[i]),
                 );
             }
             Form::Nibbles(codes) => {
-                colour = self.coded_block(
+                colour = self.coded_block::<L, _, 2>(
                     b,
                     top,
                     basis,
                     codes,
+                    // Coefficients 2k and 2k + 1 from entry k.
                     #[inline(always)]
-                    |&q| L::from_i4s(isa, q),
+                    |run, i| {
+                        if i.is_multiple_of(2) {
+                            L::from_low_i4s(isa, run[i / 2])
+                        } else {
+                            L::from_high_i4s(isa, run[i / 2])
+                        }
+                    },
                 );
             }
         }
@@ -749,13 +756,13 @@ impl ShField {
     /// `ac` (`stride - 3` per block) by `decode`, which reads them as z - q ([`Ac`]), with the
     /// steps of their bands negated ([`Store::kernel_steps`]).
     #[cfg_attr(not(plf_unoptimized), inline(always))]
-    fn coded_block<L: ShLane, U>(
+    fn coded_block<L: ShLane, U, const PER: usize>(
         &self,
         b: usize,
         top: usize,
         basis: &[L],
         codes: Coded<'_, U>,
-        decode: impl Fn(&U) -> L,
+        decode: impl Fn(&[U], usize) -> L,
     ) -> [L; 3] {
         let isa = basis[0].isa();
         let Coded { dc, ac, plan } = codes;
@@ -769,12 +776,13 @@ impl ShField {
             // Every channel of the block's order (`top`, known to the compiler in an order's
             // own kernel): the block's codes and the steps sliced once, each channel's at a
             // known place in them, so no bounds check per channel.
-            let m = sh_count(top) - 1;
+            let m = (sh_count(top) - 1).div_ceil(PER);
             prefetch_run(ac, (b + STREAM_AHEAD) * 3 * m, 3 * m);
             let run = &ac[block..block + 3 * m];
             let steps = &self.store.step_lanes[..3 * (top + 1)];
             for (c, colour) in colour.iter_mut().enumerate() {
                 let steps = &steps[c * (top + 1)..(c + 1) * (top + 1)];
+                let run = &run[c * m..(c + 1) * m];
                 *colour = coded_dot(
                     top,
                     basis,
@@ -782,8 +790,8 @@ impl ShField {
                     |l| L::from_wide(isa, steps[l]),
                     dc_zero,
                     L::from_u16s(isa, dc[c]),
-                    &run[c * m..(c + 1) * m],
-                    &decode,
+                    #[inline(always)]
+                    |i| decode(run, i),
                 );
             }
             return colour;
@@ -797,6 +805,7 @@ impl ShField {
             // A channel holding the block's whole order runs `top` (known to the compiler in an
             // order's own kernel) bands.
             let order = if full >= top { top } else { full };
+            let ac = &ac[from..from + (sh_count(order) - 1).div_ceil(PER)];
             *colour = coded_dot(
                 order,
                 basis,
@@ -804,8 +813,8 @@ impl ShField {
                 |l| L::from_wide(isa, steps[l]),
                 dc_zero,
                 dc,
-                &ac[from..from + sh_count(order) - 1],
-                &decode,
+                #[inline(always)]
+                |i| decode(ac, i),
             );
         }
         colour
@@ -828,12 +837,18 @@ impl ShField {
         } else {
             usize::MAX
         };
+        // The 4-bit codes lie in pairs ([`Ac::Nibbles`]), the others one an entry.
+        let (from, per_block) = if form == ShQuantize::Q4 {
+            crate::quant::nibble_pairs(self.counts)
+        } else {
+            (from, self.stride() - 3)
+        };
         CodePlan {
             zero: [form.zero(0) as f32, form.zero(1) as f32],
             full,
             slot,
             from,
-            per_block: self.stride() - 3,
+            per_block,
             uniform,
         }
     }
@@ -904,38 +919,35 @@ fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -
 }
 
 /// One channel of order `order` stored as codes (`dc` for band 0 as a float with zero code
-/// `dc_zero`, `ac[i]` decoded by `decode` for the i-th coefficient above it, held as z - q)
-/// with per-band steps `steps[l]`, those above band 0 negated: the sum over bands of
-/// step_l sum_m (z - q) Y, which is sum (q - z) step Y with one multiply by the step per band
-/// instead of per coefficient. The scalar and the lane path run the same operations, so they
-/// agree bit for bit.
+/// `dc_zero`, `ac(i)` the i-th coefficient above it decoded, z - q) with per-band steps
+/// `steps[l]`, those above band 0 negated: the sum over bands of step_l sum_m (z - q) Y,
+/// which is sum (q - z) step Y with one multiply by the step per band instead of per
+/// coefficient. The scalar and the lane path run the same operations, so they agree bit for
+/// bit.
 ///
-/// The codes and basis values of a band are read as slices of the channel's, so the loops
-/// carry no bounds check once `order` is known.
+/// The basis values of a band are read as slices of the channel's, and `ac` by indices the
+/// compiler knows once `order` is, so the loops carry no bounds check then.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
-#[allow(clippy::too_many_arguments)] // a kernel's inner loop: its inputs as they lie in memory
-fn coded_dot<T: Arith, U>(
+fn coded_dot<T: Arith>(
     order: usize,
     basis: &[T],
     steps: impl Fn(usize) -> T,
     dc_zero: T,
     dc: T,
-    ac: &[U],
-    decode: impl Fn(&U) -> T,
+    ac: impl Fn(usize) -> T,
 ) -> T {
-    let n = sh_count(order);
-    let (basis, ac) = (&basis[..n], &ac[..n - 1]);
+    let basis = &basis[..sh_count(order)];
     // (Band 0's basis sum is its one value.)
     let mut acc = steps(0) * (dc * basis[0] - dc_zero * basis[0]);
     // (Not `1..=order`: an inclusive range's loop may be left rolled.)
     #[allow(clippy::range_plus_one)]
     for l in 1..order + 1 {
         let (lo, hi) = (l * l, (l + 1) * (l + 1));
-        let (ys, qs) = (&basis[lo..hi], &ac[lo - 1..hi - 1]);
+        let ys = &basis[lo..hi];
         // The band's first product starts its sum (not a zero it is added to).
-        let mut band = decode(&qs[0]) * ys[0];
-        for (&y, q) in ys[1..].iter().zip(&qs[1..]) {
-            band = band + decode(q) * y;
+        let mut band = ac(lo - 1) * ys[0];
+        for (k, &y) in ys.iter().enumerate().skip(1) {
+            band = band + ac(lo - 1 + k) * y;
         }
         acc = acc + steps(l) * band;
     }

@@ -155,9 +155,12 @@ pub(crate) enum Ac {
     /// bits, whose zero code is 127), so that the kernel reads them as values with nothing to
     /// subtract; the padding lanes hold 0.
     Bytes(Vec<[i8; LANES]>),
-    /// 4-bit codes as z - q too (-7 to 7; zero code 7), in four-bit two's complement, two a
-    /// byte: lane 2i in the low half of byte i, lane 2i + 1 in its high half.
-    Nibbles(Vec<[u8; LANES / 2]>),
+    /// 4-bit codes as z - q too (-7 to 7; zero code 7), two coefficients of a channel in one
+    /// signed byte per point ([`nibble_pairs`]): coefficients 2i and 2i + 1 above band 0 of a
+    /// channel, l and h, as 16 h + l in the channel's entry i (h = 0 past an odd count), so
+    /// that one load and sign extension decode both ([`Lane::from_low_i4s`],
+    /// [`Lane::from_high_i4s`]).
+    Nibbles(Vec<[i8; LANES]>),
 }
 
 /// The coefficients of a field: the codes in lane blocks with what decodes them.
@@ -190,6 +193,18 @@ fn bands_of(counts: [usize; 3]) -> Vec<usize> {
         .iter()
         .flat_map(|&n| (0..n).map(|i| (i as f64).sqrt() as usize))
         .collect()
+}
+
+/// Where each channel's pairs of 4-bit codes above band 0 start within a block's entries of
+/// [`Ac::Nibbles`], and the block's entries: ceil((count - 1) / 2) per channel.
+pub(crate) fn nibble_pairs(counts: [usize; 3]) -> ([usize; 3], usize) {
+    let mut from = [0; 3];
+    let mut at = 0;
+    for (c, &n) in counts.iter().enumerate() {
+        from[c] = at;
+        at += n.saturating_sub(1).div_ceil(2);
+    }
+    (from, at)
 }
 
 /// The index of a band's step in the per-channel, per-band step list.
@@ -283,15 +298,24 @@ impl Store {
                 let z = i16::from(z);
                 let signed = |l: &[u8; LANES]| l.map(|q| (z - i16::from(q)) as i8);
                 let ac = if form == ShQuantize::Q4 {
-                    Ac::Nibbles(
-                        bytes
-                            .iter()
-                            .map(|l| {
-                                let r = signed(l).map(|r| r.cast_unsigned() & 15);
-                                std::array::from_fn(|i| r[2 * i] | (r[2 * i + 1] << 4))
-                            })
-                            .collect(),
-                    )
+                    let (from, per_block) = nibble_pairs(counts);
+                    let mut pairs = vec![[0i8; LANES]; blocks * per_block];
+                    for b in 0..blocks {
+                        let mut a = b * ac_stride;
+                        for (c, &n) in counts.iter().enumerate() {
+                            for i in 0..n - 1 {
+                                let r = signed(&bytes[a + i]);
+                                let entry = &mut pairs[b * per_block + from[c] + i / 2];
+                                // |r| <= 7: 16 h + l lies in -119..=119.
+                                let weight = if i.is_multiple_of(2) { 1 } else { 16 };
+                                for (e, r) in entry.iter_mut().zip(r) {
+                                    *e += weight * r;
+                                }
+                            }
+                            a += n - 1;
+                        }
+                    }
+                    Ac::Nibbles(pairs)
                 } else {
                     Ac::Bytes(bytes.iter().map(signed).collect())
                 };
@@ -527,9 +551,16 @@ impl Store {
                     match ac {
                         Ac::Bytes(a) => (self.form.zero(1) as i32 - i32::from(a[at][lane])) as u32,
                         Ac::Nibbles(n) => {
-                            // The four bits as a two's complement integer (-8 to 7).
-                            let u = (n[at][lane / 2] >> (4 * (lane % 2))) & 15;
-                            let r = i32::from(u ^ 8) - 8;
+                            let (from, per_block) = nibble_pairs(self.counts);
+                            let first: usize = self.counts[..c].iter().sum();
+                            let i = j - first - 1;
+                            let e = i32::from(n[b * per_block + from[c] + i / 2][lane]);
+                            // 16 h + l with h and l in -7..=7.
+                            let r = if i.is_multiple_of(2) {
+                                ((e + 8) & 15) - 8
+                            } else {
+                                (e + 8) >> 4
+                            };
                             (self.form.zero(1) as i32 - r) as u32
                         }
                     }
@@ -608,7 +639,7 @@ impl Store {
         match self.form {
             ShQuantize::F32 => 4.0 * st,
             ShQuantize::F16 => 2.0 * st,
-            ShQuantize::Q4 => 6.0 + 0.5 * (st - 3.0),
+            ShQuantize::Q4 => 6.0 + nibble_pairs(self.counts).1 as f64,
             _ => 6.0 + (st - 3.0),
         }
     }
