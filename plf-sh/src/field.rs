@@ -103,14 +103,15 @@ enum Form<'a> {
     ),
     /// 8-bit (or narrower, in a byte) codes above band 0, as z - q ([`Ac::Bytes`]).
     Bytes(Coded<'a, [i8; LANES]>),
-    /// 4-bit codes above band 0.
+    /// 4-bit codes above band 0, two of a channel a byte, as 16 h + l ([`Ac::Nibbles`]).
     Nibbles(Coded<'a, [i8; LANES]>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
     Empty,
 }
 
-/// The codes of a code form: band 0's (three per block) and those above it (`stride - 3` per
-/// block, as `U`), with their [`CodePlan`].
+/// The codes of a code form: band 0's (three per block) and the entries `U` of those above it
+/// (`CodePlan::per_block` a block: one code an entry, or a pair of 4-bit codes), with their
+/// [`CodePlan`].
 #[derive(Clone, Copy)]
 struct Coded<'a, U> {
     dc: &'a [[u16; LANES]],
@@ -119,14 +120,14 @@ struct Coded<'a, U> {
 }
 
 /// Per channel of a code form: its full order, the index of its band-0 step, and where its
-/// codes above band 0 start within a block's; the zero codes as lanes.
+/// entries above band 0 start within a block's; the zero codes.
 #[derive(Clone, Copy)]
 struct CodePlan {
     zero: [f32; 2],
     full: [usize; 3],
     slot: [usize; 3],
     from: [usize; 3],
-    /// Codes above band 0 per point.
+    /// Entries above band 0 a block (codes, or pairs of 4-bit codes, per point).
     per_block: usize,
     /// The order of every channel when all three hold the same (their codes and steps then
     /// lie at multiples of one channel's), else `usize::MAX`.
@@ -753,8 +754,9 @@ impl ShField {
     }
 
     /// [`ShField::block_colour`] of the code forms: band 0 from `dc`, the bands above it from
-    /// `ac` (`stride - 3` per block) by `decode`, which reads them as z - q ([`Ac`]), with the
-    /// steps of their bands negated ([`Store::kernel_steps`]).
+    /// `ac` (`plan.per_block` entries a block, `PER` codes an entry) by `decode(entries, i)`,
+    /// which reads a channel's i-th code above band 0 from its entries as z - q ([`Ac`]), with
+    /// the steps of their bands negated ([`Store::kernel_steps`]).
     #[cfg_attr(not(plf_unoptimized), inline(always))]
     fn coded_block<L: ShLane, U, const PER: usize>(
         &self,

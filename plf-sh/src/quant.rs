@@ -11,9 +11,10 @@
 //!   (q - z) s in `f32`, so 0 reads as exactly 0 and the error is at most s / 2.
 //!
 //! In memory the codes stay codes: the batch kernel reads them from lane blocks (16-bit lanes
-//! for f16 and the band-0 codes, 8-bit lanes for q8 to q5, 4-bit lanes for q4) and decodes them
-//! with the lanes' own arithmetic, the single-point path with the same IEEE operations on one
-//! lane, so the two agree bit for bit and a field costs in memory what it costs on disk.
+//! for f16 and the band-0 codes, 8-bit lanes for q8 to q5, two 4-bit codes a byte for q4) and
+//! decodes them with the lanes' own arithmetic, the single-point path with the same IEEE
+//! operations on one lane, so the two agree bit for bit and a field costs in memory about what it
+//! costs on disk.
 
 use plf_core::bits::{BitReader, BitWriter};
 use plf_core::lanes::{LANES, Lane, block_count, f16_bits, f16_scalar};
@@ -136,8 +137,8 @@ pub(crate) struct Codebook {
 pub(crate) enum Lanes {
     F32(Vec<f32x8>),
     F16(Vec<[u16; LANES]>),
-    /// Band-0 codes (three per block, one per channel) and the codes above band 0 (`stride - 3`
-    /// per block), as z - q in bytes or in nibbles ([`Ac`]).
+    /// Band-0 codes (three per block, one per channel) and the codes above band 0 as z - q
+    /// ([`Ac`]: `stride - 3` bytes a block, or the pairs of 4-bit codes of [`nibble_pairs`]).
     Q {
         dc: Vec<[u16; LANES]>,
         ac: Ac,
