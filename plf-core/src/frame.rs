@@ -96,9 +96,9 @@ pub fn unit_normal(point: usize, normal: Vec3) -> Result<Vec3> {
 /// (`r = 1 / sqrt(x x + y y + z z)`, then each coordinate times `r`): one square root and one
 /// division, the arithmetic the batch lanes do ([`crate::lanes::ViewLanes`]), so that a
 /// direction below the horizon costs no more than one above it. A direction whose squared
-/// length is not a finite normal-range f32 (longer than about 1.8e19 or shorter than about
-/// 1e-19, or not finite) has no normalisation: it counts as zero, except that a direction
-/// below the horizon with no azimuth still gives (1, 0, 0).
+/// length overflows (longer than about 1.8e19), underflows to zero (shorter than about 4e-23)
+/// or is not finite has no normalisation: it counts as zero, except that a direction below the
+/// horizon whose (x, y) has no length still gives (1, 0, 0).
 #[inline]
 pub fn view_direction(local: Vec3) -> Vec3 {
     let z = if local.z > 0.0 { local.z } else { 0.0 };

@@ -136,7 +136,10 @@ pub trait Reconstructor: Sync {
         self.reconstruct_range(cloud, eye, 0, out)
     }
 
-    /// Colour of one point toward a world direction (point to eye; need not be unit length).
+    /// Colour of one point toward a world direction (point to eye; need not be unit length:
+    /// its local coordinates are normalised once, by [`view_direction`], as the batch does
+    /// `eye - position`, so that `direction = eye - position` gives the batch's colour bit for
+    /// bit).
     ///
     /// # Errors
     /// [`Error::IndexOutOfRange`], or [`Error::NonFiniteQuery`] for a non-finite direction.
