@@ -122,9 +122,6 @@ pub trait Lane:
     fn from_i8s(isa: Self::Isa, q: [i8; LANES]) -> Self;
     /// 16-bit codes as floats (0 to 65535).
     fn from_u16s(isa: Self::Isa, q: [u16; LANES]) -> Self;
-    /// Nibbles as floats (0 to 15): lane 2i from the low half of byte i, lane 2i + 1 from its
-    /// high half.
-    fn from_nibbles(isa: Self::Isa, n: [u8; LANES / 2]) -> Self;
     /// Of two integers h and l in -7..=7 held as one signed byte e = 16 h + l per lane, l, as
     /// floats: the low four bits of e as a two's complement integer (-8 to 7 for any byte).
     fn from_low_i4s(isa: Self::Isa, e: [i8; LANES]) -> Self;
@@ -287,15 +284,6 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn from_u16s((): (), q: [u16; LANES]) -> Self {
         f32x8::from_i32x8(i32x8::from_u16x8(u16x8::new(q)))
-    }
-    #[inline(always)]
-    fn from_nibbles((): (), n: [u8; LANES / 2]) -> Self {
-        let b = cast::<_, u8x16>(u64x2::new([u64::from(u32::from_le_bytes(n)), 0]));
-        // Every byte twice (lanes 2i and 2i + 1 both hold byte i), then the low nibble in the
-        // even lanes and the high nibble in the odd ones.
-        let x = i32x8::from_i16x8(i16x8::from_u8x16_low(u8x16::unpack_low(b, b)));
-        let even = i32x8::new([-1, 0, -1, 0, -1, 0, -1, 0]);
-        f32x8::from_i32x8(((x & i32x8::splat(15)) & even) | ((x >> 4u32) & !even))
     }
     #[inline(always)]
     fn from_low_i4s((): (), e: [i8; LANES]) -> Self {
@@ -518,22 +506,6 @@ mod v3 {
         #[inline(always)]
         fn from_u16s(simd: V3, q: [u16; LANES]) -> Self {
             Self::ints(simd, simd.avx2._mm256_cvtepu16_epi32(cast(q)))
-        }
-        #[inline(always)]
-        fn from_nibbles(simd: V3, n: [u8; LANES / 2]) -> Self {
-            let b: __m128i = cast([u64::from(u32::from_le_bytes(n)), 0]);
-            // Every byte twice, then per lane a shift by 0 (even lanes) or 4 (odd) and the
-            // low four bits.
-            let x = simd
-                .avx2
-                ._mm256_cvtepu8_epi32(simd.sse2._mm_unpacklo_epi8(b, b));
-            let shift = simd.avx._mm256_setr_epi32(0, 4, 0, 4, 0, 4, 0, 4);
-            let x = simd.avx2._mm256_srlv_epi32(x, shift);
-            Self::ints(
-                simd,
-                simd.avx2
-                    ._mm256_and_si256(x, simd.avx._mm256_set1_epi32(15)),
-            )
         }
         #[inline(always)]
         fn from_low_i4s(simd: V3, e: [i8; LANES]) -> Self {
@@ -1430,10 +1402,6 @@ mod tests {
                     r.map(|r| f32::from(r).to_bits()),
                     "signed bytes {r:?}"
                 );
-                let n = [b[0], b[1], b[2], b[3]];
-                let want: [u32; LANES] =
-                    std::array::from_fn(|k| f32::from((n[k / 2] >> (4 * (k % 2))) & 15).to_bits());
-                assert_eq!(bits(L::from_nibbles(isa, n)), want);
                 // Pairs 16 h + l: the low four bits in two's complement, and (e + 8) >> 4.
                 let low = |e: i8| f32::from(((e.cast_unsigned() & 15).cast_signed() ^ 8) - 8);
                 let high = |e: i8| f32::from((i16::from(e) + 8) >> 4);
