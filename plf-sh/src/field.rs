@@ -533,7 +533,7 @@ impl ShField {
             (
                 Lanes::Q {
                     dc,
-                    ac: Ac::Nibbles(ac),
+                    ac: Ac::Nibbles { pairs: ac, .. },
                 },
                 _,
             ) => Form::Nibbles(Coded {
@@ -840,11 +840,10 @@ impl ShField {
             usize::MAX
         };
         // The 4-bit codes lie in pairs ([`Ac::Nibbles`]), the others one an entry.
-        let (from, per_block) = if form == ShQuantize::Q4 {
-            crate::quant::nibble_pairs(self.counts)
-        } else {
-            (from, self.stride() - 3)
-        };
+        let (from, per_block) = self
+            .store
+            .nibble_layout()
+            .unwrap_or((from, self.stride() - 3));
         CodePlan {
             zero: [form.zero(0) as f32, form.zero(1) as f32],
             full,

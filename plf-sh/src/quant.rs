@@ -160,8 +160,13 @@ pub(crate) enum Ac {
     /// signed byte per point ([`nibble_pairs`]): coefficients 2i and 2i + 1 above band 0 of a
     /// channel, l and h, as 16 h + l in the channel's entry i (h = 0 past an odd count), so
     /// that one load and sign extension decode both ([`Lane::from_low_i4s`],
-    /// [`Lane::from_high_i4s`]).
-    Nibbles(Vec<[i8; LANES]>),
+    /// [`Lane::from_high_i4s`]). With where each channel's entries start within a block's,
+    /// and a block's entries ([`nibble_pairs`], worked out once).
+    Nibbles {
+        pairs: Vec<[i8; LANES]>,
+        from: [usize; 3],
+        per_block: usize,
+    },
 }
 
 /// The coefficients of a field: the codes in lane blocks with what decodes them.
@@ -316,7 +321,11 @@ impl Store {
                             a += n - 1;
                         }
                     }
-                    Ac::Nibbles(pairs)
+                    Ac::Nibbles {
+                        pairs,
+                        from,
+                        per_block,
+                    }
                 } else {
                     Ac::Bytes(bytes.iter().map(signed).collect())
                 };
@@ -551,11 +560,14 @@ impl Store {
                     let at = b * (st - 3) + j - c - 1;
                     match ac {
                         Ac::Bytes(a) => (self.form.zero(1) as i32 - i32::from(a[at][lane])) as u32,
-                        Ac::Nibbles(n) => {
-                            let (from, per_block) = nibble_pairs(self.counts);
+                        Ac::Nibbles {
+                            pairs,
+                            from,
+                            per_block,
+                        } => {
                             let first: usize = self.counts[..c].iter().sum();
                             let i = j - first - 1;
-                            let e = i32::from(n[b * per_block + from[c] + i / 2][lane]);
+                            let e = i32::from(pairs[b * per_block + from[c] + i / 2][lane]);
                             // 16 h + l with h and l in -7..=7.
                             let r = if i.is_multiple_of(2) {
                                 ((e + 8) & 15) - 8
@@ -637,11 +649,25 @@ impl Store {
             // Band 0 and the index; the entries are shared (and cached).
             return 8.0;
         }
-        match self.form {
-            ShQuantize::F32 => 4.0 * st,
-            ShQuantize::F16 => 2.0 * st,
-            ShQuantize::Q4 => 6.0 + nibble_pairs(self.counts).1 as f64,
+        match (self.form, self.nibble_layout()) {
+            (ShQuantize::F32, _) => 4.0 * st,
+            (ShQuantize::F16, _) => 2.0 * st,
+            (_, Some((_, per_block))) => 6.0 + per_block as f64,
             _ => 6.0 + (st - 3.0),
+        }
+    }
+
+    /// Where each channel's pairs of 4-bit codes start within a block's entries, and a block's
+    /// entries ([`nibble_pairs`]), when the codes are held so ([`Ac::Nibbles`]).
+    pub(crate) fn nibble_layout(&self) -> Option<([usize; 3], usize)> {
+        match &self.lanes {
+            Lanes::Q {
+                ac: Ac::Nibbles {
+                    from, per_block, ..
+                },
+                ..
+            } => Some((*from, *per_block)),
+            _ => None,
         }
     }
 
