@@ -1213,13 +1213,13 @@ mod tests {
 
     #[test]
     fn prefetch_runs_anywhere_in_or_out_of_range_without_a_panic() {
+        // (A prefetch changes no value, and `v` is borrowed shared: what can fail is a panic.)
         let v = [7u32; 100];
         for start in [0, 1, 50, 99, 100, 101, usize::MAX] {
             for len in [0, 1, 16, 17, 100, 101, usize::MAX] {
                 prefetch_run(&v, start, len);
             }
         }
-        assert_eq!(v, [7; 100]);
     }
 
     #[test]
