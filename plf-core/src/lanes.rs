@@ -850,6 +850,12 @@ where
 
 /// [`for_each_view_block_ahead`] on lanes `L` (made with `isa`).
 ///
+/// The blocks go two a step: the kernels of blocks b and b + 1, then the views of b + AHEAD
+/// and b + AHEAD + 1 one after the other, so that the two blocks' chains of square roots and
+/// divisions overlap each other (one chain at a time stalled the SH kernels, whose block and
+/// chain together did not fit in the processor's reorder window). Each stage still runs once
+/// per block, in the order of the blocks.
+///
 /// # Errors
 /// As [`for_each_view_block`].
 #[inline(always)]
@@ -869,7 +875,7 @@ where
     K: FnMut(usize, &S) -> [L; 3],
 {
     let mut prepare = prepare;
-    for_each_view_block_ahead_by::<AHEAD, L, S, _, K>(
+    two_stages::<AHEAD, true, L, S, _, K>(
         isa,
         cloud,
         n,
@@ -901,7 +907,7 @@ impl<L: Lane> BlockViews<'_, L> {
 }
 
 /// [`for_each_view_block_ahead_on`] with its two stages `D` blocks apart instead of
-/// [`AHEAD`] (at least 1): farther for a kernel whose first stage prefetches lines that come
+/// [`AHEAD`] (at least 2): farther for a kernel whose first stage prefetches lines that come
 /// from memory rather than from a cache, so that they arrive before the second stage reads
 /// them. Its first stage gets a block's views as [`BlockViews`], to work out only if it needs
 /// them.
@@ -917,6 +923,29 @@ pub fn for_each_view_block_ahead_by<const D: usize, L: Lane, S, P, K>(
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
+    prepare: P,
+    kernel: K,
+) -> Result<()>
+where
+    P: FnMut(usize, BlockViews<'_, L>) -> S,
+    K: FnMut(usize, &S) -> [L; 3],
+{
+    two_stages::<D, false, L, S, P, K>(isa, cloud, n, eye, start, out, prepare, kernel)
+}
+
+/// The two-stage driver, `D` blocks apart, one block a step or (`PAIRS`) two: the kernels of
+/// blocks b and b + 1, then the first stages of b + D and b + D + 1 one after the other, so
+/// that two blocks' chains of square roots and divisions overlap each other. Each stage runs
+/// once per block, in the order of the blocks, either way.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
+fn two_stages<const D: usize, const PAIRS: bool, L: Lane, S, P, K>(
+    isa: L::Isa,
+    cloud: &PointCloud,
+    n: usize,
+    eye: Vec3,
+    start: usize,
+    out: &mut [[f32; 3]],
     mut prepare: P,
     mut kernel: K,
 ) -> Result<()>
@@ -924,7 +953,7 @@ where
     P: FnMut(usize, BlockViews<'_, L>) -> S,
     K: FnMut(usize, &S) -> [L; 3],
 {
-    const { assert!(D >= 1, "the stages must be at least one block apart") };
+    const { assert!(D >= 2, "the stages must be at least two blocks apart") };
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
     let blocks = Blocks::new(isa, cloud, eye, start, end);
@@ -937,15 +966,31 @@ where
             *slot = Some(prepare(block, blocks.lazy(block)));
         }
     }
-    for block in first..last {
-        // Read in place and then overwritten: no copy of a block's state out of the ring.
+    let mut block = first;
+    // Two blocks a step, when asked: their kernels, then the first stages of the two blocks D
+    // on, one after the other.
+    while PAIRS && block + 1 < last {
+        for b in [block, block + 1] {
+            // Read in place and then overwritten: no copy of a block's state out of the ring.
+            if let Some(ready) = ring[(b - first) % D].as_ref() {
+                out.put(b, kernel(b, ready));
+            }
+        }
+        for b in [block, block + 1] {
+            if b + D < last {
+                ring[(b - first) % D] = Some(prepare(b + D, blocks.lazy(b + D)));
+            }
+        }
+        block += 2;
+    }
+    // One block a step (the last block of an odd count after pairs).
+    for block in block..last {
         let slot = &mut ring[(block - first) % D];
         if let Some(ready) = slot.as_ref() {
             out.put(block, kernel(block, ready));
         }
         if block + D < last {
-            let next = block + D;
-            *slot = Some(prepare(next, blocks.lazy(next)));
+            *slot = Some(prepare(block + D, blocks.lazy(block + D)));
         }
     }
     Ok(())
@@ -1039,7 +1084,12 @@ impl<'a, L: Lane> Blocks<'a, L> {
             start,
             end,
             first: start / LANES,
-            last: block_count(end),
+            // (No block for an empty range, which may start inside one.)
+            last: if end > start {
+                block_count(end)
+            } else {
+                start / LANES
+            },
             lo,
             pos: whole(positions),
             nrm: whole(normals),
@@ -1372,6 +1422,85 @@ mod tests {
             let positions = std::array::from_fn(|k| Vec3::from(p[k]));
             let normals = std::array::from_fn(|k| unit(Vec3::from(n[k])));
             check(positions, normals, Vec3::from(eye));
+        }
+    }
+
+    /// The two-stage driver at both distances the backends use, a block a step and two, over
+    /// every range of a cloud of 37 points (odd and even counts of blocks, ranges starting
+    /// and ending inside blocks): each block of the range prepared once and in order, each
+    /// kernel handed its own block's state once and in order, and the outputs the one-stage
+    /// driver's.
+    #[test]
+    fn the_two_stage_driver_hands_each_block_its_own_state_once_in_order() {
+        fn run<const D: usize, const PAIRS: bool>(
+            cloud: &PointCloud,
+            eye: Vec3,
+            start: usize,
+            len: usize,
+        ) {
+            let n = cloud.len();
+            let mut want = vec![[f32::NAN; 3]; len];
+            for_each_view_block(cloud, n, eye, start, &mut want, |_, v| [v.x, v.y, v.z]).unwrap();
+            let (mut prepared, mut computed) = (Vec::new(), Vec::new());
+            let mut out = vec![[f32::NAN; 3]; len];
+            two_stages::<D, PAIRS, f32x8, _, _, _>(
+                (),
+                cloud,
+                n,
+                eye,
+                start,
+                &mut out,
+                |b, views: BlockViews<'_, f32x8>| {
+                    prepared.push(b);
+                    (b, views.get())
+                },
+                |b, (own, v): &(usize, ViewLanes)| {
+                    assert_eq!(*own, b, "block {b} given block {own}'s state (D = {D})");
+                    computed.push(b);
+                    [v.x, v.y, v.z]
+                },
+            )
+            .unwrap();
+            // The blocks the range overlaps (none for an empty one).
+            let blocks: Vec<usize> = (start / LANES..block_count(start + len))
+                .filter(|_| len > 0)
+                .collect();
+            let range = format!("range {start}..{} (D = {D}, pairs {PAIRS})", start + len);
+            assert_eq!(prepared, blocks, "{range}: the blocks prepared");
+            assert_eq!(computed, blocks, "{range}: the blocks computed");
+            let bits = |v: &[[f32; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&want), "{range}: the outputs");
+        }
+        fn for_both<const D: usize>(cloud: &PointCloud, eye: Vec3, start: usize, len: usize) {
+            run::<D, false>(cloud, eye, start, len);
+            run::<D, true>(cloud, eye, start, len);
+        }
+        let n = 37;
+        let positions = (0..n)
+            .map(|p| {
+                Vec3::new(
+                    (p as f32 * 0.7).cos(),
+                    (p as f32 * 0.7).sin(),
+                    0.1 * p as f32,
+                )
+            })
+            .collect();
+        let normals = (0..n)
+            .map(|p| {
+                unit(Vec3::new(
+                    (p as f32 * 1.3).sin(),
+                    0.5,
+                    (p as f32 * 1.3).cos(),
+                ))
+            })
+            .collect();
+        let cloud = PointCloud::new(positions, normals).unwrap();
+        let eye = Vec3::new(3.0, 2.0, 1.0);
+        for start in 0..n {
+            for len in 0..=n - start {
+                for_both::<AHEAD>(&cloud, eye, start, len);
+                for_both::<4>(&cloud, eye, start, len);
+            }
         }
     }
 
