@@ -966,31 +966,24 @@ where
             *slot = Some(prepare(block, blocks.lazy(block)));
         }
     }
-    let mut block = first;
-    // Two blocks a step, when asked: their kernels, then the first stages of the two blocks D
-    // on, one after the other.
-    while PAIRS && block + 1 < last {
-        for b in [block, block + 1] {
-            // Read in place and then overwritten: no copy of a block's state out of the ring.
-            if let Some(ready) = ring[(b - first) % D].as_ref() {
-                out.put(b, kernel(b, ready));
-            }
-        }
-        for b in [block, block + 1] {
-            if b + D < last {
-                ring[(b - first) % D] = Some(prepare(b + D, blocks.lazy(b + D)));
-            }
-        }
-        block += 2;
-    }
-    // One block a step (the last block of an odd count after pairs).
-    for block in block..last {
-        let slot = &mut ring[(block - first) % D];
-        if let Some(ready) = slot.as_ref() {
+    for block in first..last {
+        let at = (block - first) % D;
+        // Read in place and then overwritten: no copy of a block's state out of the ring.
+        if let Some(ready) = ring[at].as_ref() {
             out.put(block, kernel(block, ready));
         }
-        if block + D < last {
-            *slot = Some(prepare(block + D, blocks.lazy(block + D)));
+        if !PAIRS {
+            if block + D < last {
+                ring[at] = Some(prepare(block + D, blocks.lazy(block + D)));
+            }
+        } else if (block - first) % 2 == 1 {
+            // The second block of a pair: the first stages of the two blocks D on from the
+            // pair, one after the other (with one copy of the kernel in the loop, not two).
+            for b in [block - 1, block] {
+                if b + D < last {
+                    ring[(b - first) % D] = Some(prepare(b + D, blocks.lazy(b + D)));
+                }
+            }
         }
     }
     Ok(())
