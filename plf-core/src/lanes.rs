@@ -910,7 +910,8 @@ impl<L: Lane> BlockViews<'_, L> {
 /// [`AHEAD`] (at least 2): farther for a kernel whose first stage prefetches lines that come
 /// from memory rather than from a cache, so that they arrive before the second stage reads
 /// them. Its first stage gets a block's views as [`BlockViews`], to work out only if it needs
-/// them.
+/// them. It goes one block a step (the SVD lookups, which run on it, were slower two a step:
+/// `BENCHMARKS.md`).
 ///
 /// # Errors
 /// As [`for_each_view_block`].
