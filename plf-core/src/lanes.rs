@@ -907,7 +907,7 @@ impl<L: Lane> BlockViews<'_, L> {
 }
 
 /// [`for_each_view_block_ahead_on`] with its two stages `D` blocks apart instead of
-/// [`AHEAD`] (at least 2): farther for a kernel whose first stage prefetches lines that come
+/// [`AHEAD`] (at least 1): farther for a kernel whose first stage prefetches lines that come
 /// from memory rather than from a cache, so that they arrive before the second stage reads
 /// them. Its first stage gets a block's views as [`BlockViews`], to work out only if it needs
 /// them. It goes one block a step (the SVD lookups, which run on it, were slower two a step:
@@ -954,7 +954,13 @@ where
     P: FnMut(usize, BlockViews<'_, L>) -> S,
     K: FnMut(usize, &S) -> [L; 3],
 {
-    const { assert!(D >= 2, "the stages must be at least two blocks apart") };
+    // (Two a step refill two slots of the ring at once, so they need two.)
+    const {
+        assert!(
+            D >= if PAIRS { 2 } else { 1 },
+            "the stages must be at least one block apart, two for pairs"
+        )
+    };
     crate::representation::check_range(cloud, n, eye, start, out.len())?;
     let end = start + out.len();
     let blocks = Blocks::new(isa, cloud, eye, start, end);
@@ -1419,11 +1425,11 @@ mod tests {
         }
     }
 
-    /// The two-stage driver at both distances the backends use, a block a step and two, over
-    /// every range of a cloud of 37 points (odd and even counts of blocks, ranges starting
-    /// and ending inside blocks): each block of the range prepared once and in order, each
-    /// kernel handed its own block's state once and in order, and the outputs the one-stage
-    /// driver's.
+    /// The two-stage driver at both distances the backends use, a block a step and two, and
+    /// at the least distance (one block) a block a step, over every range of a cloud of 37
+    /// points (odd and even counts of blocks, ranges starting and ending inside blocks): each
+    /// block of the range prepared once and in order, each kernel handed its own block's
+    /// state once and in order, and the outputs the one-stage driver's.
     #[test]
     fn the_two_stage_driver_hands_each_block_its_own_state_once_in_order() {
         fn run<const D: usize, const PAIRS: bool>(
@@ -1492,6 +1498,7 @@ mod tests {
         let eye = Vec3::new(3.0, 2.0, 1.0);
         for start in 0..n {
             for len in 0..=n - start {
+                run::<1, false>(&cloud, eye, start, len);
                 for_both::<AHEAD>(&cloud, eye, start, len);
                 for_both::<4>(&cloud, eye, start, len);
             }
