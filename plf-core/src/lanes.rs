@@ -131,8 +131,21 @@ pub trait Lane:
     /// operations each.
     fn from_high_i4s(isa: Self::Isa, e: [i8; LANES]) -> Self;
     /// IEEE half-precision bits as floats, for normal numbers and zeros (the only ones the
-    /// fields store; see [`f16_scalar`]).
-    fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self;
+    /// fields store; see [`f16_scalar`]): [`Lane::from_f16s_scaled_down`] times
+    /// [`F16_SCALE`].
+    #[inline(always)]
+    fn from_f16s(isa: Self::Isa, h: [u16; LANES]) -> Self {
+        Self::from_f16s_scaled_down(isa, h) * Self::splat(isa, F16_SCALE)
+    }
+    /// [`Lane::from_f16s`] without its last multiply: the half floats times 2^-112, exactly
+    /// (a normal f32 for every normal half float, a subnormal one for a subnormal). Its
+    /// product with a value times [`F16_SCALE`] is the half float's product with the value
+    /// itself, bit for bit: both factors differ from those by powers of two, exactly, so
+    /// their exact product is the same number and rounds the same way, for any value below
+    /// 2^16 in magnitude (which the scaling cannot carry past the largest float). A kernel
+    /// that scales the values its half floats multiply once (a basis three channels share)
+    /// saves a multiply per half float this way.
+    fn from_f16s_scaled_down(isa: Self::Isa, h: [u16; LANES]) -> Self;
     /// The x, y and z coordinates of the eight vectors `c` (x, y, z, x, ...) as three lanes:
     /// whole-vector loads and shuffles, not 24 inserts.
     #[inline(always)]
@@ -161,8 +174,9 @@ pub trait Lane:
     }
 }
 
-/// 2^112: moves an f16 exponent's bias (15) to an f32's (127).
-const F16_SCALE: f32 = 5.192_297e33;
+/// 2^112: moves an f16 exponent's bias (15) to an f32's (127); the factor between
+/// [`Lane::from_f16s`] and [`Lane::from_f16s_scaled_down`].
+pub const F16_SCALE: f32 = 5.192_297e33;
 
 /// The IEEE binary16 bits every f16 form stores for `v` (nearest, ties to even; the inverse of
 /// [`f16_scalar`] on what it returns): 0 for a magnitude below 2^-14, the smallest normal f16
@@ -294,10 +308,9 @@ impl Lane for f32x8 {
         Self::from_i8s((), e.map(|e| ((i16::from(e) + 8) >> 4) as i8))
     }
     #[inline(always)]
-    fn from_f16s((): (), h: [u16; LANES]) -> Self {
+    fn from_f16s_scaled_down((): (), h: [u16; LANES]) -> Self {
         let h = i32x8::from_i16x8(i16x8::new(h.map(u16::cast_signed)));
-        let bits = (h << 13) & i32x8::splat(F16_KEEP.cast_signed());
-        cast::<_, f32x8>(bits) * f32x8::splat(F16_SCALE)
+        cast::<_, f32x8>((h << 13) & i32x8::splat(F16_KEEP.cast_signed()))
     }
 }
 
@@ -313,7 +326,7 @@ mod v3 {
     use wide::bytemuck::cast;
     use wide::f32x8;
 
-    use super::{F16_KEEP, F16_SCALE, LANES, Lane};
+    use super::{F16_KEEP, LANES, Lane};
 
     /// Eight lanes in one AVX register, every operation one AVX or AVX2 instruction through
     /// the token of x86-64-v3 it carries ([`pulp::x86::V3`], which exists only on a CPU that
@@ -569,11 +582,11 @@ mod v3 {
             }
         }
         #[inline(always)]
-        fn from_f16s(simd: V3, h: [u16; LANES]) -> Self {
+        fn from_f16s_scaled_down(simd: V3, h: [u16; LANES]) -> Self {
             let (avx, avx2) = (simd.avx, simd.avx2);
             let h = avx2._mm256_slli_epi32::<13>(avx2._mm256_cvtepi16_epi32(cast(h)));
             let bits = avx2._mm256_and_si256(h, avx._mm256_set1_epi32(F16_KEEP.cast_signed()));
-            Self::from_bits(simd, bits) * Self::splat(simd, F16_SCALE)
+            Self::from_bits(simd, bits)
         }
     }
 }
@@ -1565,6 +1578,46 @@ mod tests {
                 v.map(|v| along(v.to_array()).to_bits()),
                 v.map(|v| tree(v.to_array()).to_bits())
             );
+        }
+        on::<f32x8>(());
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            on::<V3Lanes>(simd);
+        }
+    }
+    /// The half floats read without their factor, times values scaled by it, give the half
+    /// floats' own products bit for bit: for every finite half float (subnormals too), against
+    /// values from the smallest normal float to 2^16, of either sign, on every kind of lanes.
+    #[test]
+    fn scaled_down_half_floats_times_scaled_values_are_the_half_floats_products() {
+        fn on<L: Lane>(isa: L::Isa) {
+            let values = [
+                f32::MIN_POSITIVE,
+                1.0e-30,
+                1.0e-7,
+                0.282_094_8,
+                -0.488_602_5,
+                1.0,
+                -std::f32::consts::PI,
+                1234.567,
+                65535.99,
+                0.0,
+                -0.0,
+            ];
+            for base in (0..=u16::MAX).step_by(LANES) {
+                let h: [u16; LANES] = std::array::from_fn(|k| base + k as u16);
+                if h.iter().any(|&h| h & 0x7c00 == 0x7c00) {
+                    continue; // infinities and NaNs: no field holds them
+                }
+                let small = L::from_f16s_scaled_down(isa, h);
+                for &y in &values {
+                    let got = (small * L::splat(isa, y * F16_SCALE)).to_array();
+                    for (k, &h) in h.iter().enumerate() {
+                        let want = f16_scalar(h) * y;
+                        assert_eq!(got[k].to_bits(), want.to_bits(), "0x{h:04x} times {y}");
+                    }
+                }
+            }
         }
         on::<f32x8>(());
         #[cfg(target_arch = "x86_64")]

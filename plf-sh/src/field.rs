@@ -3,8 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, STREAM_AHEAD, ViewLanes, block_count, for_each_view_block_ahead_on,
-    mat3_lanes, prefetch_run,
+    F16_SCALE, LANES, Lane, LaneTask, STREAM_AHEAD, ViewLanes, block_count,
+    for_each_view_block_ahead_on, mat3_lanes, prefetch_run,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
@@ -107,6 +107,15 @@ enum Form<'a> {
     Nibbles(Coded<'a, [i8; LANES]>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
     Empty,
+}
+
+impl Form<'_> {
+    /// The factor a block's basis takes before [`ShField::block_colour`] reads this form's
+    /// coefficients against it, where it is not 1: [`F16_SCALE`] for the half floats.
+    #[inline(always)]
+    fn basis_scale(&self) -> Option<f32> {
+        matches!(self, Self::F16(_)).then_some(F16_SCALE)
+    }
 }
 
 /// The codes of a code form: band 0's (three per block) and the entries `U` of those above it
@@ -509,7 +518,11 @@ impl ShField {
         let n = sh_count(top);
         let basis = &mut buf[..n];
         self.lane_bases[top].eval([x, y, z], basis);
-        self.to_rgb_lanes(self.block_colour::<f32x8>(self.form(), b, top, basis))
+        let form = self.form();
+        if let Some(s) = form.basis_scale() {
+            basis.iter_mut().for_each(|y| *y *= f32x8::splat(s));
+        }
+        self.to_rgb_lanes(self.block_colour::<f32x8>(form, b, top, basis))
     }
 
     /// The lane blocks of the stored form.
@@ -548,7 +561,8 @@ impl ShField {
     /// worked out [`plf_core::lanes::AHEAD`] blocks earlier, so that their chain of square
     /// roots and divisions overlaps an earlier block's sums), the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
-    /// in the plan's space, `colour(b, top, basis)`, then the conversion to RGB. `colour`
+    /// in the plan's space, `colour(b, top, basis)` (the basis times `basis_scale` where the
+    /// form asks for one: [`Form::basis_scale`]), then the conversion to RGB. `colour`
     /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
     /// that every form gets its own instance of this loop and of the driver with nothing of the
     /// others in it (a form passed as a value made one instance that tested it in every block).
@@ -559,10 +573,12 @@ impl ShField {
     /// builds (`cfg(plf_unoptimized)`, `build.rs`), where inlining them all into one function
     /// made its stack frame 11 MB.
     #[cfg_attr(not(plf_unoptimized), inline(always))]
+    #[allow(clippy::too_many_arguments)] // the driver's inputs, and the form's kernel and scale
     fn batch<L: ShLane, C>(
         &self,
         isa: L::Isa,
         colour: C,
+        basis_scale: Option<f32>,
         cloud: &PointCloud,
         eye: Vec3,
         start: usize,
@@ -571,10 +587,21 @@ impl ShField {
     where
         C: Fn(usize, usize, &[L]) -> [L; 3],
     {
+        /// `basis` times `scale`, if there is one.
+        #[inline(always)]
+        fn scaled<L: ShLane>(basis: &mut [L], scale: Option<f32>) {
+            if let Some(s) = scale {
+                let s = L::splat(basis[0].isa(), s);
+                for y in basis {
+                    *y = *y * s;
+                }
+            }
+        }
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
             colour: &impl Fn(usize, usize, &[L]) -> [L; 3],
+            scale: Option<f32>,
             top: usize,
             b: usize,
             dir: [L; 3],
@@ -582,6 +609,7 @@ impl ShField {
             let zero = L::zero(dir[0].isa());
             let mut basis = [zero; N];
             closed_form(top, dir, &mut basis);
+            scaled(&mut basis, scale);
             colour(b, top, &basis)
         }
         let n = self.point_count();
@@ -603,11 +631,11 @@ impl ShField {
                         let top = usize::from(self.block_orders[b]);
                         let dir = [v.x, v.y, v.z];
                         let c = match top {
-                            0 => fixed::<L, 1>(&colour, 0, b, dir),
-                            1 => fixed::<L, 4>(&colour, 1, b, dir),
-                            2 => fixed::<L, 9>(&colour, 2, b, dir),
-                            3 => fixed::<L, 16>(&colour, 3, b, dir),
-                            4 => fixed::<L, 25>(&colour, 4, b, dir),
+                            0 => fixed::<L, 1>(&colour, basis_scale, 0, b, dir),
+                            1 => fixed::<L, 4>(&colour, basis_scale, 1, b, dir),
+                            2 => fixed::<L, 9>(&colour, basis_scale, 2, b, dir),
+                            3 => fixed::<L, 16>(&colour, basis_scale, 3, b, dir),
+                            4 => fixed::<L, 25>(&colour, basis_scale, 4, b, dir),
                             _ => {
                                 // Above the closed forms, the recurrence on the portable lanes
                                 // (the same operations, so the same bits), its values moved over.
@@ -618,6 +646,7 @@ impl ShField {
                                 for (y, w) in basis.iter_mut().zip(wide.iter()) {
                                     *y = L::from_wide(isa, *w);
                                 }
+                                scaled(basis, basis_scale);
                                 colour(b, top, basis)
                             }
                         };
@@ -678,6 +707,9 @@ impl ShField {
                     at += count;
                 }
             }
+            // The basis comes scaled by F16_SCALE (`Form::basis_scale`), once for the three
+            // channels, so the half floats are read without their multiply by it: the same
+            // products, bit for bit (`Lane::from_f16s_scaled_down`), a multiply less each.
             Form::F16(v) => {
                 for (c, &count) in self.counts.iter().enumerate() {
                     let v = &v[b * st + at..];
@@ -687,14 +719,14 @@ impl ShField {
                             n,
                             basis,
                             #[inline(always)]
-                            |k| L::from_f16s(isa, v[k]),
+                            |k| L::from_f16s_scaled_down(isa, v[k]),
                         )
                     } else {
                         channel_dot(
                             count,
                             basis,
                             #[inline(always)]
-                            |k| L::from_f16s(isa, v[k]),
+                            |k| L::from_f16s_scaled_down(isa, v[k]),
                         )
                     };
                     at += count;
@@ -1024,6 +1056,7 @@ impl Batch<'_> {
                     isa,
                     #[inline(always)]
                     |b, top, basis: &[L]| field.block_colour($form, b, top, basis),
+                    $form.basis_scale(),
                     cloud,
                     eye,
                     start,
