@@ -1031,6 +1031,22 @@ pub fn prefetch<T>(value: &T) {
 /// hardware's prefetcher follows; prefetching them measured slower).
 pub const STREAM_AHEAD: usize = 4;
 
+/// The longest run a streaming kernel prefetches per block ([`prefetch_short_run`]), bytes:
+/// sixteen cache lines. A block's longer run streams at the pace of the hardware's
+/// prefetcher, which software prefetches of its every line only slow: at a million points,
+/// SH l = 4 f16 (1,200 bytes a block) took 8.6 to 8.8 ns a point without them and 9.9 to 10.7
+/// with them, where SH l = 4 q8 (576 bytes a block) took 7.6 to 7.9 with them and 8.0 to 9.4
+/// without (BENCHMARKS.md, "Prefetches for runs of up to 1 KiB a block").
+pub const PREFETCH_RUN_MAX_BYTES: usize = 1024;
+
+/// [`prefetch_run`] for a run of at most [`PREFETCH_RUN_MAX_BYTES`]; nothing for a longer one.
+#[inline(always)]
+pub fn prefetch_short_run<T>(v: &[T], start: usize, len: usize) {
+    if len * std::mem::size_of::<T>() <= PREFETCH_RUN_MAX_BYTES {
+        prefetch_run(v, start, len);
+    }
+}
+
 /// [`prefetch`] the cache lines of `v[start .. start + len]` from the one holding `v[start]`
 /// on, one per 64 bytes, when the run lies wholly in `v` (nothing otherwise: the last runs of
 /// a stream, whose lines the runs before it have partly brought in). The last line of a run

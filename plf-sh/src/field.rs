@@ -4,7 +4,7 @@ use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
     F16_SCALE, LANES, Lane, LaneTask, STREAM_AHEAD, ViewLanes, block_count,
-    for_each_view_block_ahead_on, mat3_lanes, prefetch_run,
+    for_each_view_block_ahead_on, mat3_lanes, prefetch_run, prefetch_short_run,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
@@ -668,9 +668,10 @@ impl ShField {
         let ahead = b + STREAM_AHEAD;
         match form {
             // f32 fields stream at the memory's pace without help (their prefetches then only
-            // cost), the compact forms are ahead of the hardware's prefetcher.
+            // cost), as do the compact forms' blocks of long runs; the short ones are ahead
+            // of the hardware's prefetcher.
             Form::F32(_) => {}
-            Form::F16(v) => prefetch_run(v, ahead * st, st),
+            Form::F16(v) => prefetch_short_run(v, ahead * st, st),
             Form::Codebook(dc, index, _) => {
                 prefetch_run(dc, ahead * 3, 3);
                 prefetch_run(index, ahead, 1);
@@ -811,7 +812,7 @@ impl ShField {
             // own kernel): the block's codes and the steps sliced once, each channel's at a
             // known place in them, so no bounds check per channel.
             let m = (sh_count(top) - 1).div_ceil(PER);
-            prefetch_run(ac, (b + STREAM_AHEAD) * 3 * m, 3 * m);
+            prefetch_short_run(ac, (b + STREAM_AHEAD) * 3 * m, 3 * m);
             let run = &ac[block..block + 3 * m];
             let steps = &self.store.step_lanes[..3 * (top + 1)];
             for (c, colour) in colour.iter_mut().enumerate() {
@@ -830,7 +831,7 @@ impl ShField {
             }
             return colour;
         }
-        prefetch_run(ac, block + STREAM_AHEAD * plan.per_block, plan.per_block);
+        prefetch_short_run(ac, block + STREAM_AHEAD * plan.per_block, plan.per_block);
         for (c, colour) in colour.iter_mut().enumerate() {
             let full = plan.full[c];
             let steps = &self.store.step_lanes[plan.slot[c]..];
