@@ -271,6 +271,7 @@ pub const BACKEND: Backend = Backend {
     matrix_rows,
     bench_specs: &[
         "sh:2:2560",
+        "sh:2:2560 quantize=f16",
         "sh:2:2560 quantize=q8",
         "sh:2:2560 quantize=q4",
         "sh:3:2560",
