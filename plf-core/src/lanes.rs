@@ -1034,9 +1034,10 @@ pub const STREAM_AHEAD: usize = 4;
 /// The longest run a streaming kernel prefetches per block ([`prefetch_short_run`]), bytes:
 /// sixteen cache lines. A block's longer run streams at the pace of the hardware's
 /// prefetcher, which software prefetches of its every line only slow: at a million points,
-/// SH l = 4 f16 (1,200 bytes a block) took 8.6 to 8.8 ns a point without them and 9.9 to 10.7
-/// with them, where SH l = 4 q8 (576 bytes a block) took 7.6 to 7.9 with them and 8.0 to 9.4
-/// without (BENCHMARKS.md, "Prefetches for runs of up to 1 KiB a block").
+/// SH l = 4 f16 (1,200 bytes a block) took 8.9 to 9.1 ns a point without them and 10.1 to
+/// 11.6 with them, where SH l = 2 f16 (432 bytes) took 4.6 to 4.8 with them and 5.6 to 5.8
+/// without, and SH l = 4 q8 (576 bytes) 7.6 to 7.9 with them and 8.0 to 9.4 without
+/// (BENCHMARKS.md, "Prefetches for runs of up to 1 KiB a block").
 pub const PREFETCH_RUN_MAX_BYTES: usize = 1024;
 
 /// [`prefetch_run`] for a run of at most [`PREFETCH_RUN_MAX_BYTES`]; nothing for a longer one.
