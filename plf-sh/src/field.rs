@@ -935,21 +935,27 @@ impl ShField {
 /// One channel's dot product of its `count` coefficients (`coef(k)`, `T` is `f32` for the
 /// scalar path, one lane of each coefficient, or `f32x8` for a whole block) with basis values,
 /// summed over two independent accumulators (even and odd k) so the additions are not one
-/// dependent chain. The scalar and the lane path add in the same order, so they agree bit for
-/// bit.
+/// dependent chain, each started by its first product (not a zero it is added to, which cost
+/// two additions a channel). The scalar and the lane path add in the same order, so they agree
+/// bit for bit.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
     let n = count.min(basis.len());
-    let zero = basis[0].konst(0.0);
-    let (mut even, mut odd) = (zero, zero);
-    for k in (0..n - n % 2).step_by(2) {
-        even = even + coef(k) * basis[k];
-        odd = odd + coef(k + 1) * basis[k + 1];
+    match n {
+        0 => basis[0].konst(0.0),
+        1 => coef(0) * basis[0],
+        _ => {
+            let (mut even, mut odd) = (coef(0) * basis[0], coef(1) * basis[1]);
+            for k in (2..n - n % 2).step_by(2) {
+                even = even + coef(k) * basis[k];
+                odd = odd + coef(k + 1) * basis[k + 1];
+            }
+            if n % 2 == 1 {
+                even = even + coef(n - 1) * basis[n - 1];
+            }
+            even + odd
+        }
     }
-    if n % 2 == 1 {
-        even = even + coef(n - 1) * basis[n - 1];
-    }
-    even + odd
 }
 
 /// One channel of order `order` stored as codes (`dc` for band 0 as a float with zero code
