@@ -109,6 +109,17 @@ enum Form<'a> {
     Empty,
 }
 
+/// `basis` times `scale` ([`Form::basis_scale`]), if there is one.
+#[inline(always)]
+fn scaled<L: ShLane>(basis: &mut [L], scale: Option<f32>) {
+    if let Some(s) = scale {
+        let s = L::splat(basis[0].isa(), s);
+        for y in basis {
+            *y = *y * s;
+        }
+    }
+}
+
 impl Form<'_> {
     /// The factor a block's basis takes before [`ShField::block_colour`] reads this form's
     /// coefficients against it, where it is not 1: [`F16_SCALE`] for the half floats.
@@ -519,9 +530,7 @@ impl ShField {
         let basis = &mut buf[..n];
         self.lane_bases[top].eval([x, y, z], basis);
         let form = self.form();
-        if let Some(s) = form.basis_scale() {
-            basis.iter_mut().for_each(|y| *y *= f32x8::splat(s));
-        }
+        scaled(basis, form.basis_scale());
         self.to_rgb_lanes(self.block_colour::<f32x8>(form, b, top, basis))
     }
 
@@ -587,16 +596,6 @@ impl ShField {
     where
         C: Fn(usize, usize, &[L]) -> [L; 3],
     {
-        /// `basis` times `scale`, if there is one.
-        #[inline(always)]
-        fn scaled<L: ShLane>(basis: &mut [L], scale: Option<f32>) {
-            if let Some(s) = scale {
-                let s = L::splat(basis[0].isa(), s);
-                for y in basis {
-                    *y = *y * s;
-                }
-            }
-        }
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
