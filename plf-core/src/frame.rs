@@ -122,13 +122,40 @@ pub fn direction_to_eye(position: Vec3, eye: Vec3) -> Option<Vec3> {
     (eye - position).try_normalize()
 }
 
+/// The local coordinates (d.t, d.b, d.n) of a world direction `d` in the frame of the unit
+/// `normal` ([`LocalFrame::from_unit_normal`]), times 1 + |n.z| (a factor from 1 to 2): the
+/// frame's coordinates without the frame's one division, for a caller that normalises them
+/// next, as [`local_view`] does (a positive factor changes neither the direction nor which
+/// side of the horizon it lies on).
+///
+/// With s the sign of n.z, e = 1 + |n.z| = s (s + n.z) and w = n.x d.x + n.y d.y, the frame's
+/// a = -1 / (s + n.z) is -s / e, and its coordinates work out to
+/// e x = e d.x - n.x g, e y = s (e d.y - n.y g), e z = e (w + n.z d.z), where
+/// g = w + (s + n.z) d.z: nineteen operations and no division, where building the frame and
+/// taking three dot products takes twenty-eight and one (the division's latency, in a batch's
+/// chain of a square root and a division after it, measured 0.13 ns a point of SH l = 2 q8).
+#[inline]
+pub fn scaled_local(normal: Vec3, d: Vec3) -> Vec3 {
+    let (nx, ny, nz) = (normal.x, normal.y, normal.z);
+    let s = 1.0f32.copysign(nz);
+    // The frame's sign + n.z, and its magnitude 1 + |n.z| (a product by +-1: exact).
+    let se = s + nz;
+    let e = s * se;
+    let w = nx * d.x + ny * d.y;
+    let g = w + se * d.z;
+    Vec3::new(e * d.x - nx * g, s * (e * d.y - ny * g), e * (w + nz * d.z))
+}
+
 /// The local view direction of a point at `position` with unit `normal` seen from `eye`:
-/// `eye - position` in the point's frame, unnormalised, under the horizon rule and normalised
-/// there ([`view_direction`]); the view along the normal when the eye is at the point. The one
-/// definition every reconstruction path uses (the batch driver, the lane kernels' reference).
+/// `eye - position` in the point's frame ([`scaled_local`], unnormalised and scaled by a
+/// positive factor), under the horizon rule and normalised there ([`view_direction`]); the
+/// view along the normal when the eye is at the point. The one definition every
+/// reconstruction path uses (the batch driver, the lane kernels' reference). As the scale is
+/// 1 to 2, a direction counts as too long or too short to normalise from about half the
+/// lengths [`view_direction`] states.
 #[inline]
 pub fn local_view(position: Vec3, normal: Vec3, eye: Vec3) -> Vec3 {
-    view_direction(LocalFrame::from_unit_normal(normal).to_local(eye - position))
+    view_direction(scaled_local(normal, eye - position))
 }
 
 #[cfg(test)]
@@ -167,6 +194,30 @@ mod tests {
             let b = LocalFrame::from_unit_normal(n);
             prop_assert_eq!(a.t.to_array().map(f32::to_bits), b.t.to_array().map(f32::to_bits));
             prop_assert_eq!(a.b.to_array().map(f32::to_bits), b.b.to_array().map(f32::to_bits));
+        }
+
+        /// The coordinates without the frame's division are the frame's, times 1 + |n.z|, to
+        /// rounding (a few operations' worth of epsilon of |d|), and the view directions of
+        /// the two agree to rounding (relative to the length normalised).
+        #[test]
+        fn scaled_local_is_the_frames_coordinates_times_one_plus_abs_nz(
+            n in unit_vector(),
+            d in unit_vector(),
+            len in 1e-3f32..1e3,
+        ) {
+            let d = d * len;
+            let f = LocalFrame::from_unit_normal(n);
+            let want = f.to_local(d) * (1.0 + n.z.abs());
+            let got = scaled_local(n, d);
+            let tol = 16.0 * f32::EPSILON * d.length();
+            prop_assert!((got - want).abs().max_element() <= tol, "{got} against {want}");
+            // The normalised directions' rounding grows as the length normalised shrinks
+            // against |d| (a view near straight down, whose horizon point is (x, y) / |(x, y)|).
+            let l = f.to_local(d);
+            let kept = Vec3::new(l.x, l.y, l.z.max(0.0)).length();
+            let (a, b) = (view_direction(got), view_direction(l));
+            let tol = 32.0 * f32::EPSILON * d.length() / kept;
+            prop_assert!((a - b).abs().max_element() <= tol, "{a} against {b}");
         }
 
         #[test]

@@ -700,18 +700,19 @@ impl<L: Lane> ViewLanes<L> {
     pub fn from_parts([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
         let one = L::one(dx.isa());
         let zero = L::zero(dx.isa());
-        // LocalFrame::from_unit_normal (Duff et al.).
-        let sign = one.copysign(nz);
-        let a = -one / (sign + nz);
-        let c = nx * ny * a;
-        let (tx, ty, tz) = (one + sign * nx * nx * a, sign * c, -sign * nx);
-        let (bx, by, bz) = (c, sign + ny * ny * a, -ny);
-        // The unnormalised direction's local coordinates, normalised once under the horizon
-        // rule (frame::view_direction): (x, y, max(z, 0)) / |(x, y, max(z, 0))|, so that a
-        // block below the horizon takes the same square root and division as one above it.
-        let x = dx * tx + dy * ty + dz * tz;
-        let y = dx * bx + dy * by + dz * bz;
-        let z = dx * nx + dy * ny + dz * nz;
+        // The unnormalised direction's local coordinates in the frame of Duff et al., times
+        // 1 + |nz| (frame::scaled_local, the same operations), normalised once under the
+        // horizon rule (frame::view_direction): (x, y, max(z, 0)) / |(x, y, max(z, 0))|, so
+        // that a block below the horizon takes the same square root and division as one
+        // above it.
+        let s = one.copysign(nz);
+        let se = s + nz;
+        let e = s * se;
+        let w = nx * dx + ny * dy;
+        let g = w + se * dz;
+        let x = e * dx - nx * g;
+        let y = s * (e * dy - ny * g);
+        let z = e * (w + nz * dz);
         let up = z.simd_gt(zero).select(z, zero);
         let rcp = one / (x * x + y * y + up * up).sqrt();
         let valid = rcp.is_finite() & rcp.simd_gt(zero);

@@ -7,7 +7,7 @@ use glam::Vec3;
 #[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
-use crate::frame::{local_view, view_direction};
+use crate::frame::{local_view, scaled_local, view_direction};
 use crate::points::PointCloud;
 use crate::{Error, Result};
 
@@ -137,8 +137,8 @@ pub trait Reconstructor: Sync {
     }
 
     /// Colour of one point toward a world direction (point to eye; need not be unit length:
-    /// its local coordinates are normalised once, by [`view_direction`], as the batch does
-    /// `eye - position`, so that `direction = eye - position` gives the batch's colour bit for
+    /// its local coordinates, [`scaled_local`], are normalised once, by [`view_direction`], as
+    /// the batch does `eye - position`'s, so that `direction = eye - position` gives the batch's colour bit for
     /// bit).
     ///
     /// # Errors
@@ -161,7 +161,7 @@ pub trait Reconstructor: Sync {
                 value: direction.to_array(),
             });
         }
-        let local = cloud.frame(point).to_local(direction);
+        let local = scaled_local(cloud.normals()[point], direction);
         Ok(self.reconstruct_local(point, view_direction(local)))
     }
 }

@@ -161,10 +161,14 @@ fn eye_below_the_horizon_uses_the_horizon_point_in_the_same_azimuth() {
     let f = cloud.frame(p);
     let below = f.to_world(Vec3::new(0.6, 0.0, -0.8));
     let horizon = f.to_world(Vec3::new(1.0, 0.0, 0.0));
-    assert_eq!(
+    // The same local direction to rounding (the two world directions' trip through the frame
+    // and back rounds each by a few epsilon), so the same colour to a few epsilon of a smooth
+    // field's.
+    let (a, b) = (
         repr.reconstruct_direction(cloud, p, below).unwrap(),
-        repr.reconstruct_direction(cloud, p, horizon).unwrap()
+        repr.reconstruct_direction(cloud, p, horizon).unwrap(),
     );
+    assert!(max_diff(a, b) <= 16.0 * f32::EPSILON, "{a:?} against {b:?}");
 }
 
 /// Points with no sample, one sample, two, collinear ones and grazing ones, in one field.
