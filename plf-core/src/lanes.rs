@@ -697,7 +697,41 @@ impl<L: Lane> ViewLanes<L> {
     /// As [`ViewLanes::compute`], from the unnormalised eye directions `eye - position` and the
     /// unit normals, as lanes.
     #[inline(always)]
-    pub fn from_parts([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
+    pub fn from_parts(d: [L; 3], n: [L; 3]) -> Self {
+        RawViews::new(d, n).finish()
+    }
+
+    /// Lane `k` as a vector.
+    ///
+    /// # Panics
+    /// When `k >= LANES`.
+    #[inline]
+    pub fn lane(&self, k: usize) -> Vec3 {
+        Vec3::new(
+            self.x.to_array()[k],
+            self.y.to_array()[k],
+            self.z.to_array()[k],
+        )
+    }
+}
+
+/// A block's local view directions before their normalisation: the first of its two steps
+/// ([`RawViews::new`], then [`RawViews::finish`]), which a batch takes a step apart, so that
+/// neither's chain of dependent operations outlasts what the core can overlap with it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RawViews<L> {
+    x: L,
+    y: L,
+    z: L,
+    up: L,
+    /// |(x, y, max(z, 0))|.
+    len: L,
+}
+
+impl<L: Lane> RawViews<L> {
+    /// From the unnormalised eye directions `eye - position` and the unit normals, as lanes.
+    #[inline(always)]
+    pub(crate) fn new([dx, dy, dz]: [L; 3], [nx, ny, nz]: [L; 3]) -> Self {
         let one = L::one(dx.isa());
         let zero = L::zero(dx.isa());
         // The unnormalised direction's local coordinates in the frame of Duff et al., times
@@ -714,11 +748,21 @@ impl<L: Lane> ViewLanes<L> {
         let y = s * (e * dy - ny * g);
         let z = e * (w + nz * dz);
         let up = z.simd_gt(zero).select(z, zero);
-        let rcp = one / (x * x + y * y + up * up).sqrt();
+        let len = (x * x + y * y + up * up).sqrt();
+        Self { x, y, z, up, len }
+    }
+
+    /// The normalised directions.
+    #[inline(always)]
+    pub(crate) fn finish(self) -> ViewLanes<L> {
+        let Self { x, y, z, up, len } = self;
+        let one = L::one(x.isa());
+        let zero = L::zero(x.isa());
+        let rcp = one / len;
         let valid = rcp.is_finite() & rcp.simd_gt(zero);
         let (vx, vy, vz) = (x * rcp, y * rcp, up * rcp);
         if valid.all() {
-            return Self {
+            return ViewLanes {
                 x: vx,
                 y: vy,
                 z: vz,
@@ -727,24 +771,11 @@ impl<L: Lane> ViewLanes<L> {
         // No normalisation: straight down (rcp infinite, below the horizon) is +x, anything
         // else (the eye at the point, a length out of range) the view along the normal.
         let down = z.simd_lt(zero) & rcp.simd_gt(zero);
-        Self {
+        ViewLanes {
             x: valid.select(vx, down.select(one, zero)),
             y: valid.select(vy, zero),
             z: valid.select(vz, down.select(zero, one)),
         }
-    }
-
-    /// Lane `k` as a vector.
-    ///
-    /// # Panics
-    /// When `k >= LANES`.
-    #[inline]
-    pub fn lane(&self, k: usize) -> Vec3 {
-        Vec3::new(
-            self.x.to_array()[k],
-            self.y.to_array()[k],
-            self.z.to_array()[k],
-        )
     }
 }
 
@@ -867,8 +898,12 @@ where
 /// The blocks go two a step: the kernels of blocks b and b + 1, then the views of b + AHEAD
 /// and b + AHEAD + 1 one after the other, so that the two blocks' chains of square roots and
 /// divisions overlap each other (one chain at a time stalled the SH kernels, whose block and
-/// chain together did not fit in the processor's reorder window). Each stage still runs once
-/// per block, in the order of the blocks.
+/// chain together did not fit in the processor's reorder window). Those views are finished
+/// (a division and the normalisation) from a first step taken a pair earlier (the local
+/// coordinates and their length, to its square root), so that neither half of the chain
+/// holds up the blocks after it: SH l = 2 q8 in cache 3.45 -> 3.15 ns a point, for 4
+/// instructions a point more (BENCHMARKS.md, "The view chain in two steps"). Each stage still
+/// runs once per block, in the order of the blocks.
 ///
 /// # Errors
 /// As [`for_each_view_block`].
@@ -909,6 +944,8 @@ where
 pub struct BlockViews<'a, L: Lane> {
     blocks: &'a Blocks<'a, L>,
     block: usize,
+    /// Their first step, where a driver has taken it already.
+    raw: Option<RawViews<L>>,
 }
 
 impl<L: Lane> BlockViews<'_, L> {
@@ -916,7 +953,10 @@ impl<L: Lane> BlockViews<'_, L> {
     /// kernel).
     #[inline(always)]
     pub fn get(self) -> ViewLanes<L> {
-        self.blocks.views(self.block)
+        match self.raw {
+            Some(raw) => raw.finish(),
+            None => self.blocks.views(self.block),
+        }
     }
 }
 
@@ -950,8 +990,10 @@ where
 
 /// The two-stage driver, `D` blocks apart, one block a step or (`PAIRS`) two: the kernels of
 /// blocks b and b + 1, then the first stages of b + D and b + D + 1 one after the other, so
-/// that two blocks' chains of square roots and divisions overlap each other. Each stage runs
-/// once per block, in the order of the blocks, either way.
+/// that two blocks' chains of square roots and divisions overlap each other, from their
+/// views' first steps ([`RawViews`]) taken a pair before, and then the first steps of
+/// b + D + 2 and b + D + 3. Each stage runs once per block, in the order of the blocks,
+/// either way.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
 fn two_stages<const D: usize, const PAIRS: bool, L: Lane, S, P, K>(
@@ -987,6 +1029,15 @@ where
             *slot = Some(prepare(block, blocks.lazy(block)));
         }
     }
+    // (Pairs: the first steps of the views of the two blocks after the ring's.)
+    let mut raw: [Option<RawViews<L>>; 2] = [None, None];
+    if PAIRS {
+        for (k, slot) in raw.iter_mut().enumerate() {
+            if first + D + k < last {
+                *slot = Some(blocks.raw(first + D + k));
+            }
+        }
+    }
     for block in first..last {
         let at = (block - first) % D;
         // Read in place and then overwritten: no copy of a block's state out of the ring.
@@ -999,10 +1050,19 @@ where
             }
         } else if (block - first) % 2 == 1 {
             // The second block of a pair: the first stages of the two blocks D on from the
-            // pair, one after the other (with one copy of the kernel in the loop, not two).
+            // pair, one after the other (with one copy of the kernel in the loop, not two),
+            // from their views' first steps, taken a pair earlier; then those of the two blocks
+            // after them.
             for b in [block - 1, block] {
                 if b + D < last {
-                    ring[(b - first) % D] = Some(prepare(b + D, blocks.lazy(b + D)));
+                    let mut views = blocks.lazy(b + D);
+                    views.raw = raw[(b - first) % 2].take();
+                    ring[(b - first) % D] = Some(prepare(b + D, views));
+                }
+            }
+            for b in [block - 1, block] {
+                if b + D + 2 < last {
+                    raw[(b - first) % 2] = Some(blocks.raw(b + D + 2));
                 }
             }
         }
@@ -1129,10 +1189,10 @@ impl<'a, L: Lane> Blocks<'a, L> {
 
     /// The views of a whole block from its positions and normals.
     #[inline(always)]
-    fn views_of(&self, p: &[f32; 3 * LANES], q: &[f32; 3 * LANES]) -> ViewLanes<L> {
+    fn views_of(&self, p: &[f32; 3 * LANES], q: &[f32; 3 * LANES]) -> RawViews<L> {
         let [px, py, pz] = L::from_xyz(self.isa, p);
         let [ex, ey, ez] = self.eye_lanes;
-        ViewLanes::from_parts([ex - px, ey - py, ez - pz], L::from_xyz(self.isa, q))
+        RawViews::new([ex - px, ey - py, ez - pz], L::from_xyz(self.isa, q))
     }
 
     /// The views of block `block`: a whole block's from its chunks; a block at an end of the
@@ -1140,6 +1200,12 @@ impl<'a, L: Lane> Blocks<'a, L> {
     /// normal toward it (their views look along the normal), gathered out of line.
     #[inline(always)]
     fn views(&self, block: usize) -> ViewLanes<L> {
+        self.raw(block).finish()
+    }
+
+    /// The first step of [`Blocks::views`].
+    #[inline(always)]
+    fn raw(&self, block: usize) -> RawViews<L> {
         let at = block.wrapping_sub(self.lo);
         if let (Some(p), Some(q)) = (self.pos.get(at), self.nrm.get(at)) {
             return self.views_of(p, q);
@@ -1160,6 +1226,7 @@ impl<'a, L: Lane> Blocks<'a, L> {
         BlockViews {
             blocks: self,
             block,
+            raw: None,
         }
     }
 }
