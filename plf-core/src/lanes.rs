@@ -1200,7 +1200,12 @@ impl<'a, L: Lane> Blocks<'a, L> {
     /// normal toward it (their views look along the normal), gathered out of line.
     #[inline(always)]
     fn views(&self, block: usize) -> ViewLanes<L> {
-        self.raw(block).finish()
+        let at = block.wrapping_sub(self.lo);
+        // (Each branch finishes its own: one merge of three vectors after them, not of five.)
+        if let (Some(p), Some(q)) = (self.pos.get(at), self.nrm.get(at)) {
+            return self.views_of(p, q).finish();
+        }
+        self.edge_views(block).finish()
     }
 
     /// The first step of [`Blocks::views`].
@@ -1210,6 +1215,12 @@ impl<'a, L: Lane> Blocks<'a, L> {
         if let (Some(p), Some(q)) = (self.pos.get(at), self.nrm.get(at)) {
             return self.views_of(p, q);
         }
+        self.edge_views(block)
+    }
+
+    /// The first step of the views of a block at an end of the range.
+    #[inline(always)]
+    fn edge_views(&self, block: usize) -> RawViews<L> {
         let (p, q) = edge_block(
             self.positions,
             self.normals,
