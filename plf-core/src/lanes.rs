@@ -901,9 +901,9 @@ where
 /// chain together did not fit in the processor's reorder window). Those views are finished
 /// (a division and the normalisation) from a first step taken a pair earlier (the local
 /// coordinates and their length, to its square root), so that neither half of the chain
-/// holds up the blocks after it: SH l = 2 q8 in cache 3.45 -> 3.15 ns a point, for 4
-/// instructions a point more (BENCHMARKS.md, "The view chain in two steps"). Each stage still
-/// runs once per block, in the order of the blocks.
+/// holds up the blocks after it: SH l = 2 q8 in cache 3.74 -> 3.48 ns a point (medians),
+/// for 3.5 instructions a point more (BENCHMARKS.md, "The view chain in two steps"). Each
+/// stage still runs once per block, in the order of the blocks.
 ///
 /// # Errors
 /// As [`for_each_view_block`].
