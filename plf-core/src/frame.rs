@@ -133,7 +133,8 @@ pub fn direction_to_eye(position: Vec3, eye: Vec3) -> Option<Vec3> {
 /// e x = e d.x - n.x g, e y = s (e d.y - n.y g), e z = e (w + n.z d.z), where
 /// g = w + (s + n.z) d.z: nineteen operations and no division, where building the frame and
 /// taking three dot products takes twenty-eight and one (the division's latency, in a batch's
-/// chain of a square root and a division after it, measured 0.13 ns a point of SH l = 2 q8).
+/// chain of a square root and a division after it, measured 0.1 ns a point of SH l = 2 q8 in
+/// cache: BENCHMARKS.md, "The view chain in two steps").
 #[inline]
 pub fn scaled_local(normal: Vec3, d: Vec3) -> Vec3 {
     let (nx, ny, nz) = (normal.x, normal.y, normal.z);

@@ -716,8 +716,9 @@ impl<L: Lane> ViewLanes<L> {
 }
 
 /// A block's local view directions before their normalisation: the first of its two steps
-/// ([`RawViews::new`], then [`RawViews::finish`]), which a batch takes a step apart, so that
-/// neither's chain of dependent operations outlasts what the core can overlap with it.
+/// ([`RawViews::new`], then [`RawViews::finish`]), which the pairs driver takes a pair of
+/// blocks apart, so that neither's chain of dependent operations outlasts what the core can
+/// overlap with it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct RawViews<L> {
     x: L,

@@ -138,8 +138,8 @@ pub trait Reconstructor: Sync {
 
     /// Colour of one point toward a world direction (point to eye; need not be unit length:
     /// its local coordinates, [`scaled_local`], are normalised once, by [`view_direction`], as
-    /// the batch does `eye - position`'s, so that `direction = eye - position` gives the batch's colour bit for
-    /// bit).
+    /// the batch does those of `eye - position`, so that `direction = eye - position` gives
+    /// the batch's colour bit for bit).
     ///
     /// # Errors
     /// [`Error::IndexOutOfRange`], or [`Error::NonFiniteQuery`] for a non-finite direction.
