@@ -736,10 +736,10 @@ impl<L: Lane> RawViews<L> {
         let one = L::one(dx.isa());
         let zero = L::zero(dx.isa());
         // The unnormalised direction's local coordinates in the frame of Duff et al., times
-        // 1 + |nz| (frame::scaled_local, the same operations), normalised once under the
-        // horizon rule (frame::view_direction): (x, y, max(z, 0)) / |(x, y, max(z, 0))|, so
-        // that a block below the horizon takes the same square root and division as one
-        // above it.
+        // 1 + |nz| (frame::scaled_local, the same operations), and the length of
+        // (x, y, max(z, 0)) that `finish` divides them by under the horizon rule
+        // (frame::view_direction), so that a block below the horizon takes the same square
+        // root and division as one above it.
         let s = one.copysign(nz);
         let se = s + nz;
         let e = s * se;
