@@ -55,7 +55,9 @@ pub struct SvdField {
     /// The per-point budget rule the ranks were chosen by (recorded for `inspect`; the ranks
     /// themselves are stored).
     pub(crate) budget: Budget,
-    rgb: [[f32; 3]; 3],
+    /// The conversion from the plan's space to RGB (none for an RGB plan, whose kernels
+    /// then skip it).
+    rgb: Option<[[f32; 3]; 3]>,
 }
 
 /// The factors of a coded field (`quantize=q8|q6|q5|q4`): `codes` in the layout of
@@ -349,7 +351,7 @@ impl SvdField {
             fallbacks,
             coded,
             budget: Budget::Full,
-            rgb: plan.space().to_rgb_matrix(),
+            rgb: (plan.space() != plf_color::ColorSpace::Rgb).then(|| plan.space().to_rgb_matrix()),
         })
     }
 
@@ -693,7 +695,10 @@ impl SvdField {
 
     #[inline]
     fn to_rgb(&self, c: [f32; 3]) -> [f32; 3] {
-        plf_color::apply3(&self.rgb, c)
+        match &self.rgb {
+            Some(m) => plf_color::apply3(m, c),
+            None => c,
+        }
     }
 
     #[inline]
@@ -799,7 +804,7 @@ impl Factors for &CodedFactors {
 /// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
 /// `f` >= 0 and truncation equals the scalar conversion).
 #[inline(always)]
-fn nearest_cells<L: Lane>(x: L, count: usize) -> [usize; LANES] {
+fn nearest_cells<L: Lane>(x: L, count: u32) -> [usize; LANES] {
     let isa = x.isa();
     let f = (x + L::one(isa)) * L::splat(isa, 0.5) * L::splat(isa, count as f32);
     let top = L::splat(isa, (count - 1) as f32);
@@ -845,14 +850,13 @@ impl SvdField {
         b: usize,
         views: BlockViews<'_, L>,
     ) -> Prepared {
-        let (m, n) = (self.rows as usize, self.cols as usize);
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
         let mut cells = [(0usize, 0usize, 0usize); LANES];
         if ranked != 0 {
             // A block without a ranked point needs no view directions.
             let v = views.get();
-            let (i, j) = (nearest_cells(v.y, m), nearest_cells(v.x, n));
+            let (i, j) = (nearest_cells(v.y, self.rows), nearest_cells(v.x, self.cols));
             // The points of rank zero add nothing to the block's count of triplets.
             let mut first = self.firsts[b];
             let mut todo = ranked;
@@ -910,7 +914,10 @@ impl SvdField {
             );
         }
         let [r, g, bl] = [0, 1, 2].map(|c| mean[c] + L::new(isa, sums[c]));
-        mat3_lanes(&self.rgb, [r, g, bl])
+        match &self.rgb {
+            Some(m) => mat3_lanes(m, [r, g, bl]),
+            None => [r, g, bl],
+        }
     }
 
     /// The batch kernel for bilinear lookup: the eight points of block `b`, lane by lane.
