@@ -23,6 +23,10 @@
 //! RAYON_NUM_THREADS=1 valgrind --tool=cachegrind --cache-sim=no \
 //!     target/release/examples/svd_probe q8 2
 //! ```
+//!
+//! The same two runs under `valgrind --tool=callgrind --dump-instr=yes
+//! --callgrind-out-file=FILE` and `tools/instr-classes.py FILE0 FILE2 81920` split those
+//! instructions by how often each runs a point (once a block, once a ranked point, ...).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 #[path = "../benches/common/mod.rs"]
