@@ -18,14 +18,28 @@ import sys
 
 
 def self_costs(path):
-    """Self cost (Ir) per instruction address of a callgrind output with --dump-instr=yes."""
+    """Self cost (Ir) per (object, instruction address) of a callgrind output with
+    --dump-instr=yes: the object too, since a shared library's addresses overlap the
+    program's."""
     cost = collections.Counter()
     names = None
     pos = []
     after_calls = False
+    objects = {}
+    obj = ""
     with open(path) as f:
         for line in f:
             line = line.rstrip("\n")
+            if line.startswith(("ob=", "cob=")):
+                # "ob=(n) name" defines object n, "ob=(n)" refers to it again; "cob=" names
+                # a called function's object (and may be where it is first defined).
+                called, rest = line.startswith("cob="), line.partition("=")[2]
+                ref, _, name = rest.partition(" ")
+                if name:
+                    objects[ref] = name
+                if not called:
+                    obj = objects.get(ref, ref)
+                continue
             if line.startswith("positions:"):
                 names = line.split()[1:]
                 pos = [0] * len(names)
@@ -52,7 +66,7 @@ def self_costs(path):
             if after_calls:
                 after_calls = False
                 continue
-            cost[pos[0]] += count
+            cost[(obj, pos[0])] += count
     return cost
 
 
@@ -60,20 +74,22 @@ def main():
     if len(sys.argv) != 4:
         sys.exit(__doc__)
     before, after, points = self_costs(sys.argv[1]), self_costs(sys.argv[2]), float(sys.argv[3])
-    groups = collections.defaultdict(lambda: [0.0, 0])
-    for addr, count in after.items():
-        rate = (count - before.get(addr, 0)) / points
+    groups = collections.defaultdict(lambda: [0.0, 0, collections.Counter()])
+    for (obj, addr), count in after.items():
+        rate = (count - before.get((obj, addr), 0)) / points
         if rate < 0.005:
             continue
         g = groups[round(rate, 2)]
         g[0] += rate
         g[1] += 1
+        g[2][obj.rsplit("/", 1)[-1]] += 1
     total = sum(g[0] for g in groups.values())
-    print("| runs a point | instructions a point | instructions a run |")
-    print("|---:|---:|---:|")
-    for per_point, distinct in sorted(groups.values(), key=lambda g: -g[0]):
-        print(f"| {per_point / distinct:.3f} | {per_point:.1f} | {distinct} |")
-    print(f"| all | {total:.1f} | |")
+    print("| runs a point | instructions a point | instructions a run | object |")
+    print("|---:|---:|---:|---|")
+    for per_point, distinct, objs in sorted(groups.values(), key=lambda g: -g[0]):
+        names = ", ".join(name for name, _ in objs.most_common())
+        print(f"| {per_point / distinct:.3f} | {per_point:.1f} | {distinct} | {names} |")
+    print(f"| all | {total:.1f} | | |")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@
 //! 16 samples per point, as the `svd_fit` bench; ranks 3.2 per point on average, in every
 //! point), then reconstructs all of it toward one eye `10 * ROUNDS` times on the lanes
 //! `dispatch` picks (`PLF_SIMD=portable` for the portable ones) and prints the fastest round's
-//! ns per point. With `sparse`, the field has the ranks of the fitted sphere that `plf-eval
+//! ns per point (`PLF_PROBE_LOOKUP=bilinear`: with the bilinear lookup instead of the
+//! nearest). With `sparse`, the field has the ranks of the fitted sphere that `plf-eval
 //! bench` tiles instead: about two points in three of rank zero (mean only), the others of
 //! rank 2 or 3 in one to three channels, in runs as there (see `sparse`), with made-up factors
 //! (before the commit after dafaa5f: one point in five ranked, scattered, in every channel,
@@ -66,6 +67,11 @@ fn main() {
         }
         _ => panic!("{usage}"),
     };
+    // PLF_PROBE_LOOKUP=bilinear: the same field with the bilinear lookup.
+    let mut field = field;
+    if std::env::var("PLF_PROBE_LOOKUP").as_deref() == Ok("bilinear") {
+        field.set_lookup(Lookup::Bilinear);
+    }
     let n = cloud.len();
     let mut out = vec![[0.0f32; 3]; n];
     let mut best = f64::INFINITY;

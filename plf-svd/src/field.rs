@@ -3,8 +3,7 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    BlockViews, LANES, Lane, LaneTask, ViewLanes, for_each_view_block_ahead_by,
-    for_each_view_block_on, mat3_lanes, prefetch,
+    BlockViews, LANES, Lane, LaneTask, for_each_view_block_ahead_by, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -745,6 +744,22 @@ struct Prepared {
     cells: [(usize, usize, usize); LANES],
 }
 
+/// What the first stage of a bilinear-lookup batch hands the second for one block.
+struct PreparedBilinear<L> {
+    /// Bit k set when lane k has a non-zero rank.
+    ranked: u32,
+    /// Per ranked lane, the offsets of its row i0 of U and its column j0 of Sigma V^T (its
+    /// first triplet the second stage adds up again, as it goes through the block).
+    cells: [(usize, usize); LANES],
+    /// Per ranked lane, 1 when its row i1 is the next one (i1 = i0 + 1, not the last row
+    /// again), plus 2 when its column j1 is: its row i1 and column j1 lie as many runs of K
+    /// values on. (Offsets of all four would make the hand-over too large to be moved without
+    /// a call to `memcpy`.)
+    steps: [u8; LANES],
+    /// Per lane, the weights of its second column and of its second row.
+    weights: [L; 2],
+}
+
 /// A field's factors as its lookups read them, one type per stored form, so that a kernel is
 /// made for each form with no test of the form inside it.
 trait Factors: Copy {
@@ -815,6 +830,29 @@ fn nearest_cells<L: Lane>(x: L, count: u32) -> [usize; LANES] {
         *o = c as usize;
     }
     out
+}
+
+/// [`bilinear_cells`] of eight coordinates, with the same arithmetic per lane (`x` finite):
+/// each lane's first and second cell, and the second's weight.
+#[inline(always)]
+fn bilinear_cells_lanes<L: Lane>(x: L, count: u32) -> ([usize; LANES], [usize; LANES], L) {
+    let isa = x.isa();
+    let half = L::splat(isa, 0.5);
+    let f = (x + L::one(isa)) * half * L::splat(isa, count as f32) - half;
+    // As `f32::clamp`: below zero zero, above the top the top, else itself (so -0 stays -0).
+    let (zero, top) = (L::zero(isa), L::splat(isa, (count - 1) as f32));
+    let f = f.simd_lt(zero).select(zero, f);
+    let f = f.simd_gt(top).select(top, f);
+    let cells = f.trunc_to_i32s();
+    let last = count as usize - 1;
+    let (mut first, mut second, mut at) = ([0usize; LANES], [0usize; LANES], [0.0f32; LANES]);
+    // (A plain loop: `map` may be left as a call in the kernel.)
+    for k in 0..LANES {
+        first[k] = cells[k] as usize;
+        second[k] = (first[k] + 1).min(last);
+        at[k] = first[k] as f32;
+    }
+    (first, second, f - L::new(isa, at))
 }
 
 /// Eight floats from `at`.
@@ -920,18 +958,113 @@ impl SvdField {
         }
     }
 
-    /// The batch kernel for bilinear lookup: the eight points of block `b`, lane by lane.
+    /// The first stage of the bilinear-lookup batch for block `b`: its lanes' two columns and
+    /// two rows and their weights, and for its ranked lanes the offsets of those rows and
+    /// columns, prefetched. Every lane needs its weights, so every block its views.
     #[inline(always)]
-    fn eval_block_bilinear<L: Lane>(&self, b: usize, v: ViewLanes<L>) -> [L; 3] {
+    fn prepare_block_bilinear<L: Lane, F: Factors>(
+        &self,
+        factors: F,
+        b: usize,
+        views: BlockViews<'_, L>,
+    ) -> PreparedBilinear<L> {
+        let v = views.get();
+        let (j0, j1, wu) = bilinear_cells_lanes(v.x, self.cols);
+        let (i0, i1, wv) = bilinear_cells_lanes(v.y, self.rows);
         let base = b * LANES;
-        let lanes = LANES.min(self.means.len().saturating_sub(base));
-        let mut out = [[0.0f32; LANES]; 3];
-        for k in 0..lanes {
-            set_lane(&mut out, k, self.eval_bilinear(base + k, v.lane(k)));
+        let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
+        let mut cells = [(0usize, 0usize); LANES];
+        let mut steps = [0u8; LANES];
+        if ranked != 0 {
+            let mut first = self.firsts[b];
+            let mut todo = ranked;
+            while todo != 0 {
+                let k = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let (row0, col0) = self.cell_offsets(base + k, first, i0[k], j0[k]);
+                let total = self.total(base + k);
+                let (di, dj) = (i1[k] - i0[k], j1[k] - j0[k]);
+                let (row1, col1) = (row0 + di * total, col0 + dj * total);
+                factors.prefetch(row0, col0, total.min(LANES), first);
+                factors.prefetch(row1, col1, total.min(LANES), first);
+                cells[k] = (row0, col0);
+                steps[k] = (di + 2 * dj) as u8;
+                first += total;
+            }
         }
-        let isa = v.x.isa();
-        let [r, g, b] = out;
-        [L::new(isa, r), L::new(isa, g), L::new(isa, b)]
+        PreparedBilinear {
+            ranked,
+            cells,
+            steps,
+            weights: [wu, wv],
+        }
+    }
+
+    /// The second stage: the four cells of each point of block `b` (its mean plus, for a
+    /// ranked point, [`SvdField::sums_on`] at each), mixed by its weights in the lanes: the
+    /// scalar path's operations lane by lane, so the batch and the single-point call agree
+    /// bit for bit.
+    #[inline(always)]
+    fn eval_block_bilinear<L: Lane, F: Factors>(
+        &self,
+        isa: L::Isa,
+        factors: F,
+        b: usize,
+        prepared: &PreparedBilinear<L>,
+    ) -> [L; 3] {
+        let mean = self.mean_lanes::<L>(isa, b);
+        let [wu, wv] = prepared.weights;
+        let one = L::one(isa);
+        let (nu, nv) = (one - wu, one - wv);
+        // Every lane as a point of rank zero first: its four cells its mean plus the zeros
+        // `sums_on` gives such a point. (Plain loops: `map` may be left as a call in the
+        // kernel.)
+        let zero = L::zero(isa);
+        let mut mixed = mean;
+        for (mixed, &mean) in mixed.iter_mut().zip(&mean) {
+            let m = mean + zero;
+            *mixed = (m * nu + m * wu) * nv + (m * nu + m * wu) * wv;
+        }
+        let mut todo = prepared.ranked;
+        if todo != 0 {
+            // Then each ranked lane from its cells (i0, j0), (i0, j1), (i1, j0), (i1, j1),
+            // mixed by the same operations one lane at a time.
+            let mut lanes = [[0.0f32; LANES]; 3];
+            for (lanes, mixed) in lanes.iter_mut().zip(&mixed) {
+                *lanes = mixed.to_array();
+            }
+            let (wu, wv) = (wu.to_array(), wv.to_array());
+            // The points of rank zero add nothing to the block's count of triplets.
+            let mut first = self.firsts[b];
+            while todo != 0 {
+                let k = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let p = b * LANES + k;
+                let total = self.total(p);
+                let ((row0, col0), step) = (prepared.cells[k], usize::from(prepared.steps[k]));
+                let (row1, col1) = (row0 + (step & 1) * total, col0 + (step >> 1) * total);
+                let mean = self.means[p];
+                let cell = |row, col| {
+                    let sum = self.sums_on::<L, F>(isa, factors, p, row, col, first);
+                    [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
+                };
+                let (a, bb) = (cell(row0, col0), cell(row0, col1));
+                let (c, d) = (cell(row1, col0), cell(row1, col1));
+                let (u, v) = (wu[k], wv[k]);
+                for (ch, lanes) in lanes.iter_mut().enumerate() {
+                    lanes[k] = (a[ch] * (1.0 - u) + bb[ch] * u) * (1.0 - v)
+                        + (c[ch] * (1.0 - u) + d[ch] * u) * v;
+                }
+                first += total;
+            }
+            for (mixed, lanes) in mixed.iter_mut().zip(lanes) {
+                *mixed = L::new(isa, lanes);
+            }
+        }
+        match &self.rgb {
+            Some(m) => mat3_lanes(m, mixed),
+            None => mixed,
+        }
     }
 }
 
@@ -1001,7 +1134,6 @@ impl Batch<'_> {
             start,
             out,
         } = self;
-        let n = field.means.len();
         /// The nearest-lookup batch on the factors of one stored form.
         #[inline(always)]
         fn nearest<L: Lane, F: Factors>(
@@ -1025,21 +1157,40 @@ impl Batch<'_> {
                 |b, cells| field.eval_block_nearest(isa, factors, b, cells),
             )
         }
-        match field.lookup {
-            Lookup::Nearest => match &field.coded {
-                None => nearest::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out),
-                Some(q) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
-            },
-            Lookup::Bilinear => for_each_view_block_on(
+        /// The bilinear-lookup batch on the factors of one stored form.
+        #[inline(always)]
+        fn bilinear<L: Lane, F: Factors>(
+            field: &SvdField,
+            factors: F,
+            isa: L::Isa,
+            cloud: &PointCloud,
+            (eye, start): (Vec3, usize),
+            out: &mut [[f32; 3]],
+        ) -> Result<()> {
+            for_each_view_block_ahead_by::<PREFETCH_AHEAD, L, _, _, _>(
                 isa,
                 cloud,
-                n,
+                field.means.len(),
                 eye,
                 start,
                 out,
                 #[inline(always)]
-                |b, v: ViewLanes<L>| field.eval_block_bilinear(b, v),
-            ),
+                |b, views: BlockViews<'_, L>| field.prepare_block_bilinear(factors, b, views),
+                #[inline(always)]
+                |b, prepared| field.eval_block_bilinear(isa, factors, b, prepared),
+            )
+        }
+        match (field.lookup, &field.coded) {
+            (Lookup::Nearest, None) => {
+                nearest::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out)
+            }
+            (Lookup::Nearest, Some(q)) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
+            (Lookup::Bilinear, None) => {
+                bilinear::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out)
+            }
+            (Lookup::Bilinear, Some(q)) => {
+                bilinear::<L, _>(field, q, isa, cloud, (eye, start), out)
+            }
         }
     }
 }
@@ -1157,10 +1308,19 @@ impl Representation for SvdField {
             k += total;
         }
         // Every point's mean (12) and, per block of eight, its mask of ranked points (1) and
-        // its first triplet (8); a ranked point's ranks (6), and its row of U and column of
-        // Sigma V^T (2 K floats; in a coded form, 2 K codes, a byte each in memory whatever the
-        // form's width, and K weights).
-        let factors = if self.coded.is_some() { 6.0 } else { 8.0 };
+        // its first triplet (8); a ranked point's ranks (6), and its rows of U and columns of
+        // Sigma V^T, one of each for the nearest lookup and two for bilinear (2 K or 4 K
+        // floats; in a coded form as many codes, a byte each in memory whatever the form's
+        // width, and K weights).
+        let runs = match self.lookup {
+            Lookup::Nearest => 2.0,
+            Lookup::Bilinear => 4.0,
+        };
+        let factors = if self.coded.is_some() {
+            runs + 4.0
+        } else {
+            4.0 * runs
+        };
         Some(12.0 + 9.0 / LANES as f64 + (6.0 * ranked + factors * k) / n)
     }
 }
@@ -1174,6 +1334,11 @@ mod tests {
     /// runs more than once), its second block of eight of rank zero only (a block whose views
     /// the nearest batch skips), a partial last block, and its cloud.
     fn field(points: usize, lookup: Lookup) -> (SvdField, PointCloud) {
+        field_in(points, lookup, ColorSpace::Yiq)
+    }
+
+    /// [`field`] with its channels in `space` (RGB: kernels without a colour matrix).
+    fn field_in(points: usize, lookup: Lookup, space: ColorSpace) -> (SvdField, PointCloud) {
         let (m, n) = (6usize, 5usize);
         let ranks: Vec<[u16; 3]> = (0..points)
             .map(|p| match p {
@@ -1196,7 +1361,7 @@ mod tests {
             n as u32,
             Truncation::Fixed { k: 4 },
             lookup,
-            ChannelPlan::new(ColorSpace::Yiq, [4, 3, 4]),
+            ChannelPlan::new(space, [4, 3, 4]),
             means,
             ranks,
             data,
@@ -1218,11 +1383,18 @@ mod tests {
         (f, PointCloud::new(positions, normals).unwrap())
     }
 
+    /// Both lookups, each on a field in YIQ (a colour matrix) and in RGB (none).
+    fn lookups_and_spaces() -> impl Iterator<Item = (Lookup, ColorSpace)> {
+        [Lookup::Nearest, Lookup::Bilinear]
+            .into_iter()
+            .flat_map(|l| [ColorSpace::Yiq, ColorSpace::Rgb].map(|s| (l, s)))
+    }
+
     #[test]
     fn both_kinds_of_lanes_give_the_same_bits() {
         use plf_core::lanes::{LaneIsa, dispatch_on};
-        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
-            let (f32_field, cloud) = field(37, lookup);
+        for (lookup, space) in lookups_and_spaces() {
+            let (f32_field, cloud) = field_in(37, lookup, space);
             for f in SvdQuantize::ALL.map(|q| f32_field.quantized(q).unwrap()) {
                 for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
                     let run = |isa| {
@@ -1243,7 +1415,7 @@ mod tests {
                     assert_eq!(
                         run(LaneIsa::Portable),
                         run(LaneIsa::X86V3),
-                        "{lookup:?}, {}",
+                        "{lookup:?}, {space:?}, {}",
                         f.describe()
                     );
                 }
@@ -1253,8 +1425,8 @@ mod tests {
 
     #[test]
     fn lane_kernels_equal_the_scalar_path_bit_for_bit_for_every_range() {
-        for lookup in [Lookup::Nearest, Lookup::Bilinear] {
-            let (f, cloud) = field(37, lookup);
+        for (lookup, space) in lookups_and_spaces() {
+            let (f, cloud) = field_in(37, lookup, space);
             for eye in [
                 Vec3::new(3.0, 2.0, 1.0),
                 Vec3::new(-0.2, 0.1, -4.0),
@@ -1276,7 +1448,7 @@ mod tests {
                         assert_eq!(
                             c.map(f32::to_bits),
                             want[start + k],
-                            "{lookup:?}, eye {eye}, range {start}+{len}, point {}",
+                            "{lookup:?}, {space:?}, eye {eye}, range {start}+{len}, point {}",
                             start + k
                         );
                     }
@@ -1575,7 +1747,7 @@ mod tests {
     }
 
     #[test]
-    fn bytes_read_per_point_count_what_a_nearest_lookup_reads() {
+    fn bytes_read_per_point_count_what_each_lookup_reads() {
         let ranks = vec![
             [2, 0, 1],
             [0; 3],
@@ -1605,6 +1777,16 @@ mod tests {
         let f32_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 2.0 * 4.0 * 4.0) / 8.0;
         assert_eq!(f.bytes_read_per_point(), Some(f32_bytes));
         let q8_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 4.0 * (2.0 + 4.0)) / 8.0;
+        for q in &SvdQuantize::ALL[1..] {
+            let g = f.quantized(*q).unwrap();
+            assert_eq!(g.bytes_read_per_point(), Some(q8_bytes), "{q:?}");
+        }
+        // Bilinear: two rows and two columns, 2 x 8 floats, or 2 x 8 codes and 4 weights.
+        let mut f = f;
+        f.set_lookup(Lookup::Bilinear);
+        let f32_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 2.0 * 8.0 * 4.0) / 8.0;
+        assert_eq!(f.bytes_read_per_point(), Some(f32_bytes));
+        let q8_bytes = (8.0 * 12.0 + 9.0 + 12.0 + 2.0 * 8.0 + 4.0 * 4.0) / 8.0;
         for q in &SvdQuantize::ALL[1..] {
             let g = f.quantized(*q).unwrap();
             assert_eq!(g.bytes_read_per_point(), Some(q8_bytes), "{q:?}");
