@@ -1087,19 +1087,51 @@ impl Reconstructor for SvdField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        plf_core::lanes::dispatch(Batch {
-            field: self,
-            cloud,
-            eye,
-            start,
-            out,
-        })
+        self.dispatch_batch(plf_core::lanes::lane_isa(), cloud, eye, start, out)
     }
 }
 
-/// One batch of [`SvdField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
-/// best lanes of the CPU.
-struct Batch<'a> {
+impl SvdField {
+    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per lookup, so
+    /// that each lookup's kernels are compiled apart (the nearest one lost registers to the
+    /// bilinear one's beside it).
+    fn dispatch_batch(
+        &self,
+        isa: plf_core::lanes::LaneIsa,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        use plf_core::lanes::dispatch_on;
+        match self.lookup {
+            Lookup::Nearest => dispatch_on(
+                isa,
+                Batch::<false> {
+                    field: self,
+                    cloud,
+                    eye,
+                    start,
+                    out,
+                },
+            ),
+            Lookup::Bilinear => dispatch_on(
+                isa,
+                Batch::<true> {
+                    field: self,
+                    cloud,
+                    eye,
+                    start,
+                    out,
+                },
+            ),
+        }
+    }
+}
+
+/// One batch of [`SvdField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
+/// the best lanes of the CPU: of the bilinear lookup when `BILINEAR`, else of the nearest.
+struct Batch<'a, const BILINEAR: bool> {
     field: &'a SvdField,
     cloud: &'a PointCloud,
     eye: Vec3,
@@ -1107,7 +1139,7 @@ struct Batch<'a> {
     out: &'a mut [[f32; 3]],
 }
 
-impl LaneTask for Batch<'_> {
+impl<const BILINEAR: bool> LaneTask for Batch<'_, BILINEAR> {
     type Output = Result<()>;
 
     #[inline(always)]
@@ -1122,9 +1154,9 @@ impl LaneTask for Batch<'_> {
     }
 }
 
-impl Batch<'_> {
-    /// The batch on lanes `L`; the lookup and the stored form are chosen once per batch, so
-    /// each kernel is monomorphised on its own.
+impl<const BILINEAR: bool> Batch<'_, BILINEAR> {
+    /// The batch on lanes `L`; the stored form is chosen once per batch, so each kernel is
+    /// monomorphised on its own.
     #[inline(always)]
     fn run_on<L: Lane>(self, isa: L::Isa) -> Result<()> {
         let Self {
@@ -1180,17 +1212,15 @@ impl Batch<'_> {
                 |b, prepared| field.eval_block_bilinear(isa, factors, b, prepared),
             )
         }
-        match (field.lookup, &field.coded) {
-            (Lookup::Nearest, None) => {
+        match (BILINEAR, &field.coded) {
+            (false, None) => {
                 nearest::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out)
             }
-            (Lookup::Nearest, Some(q)) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
-            (Lookup::Bilinear, None) => {
+            (false, Some(q)) => nearest::<L, _>(field, q, isa, cloud, (eye, start), out),
+            (true, None) => {
                 bilinear::<L, _>(field, Floats(&field.data), isa, cloud, (eye, start), out)
             }
-            (Lookup::Bilinear, Some(q)) => {
-                bilinear::<L, _>(field, q, isa, cloud, (eye, start), out)
-            }
+            (true, Some(q)) => bilinear::<L, _>(field, q, isa, cloud, (eye, start), out),
         }
     }
 }
@@ -1392,21 +1422,14 @@ mod tests {
 
     #[test]
     fn both_kinds_of_lanes_give_the_same_bits() {
-        use plf_core::lanes::{LaneIsa, dispatch_on};
+        use plf_core::lanes::LaneIsa;
         for (lookup, space) in lookups_and_spaces() {
             let (f32_field, cloud) = field_in(37, lookup, space);
             for f in SvdQuantize::ALL.map(|q| f32_field.quantized(q).unwrap()) {
                 for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(-0.2, 0.1, -4.0)] {
                     let run = |isa| {
                         let mut out = vec![[f32::NAN; 3]; 33];
-                        let batch = Batch {
-                            field: &f,
-                            cloud: &cloud,
-                            eye,
-                            start: 3,
-                            out: &mut out,
-                        };
-                        dispatch_on(isa, batch).unwrap();
+                        f.dispatch_batch(isa, &cloud, eye, 3, &mut out).unwrap();
                         out.iter()
                             .flatten()
                             .map(|v| v.to_bits())
