@@ -109,6 +109,27 @@ enum Form<'a> {
     Empty,
 }
 
+impl Form<'_> {
+    const F32_ID: u8 = 0;
+    const F16_ID: u8 = 1;
+    const CODEBOOK_ID: u8 = 2;
+    const BYTES_ID: u8 = 3;
+    const NIBBLES_ID: u8 = 4;
+    const EMPTY_ID: u8 = 5;
+
+    /// Which form this is, as the batch's dispatch names it (one batch task per form).
+    fn id(&self) -> u8 {
+        match self {
+            Form::F32(_) => Self::F32_ID,
+            Form::F16(_) => Self::F16_ID,
+            Form::Codebook(..) => Self::CODEBOOK_ID,
+            Form::Bytes(_) => Self::BYTES_ID,
+            Form::Nibbles(_) => Self::NIBBLES_ID,
+            Form::Empty => Self::EMPTY_ID,
+        }
+    }
+}
+
 /// `basis` times `scale` ([`Form::basis_scale`]), if there is one.
 #[inline(always)]
 fn scaled<L: ShLane>(basis: &mut [L], scale: Option<f32>) {
@@ -1009,19 +1030,51 @@ impl Reconstructor for ShField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        plf_core::lanes::dispatch(Batch {
-            field: self,
-            cloud,
-            eye,
-            start,
-            out,
-        })
+        self.dispatch_batch(plf_core::lanes::lane_isa(), cloud, eye, start, out)
     }
 }
 
-/// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
-/// best lanes of the CPU.
-struct Batch<'a> {
+impl ShField {
+    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per stored form
+    /// ([`Form::id`]), so that each form's kernels are compiled in a function of their own,
+    /// their registers not shared with the other forms' code.
+    fn dispatch_batch(
+        &self,
+        isa: plf_core::lanes::LaneIsa,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        use plf_core::lanes::dispatch_on;
+        macro_rules! batch {
+            ($id:expr) => {
+                dispatch_on(
+                    isa,
+                    Batch::<{ $id }> {
+                        field: self,
+                        cloud,
+                        eye,
+                        start,
+                        out,
+                    },
+                )
+            };
+        }
+        match self.form().id() {
+            Form::F32_ID => batch!(Form::F32_ID),
+            Form::F16_ID => batch!(Form::F16_ID),
+            Form::CODEBOOK_ID => batch!(Form::CODEBOOK_ID),
+            Form::BYTES_ID => batch!(Form::BYTES_ID),
+            Form::NIBBLES_ID => batch!(Form::NIBBLES_ID),
+            _ => batch!(Form::EMPTY_ID),
+        }
+    }
+}
+
+/// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
+/// the best lanes of the CPU, for a field whose stored form has the id `FORM` ([`Form::id`]).
+struct Batch<'a, const FORM: u8> {
     field: &'a ShField,
     cloud: &'a PointCloud,
     eye: Vec3,
@@ -1029,7 +1082,7 @@ struct Batch<'a> {
     out: &'a mut [[f32; 3]],
 }
 
-impl LaneTask for Batch<'_> {
+impl<const FORM: u8> LaneTask for Batch<'_, FORM> {
     type Output = Result<()>;
 
     #[inline(always)]
@@ -1044,9 +1097,9 @@ impl LaneTask for Batch<'_> {
     }
 }
 
-impl Batch<'_> {
-    /// The batch on lanes `L`: one loop per stored form, the form fixed inside it (a closure
-    /// type per form).
+impl<const FORM: u8> Batch<'_, FORM> {
+    /// The batch on lanes `L` for the stored form `FORM`, fixed inside its loop (a closure
+    /// type per form); only that form's arm is compiled into it.
     #[inline(always)]
     fn run_on<L: ShLane>(self, isa: L::Isa) -> Result<()> {
         let Self {
@@ -1071,12 +1124,19 @@ impl Batch<'_> {
             };
         }
         match field.form() {
-            Form::Empty => with_form!(Form::Empty),
-            Form::F32(v) => with_form!(Form::F32(v)),
-            Form::F16(v) => with_form!(Form::F16(v)),
-            Form::Codebook(dc, index, cb) => with_form!(Form::Codebook(dc, index, cb)),
-            Form::Bytes(c) => with_form!(Form::Bytes(c)),
-            Form::Nibbles(c) => with_form!(Form::Nibbles(c)),
+            Form::F32(v) if FORM == Form::F32_ID => with_form!(Form::F32(v)),
+            Form::F16(v) if FORM == Form::F16_ID => with_form!(Form::F16(v)),
+            Form::Codebook(dc, index, cb) if FORM == Form::CODEBOOK_ID => {
+                with_form!(Form::Codebook(dc, index, cb))
+            }
+            Form::Bytes(c) if FORM == Form::BYTES_ID => with_form!(Form::Bytes(c)),
+            Form::Nibbles(c) if FORM == Form::NIBBLES_ID => with_form!(Form::Nibbles(c)),
+            Form::Empty if FORM == Form::EMPTY_ID => with_form!(Form::Empty),
+            // (`dispatch_batch` picks FORM by the field's form.)
+            form => Err(Error::Layout(format!(
+                "sh: a batch for stored form {FORM} run on a field of form {}",
+                form.id()
+            ))),
         }
     }
 }
@@ -1293,7 +1353,7 @@ mod tests {
 
     #[test]
     fn every_stored_form_gives_the_same_bits_on_every_kind_of_lanes() {
-        use plf_core::lanes::{LaneIsa, dispatch_on};
+        use plf_core::lanes::LaneIsa;
         let n = 37;
         let positions = (0..n)
             .map(|p| Vec3::new((p as f32 * 0.7).cos(), (p as f32 * 0.7).sin(), 0.1))
@@ -1325,17 +1385,7 @@ mod tests {
                 for eye in [Vec3::new(3.0, 2.0, 1.0), Vec3::new(0.1, -0.3, -5.0)] {
                     let run = |isa| {
                         let mut out = vec![[f32::NAN; 3]; n - 3];
-                        dispatch_on(
-                            isa,
-                            Batch {
-                                field: f,
-                                cloud: &cloud,
-                                eye,
-                                start: 3,
-                                out: &mut out,
-                            },
-                        )
-                        .unwrap();
+                        f.dispatch_batch(isa, &cloud, eye, 3, &mut out).unwrap();
                         out.iter()
                             .flatten()
                             .map(|v| v.to_bits())
