@@ -487,10 +487,15 @@ impl SgField {
     #[inline(always)]
     fn eval_block<L: Lane>(&self, b: usize, x: L, y: L, z: L) -> [L; 3] {
         match &self.codes {
-            Some(LaneCodes::Steps(q)) => return self.eval_block_codes(q, b, x, y, z),
-            Some(LaneCodes::Half(q)) => return self.eval_block_codes(q, b, x, y, z),
-            None => {}
+            Some(LaneCodes::Steps(q)) => self.eval_block_codes(q, b, x, y, z),
+            Some(LaneCodes::Half(q)) => self.eval_block_codes(q, b, x, y, z),
+            None => self.eval_block_f32(b, x, y, z),
         }
+    }
+
+    /// [`SgField::eval_block`] of a field stored in f32 (no codes).
+    #[inline(always)]
+    fn eval_block_f32<L: Lane>(&self, b: usize, x: L, y: L, z: L) -> [L; 3] {
         let isa = x.isa();
         let w = |v: f32x8| L::from_wide(isa, v);
         let m = &self.block_means[3 * b..3 * b + 3];
@@ -573,9 +578,15 @@ impl SgField {
     }
 }
 
-/// One batch of [`SgField::reconstruct_range`], run by [`plf_core::lanes::dispatch`] on the
-/// best lanes of the CPU.
-struct Batch<'a> {
+/// The ids of the stored forms, one batch task each ([`SgField::dispatch_batch`]).
+const F32_ID: u8 = 0;
+const STEPS_ID: u8 = 1;
+const HALF_ID: u8 = 2;
+
+/// One batch of [`SgField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on the
+/// best lanes of the CPU, for a field whose stored form has the id `FORM` (`F32_ID`,
+/// `STEPS_ID` or `HALF_ID`).
+struct Batch<'a, const FORM: u8> {
     field: &'a SgField,
     cloud: &'a PointCloud,
     eye: Vec3,
@@ -583,7 +594,7 @@ struct Batch<'a> {
     out: &'a mut [[f32; 3]],
 }
 
-impl LaneTask for Batch<'_> {
+impl<const FORM: u8> LaneTask for Batch<'_, FORM> {
     type Output = Result<()>;
 
     #[inline(always)]
@@ -598,8 +609,10 @@ impl LaneTask for Batch<'_> {
     }
 }
 
-impl Batch<'_> {
-    /// The batch on lanes `L`: a block's lobes prefetched two blocks ahead of its kernel.
+impl<const FORM: u8> Batch<'_, FORM> {
+    /// The batch on lanes `L` for the stored form `FORM`, fixed outside its loop (a kernel
+    /// closure per form, so that only that form's kernel is compiled into it): a block's lobes
+    /// and means prefetched two blocks ahead of its kernel.
     #[inline(always)]
     fn run_on<L: Lane>(self, isa: L::Isa) -> Result<()> {
         let Self {
@@ -609,32 +622,90 @@ impl Batch<'_> {
             start,
             out,
         } = self;
-        for_each_view_block_ahead_on(
-            isa,
-            cloud,
-            field.point_count(),
-            eye,
-            start,
-            out,
-            #[inline(always)]
-            |b, v: ViewLanes<L>| {
-                // The block's lobes, a cache line (two vectors) at a time.
-                let lobes = &field.block_lobes[field.block_start[b]..field.block_start[b + 1]];
-                let mut i = 0;
-                while i < lobes.len() {
-                    prefetch(&lobes[i]);
-                    i += 2;
-                }
-                match &field.codes {
-                    Some(LaneCodes::Steps(q)) => prefetch(&q.means[3 * b]),
-                    Some(LaneCodes::Half(q)) => prefetch(&q.means[3 * b]),
-                    None => prefetch(&field.block_means[3 * b]),
-                }
-                v
-            },
-            #[inline(always)]
-            |b, v: &ViewLanes<L>| field.eval_block(b, v.x, v.y, v.z),
-        )
+        macro_rules! with_kernel {
+            ($means:expr, |$b:ident, $v:ident| $kernel:expr) => {
+                for_each_view_block_ahead_on(
+                    isa,
+                    cloud,
+                    field.point_count(),
+                    eye,
+                    start,
+                    out,
+                    #[inline(always)]
+                    |b, v: ViewLanes<L>| {
+                        // The block's lobes, a cache line (two vectors) at a time.
+                        let lobes =
+                            &field.block_lobes[field.block_start[b]..field.block_start[b + 1]];
+                        let mut i = 0;
+                        while i < lobes.len() {
+                            prefetch(&lobes[i]);
+                            i += 2;
+                        }
+                        prefetch(&$means[3 * b]);
+                        v
+                    },
+                    #[inline(always)]
+                    |$b, $v: &ViewLanes<L>| $kernel,
+                )
+            };
+        }
+        match &field.codes {
+            None if FORM == F32_ID => with_kernel!(field.block_means, |b, v| field
+                .eval_block_f32::<L>(b, v.x, v.y, v.z)),
+            Some(LaneCodes::Steps(q)) if FORM == STEPS_ID => with_kernel!(q.means, |b, v| field
+                .eval_block_codes::<L, _>(q, b, v.x, v.y, v.z)),
+            Some(LaneCodes::Half(q)) if FORM == HALF_ID => with_kernel!(q.means, |b, v| field
+                .eval_block_codes::<L, _>(q, b, v.x, v.y, v.z)),
+            // (`dispatch_batch` picks FORM by the field's codes.)
+            _ => Err(Error::Layout(format!(
+                "sg: a batch for stored form {FORM} run on a field of form {}",
+                field.form_id()
+            ))),
+        }
+    }
+}
+
+impl SgField {
+    /// The id of the field's stored form, as [`Batch`] takes it.
+    fn form_id(&self) -> u8 {
+        match &self.codes {
+            None => F32_ID,
+            Some(LaneCodes::Steps(_)) => STEPS_ID,
+            Some(LaneCodes::Half(_)) => HALF_ID,
+        }
+    }
+
+    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per stored form,
+    /// so that each form's kernel is compiled in a function of its own, its registers not
+    /// shared with the other forms' code.
+    fn dispatch_batch(
+        &self,
+        isa: plf_core::lanes::LaneIsa,
+        cloud: &PointCloud,
+        eye: Vec3,
+        start: usize,
+        out: &mut [[f32; 3]],
+    ) -> Result<()> {
+        use plf_core::lanes::dispatch_on;
+        macro_rules! batch {
+            ($id:expr) => {
+                dispatch_on(
+                    isa,
+                    Batch::<{ $id }> {
+                        field: self,
+                        cloud,
+                        eye,
+                        start,
+                        out,
+                    },
+                )
+            };
+        }
+        match self.form_id() {
+            F32_ID => batch!(F32_ID),
+            STEPS_ID => batch!(STEPS_ID),
+            _ => batch!(HALF_ID),
+        }
     }
 }
 
@@ -658,13 +729,7 @@ impl Reconstructor for SgField {
         start: usize,
         out: &mut [[f32; 3]],
     ) -> Result<()> {
-        plf_core::lanes::dispatch(Batch {
-            field: self,
-            cloud,
-            eye,
-            start,
-            out,
-        })
+        self.dispatch_batch(plf_core::lanes::lane_isa(), cloud, eye, start, out)
     }
 }
 
@@ -990,14 +1055,7 @@ mod tests {
                 for eye in [Vec3::new(0.3, 0.2, 3.0), Vec3::new(-2.0, 1.0, -0.5)] {
                     let run = |isa| {
                         let mut out = vec![[f32::NAN; 3]; 31];
-                        let batch = Batch {
-                            field: f,
-                            cloud: &cloud,
-                            eye,
-                            start: 3,
-                            out: &mut out,
-                        };
-                        plf_core::lanes::dispatch_on(isa, batch).unwrap();
+                        f.dispatch_batch(isa, &cloud, eye, 3, &mut out).unwrap();
                         out.iter()
                             .flatten()
                             .map(|v| v.to_bits())
