@@ -770,11 +770,13 @@ trait Factors: Copy {
     fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L;
 
     /// [`prefetch`] what [`Factors::terms`] reads for the first `len` terms (at least one, at
-    /// most the point's K) of a point at `row`, `col` and `first`.
+    /// most the point's K) of a point at `row`, `col` and (where `first` is given) `first`:
+    /// a lookup that reads two rows and columns of a point with the same weights (bilinear)
+    /// prefetches its weights with one pair only.
     ///
     /// # Panics
     /// As [`lane_load`], when those runs pass the end of the data.
-    fn prefetch(self, row: usize, col: usize, len: usize, first: usize);
+    fn prefetch(self, row: usize, col: usize, len: usize, first: Option<usize>);
 }
 
 /// The f32 factors (`data`).
@@ -788,7 +790,7 @@ impl Factors for Floats<'_> {
     }
 
     #[inline(always)]
-    fn prefetch(self, row: usize, col: usize, len: usize, _first: usize) {
+    fn prefetch(self, row: usize, col: usize, len: usize, _first: Option<usize>) {
         // The first and the last value of each run (a run may straddle two lines).
         for at in [row, row + len - 1, col, col + len - 1] {
             prefetch(&self.0[at]);
@@ -807,12 +809,14 @@ impl Factors for &CodedFactors {
     }
 
     #[inline(always)]
-    fn prefetch(self, row: usize, col: usize, len: usize, first: usize) {
+    fn prefetch(self, row: usize, col: usize, len: usize, first: Option<usize>) {
         // Eight codes and eight weights: one or two lines each.
         for at in [row, row + len - 1, col, col + len - 1] {
             prefetch(&self.codes[at]);
         }
-        prefetch(&self.weights[first]);
+        if let Some(first) = first {
+            prefetch(&self.weights[first]);
+        }
     }
 }
 
@@ -903,7 +907,7 @@ impl SvdField {
                 todo &= todo - 1;
                 let (row, col) = self.cell_offsets(base + k, first, i[k], j[k]);
                 let total = self.total(base + k);
-                factors.prefetch(row, col, total.min(LANES), first);
+                factors.prefetch(row, col, total.min(LANES), Some(first));
                 cells[k] = (row, col, first);
                 first += total;
             }
@@ -985,8 +989,8 @@ impl SvdField {
                 let total = self.total(base + k);
                 let (di, dj) = (i1[k] - i0[k], j1[k] - j0[k]);
                 let (row1, col1) = (row0 + di * total, col0 + dj * total);
-                factors.prefetch(row0, col0, total.min(LANES), first);
-                factors.prefetch(row1, col1, total.min(LANES), first);
+                factors.prefetch(row0, col0, total.min(LANES), Some(first));
+                factors.prefetch(row1, col1, total.min(LANES), None);
                 cells[k] = (row0, col0);
                 steps[k] = (di + 2 * dj) as u8;
                 first += total;
