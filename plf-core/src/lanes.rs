@@ -18,7 +18,7 @@ use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Sub};
 
 use glam::Vec3;
 use wide::bytemuck::cast;
-use wide::{f32x4, f32x8, i16x8, i32x8, u8x16, u16x8, u64x2};
+use wide::{f32x4, f32x8, i8x16, i16x8, i16x16, i32x8, u8x16, u16x8, u64x2};
 
 use crate::Result;
 use crate::points::PointCloud;
@@ -146,6 +146,24 @@ pub trait Lane:
     /// that scales the values its half floats multiply once (a basis three channels share)
     /// saves a multiply per half float this way.
     fn from_f16s_scaled_down(isa: Self::Isa, h: [u16; LANES]) -> Self;
+    /// Integer lanes, the first step of integer arithmetic: each lane rounded to the nearest
+    /// integer (ties to even, [`f32::round_ties_even`]), held as the bits of an `i32` in the
+    /// lane, for lanes within the range of `i32` (the kernels' are within 2^15).
+    fn round_to_i32_bits(self) -> Self;
+    /// Lanes holding `i32` bits as floats, rounded to nearest (ties to even): `i as f32`.
+    fn i32_bits_to_f32(self) -> Self;
+    /// Lanes holding `i32` bits: the lanes' sums as `i32` bits (wrapping; the kernels' sums
+    /// stay far inside the range).
+    fn add_i32(self, other: Self) -> Self;
+    /// From lanes `lo` and `hi` holding `i32` bits, the lanes holding per lane the pair of
+    /// 16-bit integers (the low 16 bits of `lo`, the low 16 bits of `hi`): the weights of
+    /// [`Lane::madd_i8_pairs`].
+    fn i16_pairs(lo: Self, hi: Self) -> Self;
+    /// With `self` holding per lane k a pair of 16-bit integer weights (w0, w1)
+    /// ([`Lane::i16_pairs`]) and `q` the byte pairs of the eight lanes (q\[2k\], q\[2k + 1\]):
+    /// per lane the `i32` w0 q\[2k\] + w1 q\[2k + 1\], exact, as `i32` bits (one AVX2
+    /// `vpmaddwd` and the sign extension of the bytes).
+    fn madd_i8_pairs(self, q: [i8; 2 * LANES]) -> Self;
     /// The x, y and z coordinates of the eight vectors `c` (x, y, z, x, ...) as three lanes:
     /// whole-vector loads and shuffles, not 24 inserts.
     #[inline(always)]
@@ -311,6 +329,29 @@ impl Lane for f32x8 {
     fn from_f16s_scaled_down((): (), h: [u16; LANES]) -> Self {
         let h = i32x8::from_i16x8(i16x8::new(h.map(u16::cast_signed)));
         cast::<_, f32x8>((h << 13) & i32x8::splat(F16_KEEP.cast_signed()))
+    }
+    #[inline(always)]
+    fn round_to_i32_bits(self) -> Self {
+        // Rounded in floats, so the integers are exact whatever the target's conversion does.
+        cast(self.round_ties_even().trunc_int())
+    }
+    #[inline(always)]
+    fn i32_bits_to_f32(self) -> Self {
+        f32x8::from_i32x8(cast(self))
+    }
+    #[inline(always)]
+    fn add_i32(self, other: Self) -> Self {
+        cast(cast::<_, i32x8>(self) + cast::<_, i32x8>(other))
+    }
+    #[inline(always)]
+    fn i16_pairs(lo: Self, hi: Self) -> Self {
+        let (lo, hi) = (cast::<_, i32x8>(lo), cast::<_, i32x8>(hi));
+        cast((lo & i32x8::splat(0xffff)) | (hi << 16u32))
+    }
+    #[inline(always)]
+    fn madd_i8_pairs(self, q: [i8; 2 * LANES]) -> Self {
+        let q = i16x16::from_i8x16(i8x16::new(q));
+        cast(q.dot(cast::<_, i16x16>(self)))
     }
 }
 
@@ -587,6 +628,35 @@ mod v3 {
             let h = avx2._mm256_slli_epi32::<13>(avx2._mm256_cvtepi16_epi32(cast(h)));
             let bits = avx2._mm256_and_si256(h, avx._mm256_set1_epi32(F16_KEEP.cast_signed()));
             Self::from_bits(simd, bits)
+        }
+        #[inline(always)]
+        fn round_to_i32_bits(self) -> Self {
+            // (The rounding mode is the default, to nearest with ties to even.)
+            Self::from_bits(self.simd, self.simd.avx._mm256_cvtps_epi32(self.v))
+        }
+        #[inline(always)]
+        fn i32_bits_to_f32(self) -> Self {
+            Self::ints(self.simd, self.bits())
+        }
+        #[inline(always)]
+        fn add_i32(self, other: Self) -> Self {
+            Self::from_bits(
+                self.simd,
+                self.simd.avx2._mm256_add_epi32(self.bits(), other.bits()),
+            )
+        }
+        #[inline(always)]
+        fn i16_pairs(lo: Self, hi: Self) -> Self {
+            let avx2 = lo.simd.avx2;
+            // The odd 16-bit halves from `hi` moved up (blend mask 0b1010_1010).
+            let up = avx2._mm256_slli_epi32::<16>(hi.bits());
+            Self::from_bits(lo.simd, avx2._mm256_blend_epi16::<0xaa>(lo.bits(), up))
+        }
+        #[inline(always)]
+        fn madd_i8_pairs(self, q: [i8; 2 * LANES]) -> Self {
+            let avx2 = self.simd.avx2;
+            let q = avx2._mm256_cvtepi8_epi16(cast::<_, __m128i>(q));
+            Self::from_bits(self.simd, avx2._mm256_madd_epi16(q, self.bits()))
         }
     }
 }
@@ -1612,6 +1682,76 @@ mod tests {
                 for_both::<AHEAD>(&cloud, eye, start, len);
                 for_both::<4>(&cloud, eye, start, len);
             }
+        }
+    }
+
+    /// The integer operations of the paired SH kernel against their definitions per lane, on
+    /// every kind of lanes: rounding ties to even (halves of both signs), the conversion back
+    /// where it rounds (above 2^24), wrapping sums, the 16-bit pairs, and the pair products at
+    /// the extremes of the weights and of the codes.
+    #[test]
+    fn integer_lane_operations_match_their_definitions_on_every_kind_of_lanes() {
+        fn on<L: Lane>(isa: L::Isa) {
+            let ints = |v: L| v.to_array().map(|x| x.to_bits().cast_signed());
+            let of_ints =
+                |i: [i32; LANES]| L::new(isa, i.map(|i| f32::from_bits(i.cast_unsigned())));
+            let values = [
+                [-2.5, -1.5, -0.5, 0.5, 1.5, 2.5, -0.0, 3.49],
+                [
+                    27_749.5, -27_750.5, 32_767.4, -32_768.6, 1e9, -1e9, 0.0, 7.0e-3,
+                ],
+            ];
+            for v in values {
+                assert_eq!(
+                    ints(L::new(isa, v).round_to_i32_bits()),
+                    v.map(|x: f32| x.round_ties_even() as i32),
+                    "{v:?}"
+                );
+            }
+            let big = [
+                16_777_217,
+                -16_777_219,
+                33_554_435,
+                i32::MAX,
+                i32::MIN,
+                -1,
+                0,
+                5,
+            ];
+            assert_eq!(
+                of_ints(big).i32_bits_to_f32().to_array().map(f32::to_bits),
+                big.map(|i| (i as f32).to_bits())
+            );
+            let a = [i32::MAX, -7, 1 << 20, -(1 << 24), 3, 0, -1, 12_345];
+            assert_eq!(
+                ints(of_ints(big).add_i32(of_ints(a))),
+                std::array::from_fn(|k| big[k].wrapping_add(a[k]))
+            );
+            let lo = [-32_768, 32_767, -1, 0, 27_750, -27_750, 65_535 + 9, 1];
+            let hi = [32_767, -32_768, 0, -1, -3, 4, 2, -65_536 - 2];
+            let w = L::i16_pairs(of_ints(lo), of_ints(hi));
+            assert_eq!(
+                ints(w),
+                std::array::from_fn(|k| {
+                    ((lo[k].cast_unsigned() & 0xffff) | (hi[k].cast_unsigned() << 16)).cast_signed()
+                })
+            );
+            let q: [i8; 2 * LANES] = std::array::from_fn(|i| match i % 4 {
+                0 => -128,
+                1 => 127,
+                2 => -(i as i8),
+                _ => i as i8 * 5,
+            });
+            let want: [i32; LANES] = std::array::from_fn(|k| {
+                let (w0, w1) = (i32::from(lo[k] as i16), i32::from(hi[k] as i16));
+                w0 * i32::from(q[2 * k]) + w1 * i32::from(q[2 * k + 1])
+            });
+            assert_eq!(ints(w.madd_i8_pairs(q)), want);
+        }
+        on::<f32x8>(());
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            on::<V3Lanes>(simd);
         }
     }
 

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
-use crate::quant::{Ac, Lanes, ShLane, ShQuantize, Store, StoredCoeffs};
+use crate::quant::{
+    Ac, Lanes, PAIR_WEIGHT_SCALE, PAIRED_MAX_ORDER, ShLane, ShQuantize, Store, StoredCoeffs,
+};
 use crate::sphere::{MAX_LEVEL, SphereLayout, SphereSampling};
 use plf_core::Budget;
 
@@ -105,6 +107,8 @@ enum Form<'a> {
     Bytes(Coded<'a, [i8; LANES]>),
     /// 4-bit codes above band 0, two of a channel a byte, as 16 h + l ([`Ac::Nibbles`]).
     Nibbles(Coded<'a, [i8; LANES]>),
+    /// Byte codes above band 0 held in pairs, multiplied in integers ([`Ac::Pairs`]).
+    Pairs(Paired<'a>),
     /// A codebook form without its codebook (never built: the constructors refuse it).
     Empty,
 }
@@ -116,6 +120,7 @@ impl Form<'_> {
     const BYTES_ID: u8 = 3;
     const NIBBLES_ID: u8 = 4;
     const EMPTY_ID: u8 = 5;
+    const PAIRS_ID: u8 = 6;
 
     /// Which form this is, as the batch's dispatch names it (one batch task per form).
     fn id(&self) -> u8 {
@@ -126,6 +131,7 @@ impl Form<'_> {
             Form::Bytes(_) => Self::BYTES_ID,
             Form::Nibbles(_) => Self::NIBBLES_ID,
             Form::Empty => Self::EMPTY_ID,
+            Form::Pairs(_) => Self::PAIRS_ID,
         }
     }
 }
@@ -158,6 +164,21 @@ struct Coded<'a, U> {
     dc: &'a [[u16; LANES]],
     ac: &'a [U],
     plan: CodePlan,
+}
+
+/// The codes of a byte form held in pairs ([`Ac::Pairs`]): band 0's (three per block) and the
+/// pairs above it (`per_channel` entries per block and channel), with the steps the paired
+/// kernel multiplies by.
+#[derive(Clone, Copy)]
+struct Paired<'a> {
+    dc: &'a [[u16; LANES]],
+    pairs: &'a [[i8; 2 * LANES]],
+    per_channel: usize,
+    /// Per channel, band 0's step, and the step of each band above it times 2^-15 (the
+    /// weights' scale, [`PAIR_WEIGHT_SCALE`]), negated as the codes are held (z - q).
+    steps: [[f32; PAIRED_MAX_ORDER + 1]; 3],
+    /// Band 0's zero code.
+    dc_zero: f32,
 }
 
 /// Per channel of a code form: its full order, the index of its band-0 step, and where its
@@ -518,6 +539,24 @@ impl ShField {
                 colour[c] = channel_dot(count.min(n), basis, |k| self.store.value(p, at + k));
                 at += count;
             }
+        } else if self.store.pair_layout().is_some() {
+            // The paired kernel's operations ([`paired_block`]) on one lane: every channel
+            // holds the block's order (one order for the three, `top` at most).
+            let steps = self.pair_steps();
+            let (z, dc_zero) = (form.zero(1) as i32, form.zero(0) as f32);
+            let weight = |j: usize| (basis[j] * PAIR_WEIGHT_SCALE).round_ties_even() as i32;
+            for (c, &count) in self.counts.iter().enumerate() {
+                let dc = self.store.code(p, at) as f32;
+                let mut acc = steps[c][0] * (dc * basis[0] - dc_zero * basis[0]);
+                for (l, &step) in steps[c].iter().enumerate().take(top + 1).skip(1) {
+                    let sum: i32 = (l * l..(l + 1) * (l + 1))
+                        .map(|j| (z - self.store.code(p, at + j) as i32) * weight(j))
+                        .sum();
+                    acc += step * sum as f32;
+                }
+                colour[c] = acc;
+                at += count;
+            }
         } else {
             // The codes as the kernel holds them: z - q.
             let z = form.zero(1) as f32;
@@ -584,7 +623,40 @@ impl ShField {
                 ac,
                 plan: self.code_plan(),
             }),
+            (
+                Lanes::Q {
+                    dc,
+                    ac: Ac::Pairs { pairs, per_channel },
+                },
+                _,
+            ) => Form::Pairs(Paired {
+                dc,
+                pairs,
+                per_channel: *per_channel,
+                steps: self.pair_steps(),
+                dc_zero: self.store.form.zero(0) as f32,
+            }),
         }
+    }
+
+    /// [`Paired::steps`]: per channel of a field whose codes are held in pairs, band 0's
+    /// kernel step and those of the bands above it times 2^-15 (exact: a power of two).
+    fn pair_steps(&self) -> [[f32; PAIRED_MAX_ORDER + 1]; 3] {
+        let steps = self.store.kernel_steps();
+        let mut out = [[0.0; PAIRED_MAX_ORDER + 1]; 3];
+        let mut slot = 0;
+        for (c, row) in out.iter_mut().enumerate() {
+            let full = self.plan.budgets()[c] as usize;
+            for (l, s) in row.iter_mut().enumerate().take(full + 1) {
+                *s = if l == 0 {
+                    steps[slot]
+                } else {
+                    steps[slot + l] / PAIR_WEIGHT_SCALE
+                };
+            }
+            slot += full + 1;
+        }
+        out
     }
 
     /// The batch over `out` with the kernel of one stored form: per block (its view directions
@@ -697,7 +769,7 @@ impl ShField {
                 prefetch_run(index, ahead, 1);
             }
             // (In their kernel, by the length of a block's codes.)
-            Form::Bytes(_) | Form::Nibbles(_) => {}
+            Form::Bytes(_) | Form::Nibbles(_) | Form::Pairs(_) => {}
             Form::Empty => {}
         }
         let mut colour = [L::zero(isa); 3];
@@ -802,6 +874,7 @@ impl ShField {
                     },
                 );
             }
+            Form::Pairs(codes) => colour = paired_block(b, top, basis, codes),
         }
         colour
     }
@@ -1014,6 +1087,123 @@ fn coded_dot<T: Arith>(
     acc
 }
 
+/// The band of basis index `j` (its l, with l^2 <= j < (l + 1)^2).
+const fn band_of(j: usize) -> usize {
+    let mut l = 0;
+    while (l + 1) * (l + 1) <= j {
+        l += 1;
+    }
+    l
+}
+
+/// [`ShField::block_colour`] of byte codes held in pairs ([`Ac::Pairs`]): per channel, band 0
+/// as step_0 (q Y_0 - z Y_0), as [`coded_dot`] reads it, and per band l above it the exact
+/// integer sum of its codes z - q times the basis values' 16-bit weights round(Y 2^15),
+/// converted once and multiplied by step_l 2^-15 (negated: [`Paired::steps`]), added band
+/// after band up to `top`. [`ShField::eval_with`] runs the same operations on one lane.
+///
+/// Two codes of the eight points a `vpmaddwd` ([`Lane::madd_i8_pairs`]), each pair's weights
+/// made once for the three channels: against a conversion, a multiply and an add per code and
+/// point block decoded to floats, a sign extension, a multiply-add and an integer add per two.
+/// The pairs are written out one by one ([`paired_step`]), so that every band and index is
+/// known to the compiler and the sums stay in registers.
+#[cfg_attr(not(plf_unoptimized), inline(always))]
+fn paired_block<L: ShLane>(b: usize, top: usize, basis: &[L], codes: Paired<'_>) -> [L; 3] {
+    let isa = basis[0].isa();
+    let zero = L::zero(isa);
+    let Paired {
+        dc,
+        pairs,
+        per_channel: m,
+        steps,
+        dc_zero,
+    } = codes;
+    // The block this batch will read STREAM_AHEAD blocks on, on its way.
+    prefetch_run(dc, (b + STREAM_AHEAD) * 3, 3);
+    // The codes above band 0 the block's order reads, and the pairs that hold them (never
+    // more than a channel holds: the block's order is at most the channels').
+    let n = sh_count(top) - 1;
+    let used = n.div_ceil(2).min(m);
+    // (The length a block of the field's order has, known to the compiler in an order's own
+    // kernel: a block of a lower order prefetches the start of the run only.)
+    prefetch_short_run(pairs, (b + STREAM_AHEAD) * 3 * m, 3 * n.div_ceil(2));
+    let run = &pairs[b * 3 * m..(b + 1) * 3 * m];
+    let (r0, rest) = run.split_at(m);
+    let (r1, r2) = rest.split_at(m);
+    let runs = [r0, r1, r2];
+    let mut sums = [[zero; PAIRED_MAX_ORDER + 1]; 3];
+    macro_rules! pairs {
+        ($($k:literal)*) => {
+            $(paired_step::<L, $k>(used, n, &runs, basis, &mut sums);)*
+        };
+    }
+    // (12 pairs hold order 4's 24 codes.)
+    pairs!(0 1 2 3 4 5 6 7 8 9 10 11);
+    let dc = &dc[b * 3..b * 3 + 3];
+    let dc_zero = L::splat(isa, dc_zero);
+    let mut colour = [zero; 3];
+    for (c, colour) in colour.iter_mut().enumerate() {
+        let steps = &steps[c];
+        let mut acc =
+            L::splat(isa, steps[0]) * (L::from_u16s(isa, dc[c]) * basis[0] - dc_zero * basis[0]);
+        // (A plain loop: the iterator adapters over the same values made this kernel twice
+        // as long, its sums no longer in registers.)
+        #[allow(clippy::needless_range_loop)]
+        for l in 1..=top.min(PAIRED_MAX_ORDER) {
+            acc = acc + L::splat(isa, steps[l]) * sums[c][l].i32_bits_to_f32();
+        }
+        *colour = acc;
+    }
+    colour
+}
+
+/// The weight of code `i` above band 0 (basis index i + 1) of [`paired_block`], round(Y
+/// 2^15) as `i32` bits, of the block's `n` codes; 0 past them.
+#[cfg_attr(not(plf_unoptimized), inline(always))]
+fn pair_weight<L: ShLane>(basis: &[L], n: usize, i: usize) -> L {
+    if i < n {
+        (basis[i + 1] * L::splat(basis[0].isa(), PAIR_WEIGHT_SCALE)).round_to_i32_bits()
+    } else {
+        L::zero(basis[0].isa())
+    }
+}
+
+/// Pair `K` of [`paired_block`], if the block reads it (`K < used`): codes 2K and 2K + 1
+/// above band 0 of each channel times their weights, added to their bands' integer sums
+/// (with one multiply-add where both codes are of one band or the second is past the
+/// block's order, two where the pair spans two bands).
+#[cfg_attr(not(plf_unoptimized), inline(always))]
+fn paired_step<L: ShLane, const K: usize>(
+    used: usize,
+    n: usize,
+    runs: &[&[[i8; 2 * LANES]]; 3],
+    basis: &[L],
+    sums: &mut [[L; PAIRED_MAX_ORDER + 1]; 3],
+) {
+    if K >= used {
+        return;
+    }
+    let (lo, hi) = const { (band_of(2 * K + 1), band_of(2 * K + 2)) };
+    let (wa, wb) = (
+        pair_weight(basis, n, 2 * K),
+        pair_weight(basis, n, 2 * K + 1),
+    );
+    if lo == hi || 2 * K + 1 >= n {
+        let w = L::i16_pairs(wa, wb);
+        for (sum, run) in sums.iter_mut().zip(runs) {
+            sum[lo] = sum[lo].add_i32(w.madd_i8_pairs(run[K]));
+        }
+    } else {
+        let zero = L::zero(wa.isa());
+        let (w_lo, w_hi) = (L::i16_pairs(wa, zero), L::i16_pairs(zero, wb));
+        for (sum, run) in sums.iter_mut().zip(runs) {
+            let q = run[K];
+            sum[lo] = sum[lo].add_i32(w_lo.madd_i8_pairs(q));
+            sum[hi] = sum[hi].add_i32(w_hi.madd_i8_pairs(q));
+        }
+    }
+}
+
 impl Reconstructor for ShField {
     fn point_count(&self) -> usize {
         self.points
@@ -1067,6 +1257,7 @@ impl ShField {
             Form::CODEBOOK_ID => batch!(Form::CODEBOOK_ID),
             Form::BYTES_ID => batch!(Form::BYTES_ID),
             Form::NIBBLES_ID => batch!(Form::NIBBLES_ID),
+            Form::PAIRS_ID => batch!(Form::PAIRS_ID),
             _ => batch!(Form::EMPTY_ID),
         }
     }
@@ -1131,6 +1322,7 @@ impl<const FORM: u8> Batch<'_, FORM> {
             }
             Form::Bytes(c) if FORM == Form::BYTES_ID => with_form!(Form::Bytes(c)),
             Form::Nibbles(c) if FORM == Form::NIBBLES_ID => with_form!(Form::Nibbles(c)),
+            Form::Pairs(c) if FORM == Form::PAIRS_ID => with_form!(Form::Pairs(c)),
             Form::Empty if FORM == Form::EMPTY_ID => with_form!(Form::Empty),
             // (`dispatch_batch` picks FORM by the field's form.)
             form => Err(Error::Layout(format!(
@@ -1294,7 +1486,9 @@ mod tests {
         // budget: blocks evaluated to their largest point's order).
         let cases = [
             [0, 0, 0],
+            [1, 1, 1],
             [2, 2, 2],
+            [3, 3, 3],
             [4, 4, 4],
             [6, 6, 6],
             [4, 2, 1],
@@ -1364,7 +1558,7 @@ mod tests {
         let cloud = PointCloud::new(positions, normals).unwrap();
         // Orders in closed form and above it (the recurrence), every stored form, a codebook,
         // and points truncated to their own orders.
-        for orders in [[4, 2, 1], [2, 2, 2], [6, 3, 0]] {
+        for orders in [[4, 2, 1], [2, 2, 2], [3, 3, 3], [6, 3, 0]] {
             let f32_field = field(orders, n);
             let mut fields: Vec<ShField> = ShQuantize::ALL
                 .iter()
@@ -1406,6 +1600,78 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// Byte codes of fields whose channels share one order up to 4 are multiplied in
+    /// integers ([`Ac::Pairs`]); what that reads differs from the float decoding of the same
+    /// codes, sum_j c_j Y_j, only by the weights' rounding (|Y - w 2^-15| <= 2^-16, so at most
+    /// 2^-16 sum_{j > 0} |c_j|) and the float roundings of a few terms. Other fields keep the
+    /// kernel of one code a coefficient.
+    #[test]
+    fn paired_codes_read_within_the_weights_rounding_of_the_float_decoding() {
+        let points = 21;
+        for orders in [[1, 1, 1], [2, 2, 2], [3, 3, 3], [4, 4, 4]] {
+            // RGB: the kernel's sums are the colours (no conversion after them).
+            let plan = ChannelPlan::new(plf_color::ColorSpace::Rgb, orders);
+            let stride: usize = orders.map(|o| sh_count(o as usize)).iter().sum();
+            let coeffs = (0..points * stride)
+                .map(|i| ((i * 53) % 97) as f32 / 97.0 - 0.5)
+                .collect();
+            let f = ShField::from_parts(
+                plan,
+                ShFit::Projection,
+                BandWindow::None,
+                SphereLayout::Vertices,
+                2,
+                coeffs,
+            )
+            .unwrap();
+            for form in [ShQuantize::Q8, ShQuantize::Q6, ShQuantize::Q5] {
+                let q = f.quantized(form).unwrap();
+                assert!(
+                    q.store.pair_layout().is_some(),
+                    "{orders:?} {form:?} is paired"
+                );
+                let basis = ShBasis::<f64>::new(q.max_order());
+                let mut y = vec![0.0f64; basis.len()];
+                let mut buf = vec![0.0f32; 3 * basis.len()];
+                for p in 0..points {
+                    let t = p as f32 * 0.61;
+                    let d = Vec3::new(t.cos() * 0.7, t.sin() * 0.7, 0.5).normalize();
+                    basis.eval(d.as_dvec3().to_array(), &mut y);
+                    let got = q.eval_with(p, d, &mut buf);
+                    let mut at = 0;
+                    for (c, &o) in orders.iter().enumerate() {
+                        let n = sh_count(o as usize);
+                        let c_j = |j: usize| f64::from(q.coefficient(p, at + j));
+                        let want: f64 = (0..n).map(|j| c_j(j) * y[j]).sum();
+                        let above: f64 = (1..n).map(|j| c_j(j).abs()).sum();
+                        let all: f64 = (0..n).map(|j| c_j(j).abs()).sum();
+                        let tol = above / 65536.0 + 64.0 * f64::from(f32::EPSILON) * (all + 1.0);
+                        let err = (f64::from(got[c]) - want).abs();
+                        assert!(
+                            err <= tol,
+                            "{orders:?} {form:?} point {p} channel {c}: {} vs {want} (off \
+                             {err:e}, allowed {tol:e})",
+                            got[c]
+                        );
+                        at += n;
+                    }
+                }
+            }
+        }
+        for (orders, form) in [
+            ([4, 2, 1], ShQuantize::Q8),
+            ([5, 5, 5], ShQuantize::Q8),
+            ([0, 0, 0], ShQuantize::Q8),
+            ([2, 2, 2], ShQuantize::Q4),
+        ] {
+            let q = field(orders, 9).quantized(form).unwrap();
+            assert!(
+                q.store.pair_layout().is_none(),
+                "{orders:?} {form:?} is not paired"
+            );
         }
     }
 

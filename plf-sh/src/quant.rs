@@ -167,6 +167,37 @@ pub(crate) enum Ac {
         from: [usize; 3],
         per_block: usize,
     },
+    /// Codes of 5 to 8 bits as z - q, as [`Ac::Bytes`], of a field whose three channels all
+    /// have one order from 1 to [`PAIRED_MAX_ORDER`], held in pairs for the kernel that
+    /// multiplies them in integers: per block and channel, `per_channel` entries
+    /// ([`paired_layout`]), entry k holding the channel's coefficients 2k and 2k + 1 above
+    /// band 0 side by side for each point (bytes 2 lane and 2 lane + 1), 0 past the channel's
+    /// count.
+    Pairs {
+        pairs: Vec<[i8; 2 * LANES]>,
+        per_channel: usize,
+    },
+}
+
+/// The largest order whose byte codes are held in pairs ([`Ac::Pairs`]): its basis values
+/// times 2^15 ([`PAIR_WEIGHT_SCALE`]) fit 16-bit integers (|Y| < 0.85 up to order 4, which
+/// order 6 passes: its zonal value at the pole is 1.02).
+pub(crate) const PAIRED_MAX_ORDER: usize = 4;
+
+/// The scale of the paired kernel's weights, 2^15: a basis value Y is multiplied as the
+/// integer round(Y 2^15), and each band's exact integer sum times 2^-15 (folded into its step).
+pub(crate) const PAIR_WEIGHT_SCALE: f32 = 32768.0;
+
+/// The entries per block and channel of codes held in pairs ([`Ac::Pairs`]), for channels of
+/// `counts` coefficients: where all three have one order from 1 to [`PAIRED_MAX_ORDER`],
+/// ceil((count - 1) / 2); otherwise none (the codes are held one a coefficient).
+pub(crate) fn paired_layout(counts: [usize; 3]) -> Option<usize> {
+    let n = counts[0];
+    let order = (n as f64).sqrt() as usize - 1;
+    let paired = counts.iter().all(|&c| c == n)
+        && (order + 1) * (order + 1) == n
+        && (1..=PAIRED_MAX_ORDER).contains(&order);
+    paired.then(|| (n - 1).div_ceil(2))
 }
 
 /// The coefficients of a field: the codes in lane blocks with what decodes them.
@@ -326,6 +357,21 @@ impl Store {
                         from,
                         per_block,
                     }
+                } else if let Some(per_channel) = paired_layout(counts) {
+                    let mut pairs = vec![[0i8; 2 * LANES]; blocks * 3 * per_channel];
+                    for b in 0..blocks {
+                        let mut a = b * ac_stride;
+                        for (c, &n) in counts.iter().enumerate() {
+                            for i in 0..n - 1 {
+                                let entry = &mut pairs[(b * 3 + c) * per_channel + i / 2];
+                                for (lane, r) in signed(&bytes[a + i]).into_iter().enumerate() {
+                                    entry[2 * lane + i % 2] = r;
+                                }
+                            }
+                            a += n - 1;
+                        }
+                    }
+                    Ac::Pairs { pairs, per_channel }
                 } else {
                     Ac::Bytes(bytes.iter().map(signed).collect())
                 };
@@ -576,6 +622,11 @@ impl Store {
                             };
                             (self.form.zero(1) as i32 - r) as u32
                         }
+                        Ac::Pairs { pairs, per_channel } => {
+                            let i = j - c * self.counts[0] - 1;
+                            let e = pairs[(b * 3 + c) * per_channel + i / 2][2 * lane + i % 2];
+                            (self.form.zero(1) as i32 - i32::from(e)) as u32
+                        }
                     }
                 }
             }
@@ -653,7 +704,22 @@ impl Store {
             (ShQuantize::F32, _) => 4.0 * st,
             (ShQuantize::F16, _) => 2.0 * st,
             (_, Some((_, per_block))) => 6.0 + per_block as f64,
-            _ => 6.0 + (st - 3.0),
+            _ => match self.pair_layout() {
+                Some(per_channel) => 6.0 + (6 * per_channel) as f64,
+                None => 6.0 + (st - 3.0),
+            },
+        }
+    }
+
+    /// The entries per block and channel of codes held in pairs ([`Ac::Pairs`]), when they
+    /// are held so.
+    pub(crate) fn pair_layout(&self) -> Option<usize> {
+        match &self.lanes {
+            Lanes::Q {
+                ac: Ac::Pairs { per_channel, .. },
+                ..
+            } => Some(*per_channel),
+            _ => None,
         }
     }
 
