@@ -307,14 +307,33 @@ impl<T: Real> ShBasis<T> {
 /// # Panics
 /// When `order > 4` or `out` is too short.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
-pub(crate) fn closed_form<T: Arith>(order: usize, [x, y, z]: [T; 3], out: &mut [T]) {
+pub(crate) fn closed_form<T: Arith>(order: usize, dir: [T; 3], out: &mut [T]) {
+    closed_form_scaled(order, dir, out, 1.0);
+}
+
+/// [`closed_form`] times `scale`, a power of two, folded into each value's leading constant:
+/// every value is its leading constant times a product or sum the scale does not enter, so
+/// each comes out as [`closed_form`]'s times `scale` exactly (a power of two moves no bit)
+/// wherever that product is not subnormal, at no multiply of its own.
+///
+/// # Panics
+/// When `order > 4` or `out` is too short.
+#[cfg_attr(not(plf_unoptimized), inline(always))]
+pub(crate) fn closed_form_scaled<T: Arith>(
+    order: usize,
+    [x, y, z]: [T; 3],
+    out: &mut [T],
+    scale: f64,
+) {
     assert!(order <= CLOSED_FORM_MAX_ORDER);
     let k = |v: f64| x.konst(v);
-    out[0] = k(0.282_094_791_773_878_14);
+    // A value's leading constant.
+    let c = |v: f64| x.konst(v * scale);
+    out[0] = c(0.282_094_791_773_878_14);
     if order == 0 {
         return;
     }
-    let c1 = k(0.488_602_511_902_919_9);
+    let c1 = c(0.488_602_511_902_919_9);
     out[1] = c1 * y;
     out[2] = c1 * z;
     out[3] = c1 * x;
@@ -324,37 +343,37 @@ pub(crate) fn closed_form<T: Arith>(order: usize, [x, y, z]: [T; 3], out: &mut [
     let (xx, yy, zz) = (x * x, y * y, z * z);
     let (xy, yz, xz) = (x * y, y * z, x * z);
     let one = k(1.0);
-    let c2 = k(1.092_548_430_592_079_2);
+    let c2 = c(1.092_548_430_592_079_2);
     out[4] = c2 * xy;
     out[5] = c2 * yz;
-    out[6] = k(0.315_391_565_252_520_05) * (k(3.0) * zz - one);
+    out[6] = c(0.315_391_565_252_520_05) * (k(3.0) * zz - one);
     out[7] = c2 * xz;
-    out[8] = k(0.546_274_215_296_039_6) * (xx - yy);
+    out[8] = c(0.546_274_215_296_039_6) * (xx - yy);
     if order == 2 {
         return;
     }
     let five_zz_1 = k(5.0) * zz - one;
-    out[9] = k(0.590_043_589_926_643_5) * y * (k(3.0) * xx - yy);
-    out[10] = k(2.890_611_442_640_554) * xy * z;
-    out[11] = k(0.457_045_799_464_465_8) * y * five_zz_1;
-    out[12] = k(0.373_176_332_590_115_4) * z * (k(5.0) * zz - k(3.0));
-    out[13] = k(0.457_045_799_464_465_8) * x * five_zz_1;
-    out[14] = k(1.445_305_721_320_277) * z * (xx - yy);
-    out[15] = k(0.590_043_589_926_643_5) * x * (xx - k(3.0) * yy);
+    out[9] = c(0.590_043_589_926_643_5) * y * (k(3.0) * xx - yy);
+    out[10] = c(2.890_611_442_640_554) * xy * z;
+    out[11] = c(0.457_045_799_464_465_8) * y * five_zz_1;
+    out[12] = c(0.373_176_332_590_115_4) * z * (k(5.0) * zz - k(3.0));
+    out[13] = c(0.457_045_799_464_465_8) * x * five_zz_1;
+    out[14] = c(1.445_305_721_320_277) * z * (xx - yy);
+    out[15] = c(0.590_043_589_926_643_5) * x * (xx - k(3.0) * yy);
     if order == 3 {
         return;
     }
     let seven_zz_1 = k(7.0) * zz - one;
     let seven_zz_3 = k(7.0) * zz - k(3.0);
-    out[16] = k(2.503_342_941_796_704_6) * xy * (xx - yy);
-    out[17] = k(1.770_130_769_779_930_4) * yz * (k(3.0) * xx - yy);
-    out[18] = k(0.946_174_695_757_560_1) * xy * seven_zz_1;
-    out[19] = k(0.669_046_543_557_289_2) * yz * seven_zz_3;
-    out[20] = k(0.105_785_546_915_204_31) * (k(35.0) * zz * zz - k(30.0) * zz + k(3.0));
-    out[21] = k(0.669_046_543_557_289_2) * xz * seven_zz_3;
-    out[22] = k(0.473_087_347_878_780_04) * (xx - yy) * seven_zz_1;
-    out[23] = k(1.770_130_769_779_930_4) * xz * (xx - k(3.0) * yy);
-    out[24] = k(0.625_835_735_449_176_1) * (xx * (xx - k(3.0) * yy) - yy * (k(3.0) * xx - yy));
+    out[16] = c(2.503_342_941_796_704_6) * xy * (xx - yy);
+    out[17] = c(1.770_130_769_779_930_4) * yz * (k(3.0) * xx - yy);
+    out[18] = c(0.946_174_695_757_560_1) * xy * seven_zz_1;
+    out[19] = c(0.669_046_543_557_289_2) * yz * seven_zz_3;
+    out[20] = c(0.105_785_546_915_204_31) * (k(35.0) * zz * zz - k(30.0) * zz + k(3.0));
+    out[21] = c(0.669_046_543_557_289_2) * xz * seven_zz_3;
+    out[22] = c(0.473_087_347_878_780_04) * (xx - yy) * seven_zz_1;
+    out[23] = c(1.770_130_769_779_930_4) * xz * (xx - k(3.0) * yy);
+    out[24] = c(0.625_835_735_449_176_1) * (xx * (xx - k(3.0) * yy) - yy * (k(3.0) * xx - yy));
 }
 
 /// The (order + 1)^2 real SH values of a unit direction, into `out` (one call; builds the

@@ -10,7 +10,7 @@ use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form, sh_count};
+use crate::basis::{Arith, CLOSED_FORM_MAX_ORDER, ShBasis, closed_form_scaled, sh_count};
 use crate::params::{BandWindow, MAX_FIELD_ORDER, ShFit};
 use crate::quant::{
     Ac, Lanes, PAIR_WEIGHT_SCALE, PAIRED_MAX_ORDER, ShLane, ShQuantize, Store, StoredCoeffs,
@@ -154,6 +154,16 @@ impl Form<'_> {
     fn basis_scale(&self) -> Option<f32> {
         matches!(self, Self::F16(_)).then_some(F16_SCALE)
     }
+
+    /// The factor, a power of two, the basis's closed forms fold into their leading constants
+    /// for this form, where it is not 1 ([`closed_form_scaled`]: no multiply of its own): the
+    /// weights' 2^15 for byte codes in pairs, whose kernel rounds the basis values so scaled
+    /// to integers (a product the folding leaves otherwise, a subnormal one, rounds to 0
+    /// either way).
+    #[inline(always)]
+    fn leading_scale(&self) -> Option<f32> {
+        matches!(self, Self::Pairs(_)).then_some(PAIR_WEIGHT_SCALE)
+    }
 }
 
 /// The codes of a code form: band 0's (three per block) and the entries `U` of those above it
@@ -174,8 +184,9 @@ struct Paired<'a> {
     dc: &'a [[u16; LANES]],
     pairs: &'a [[i8; 2 * LANES]],
     per_channel: usize,
-    /// Per channel, band 0's step, and the step of each band above it times 2^-15 (the
-    /// weights' scale, [`PAIR_WEIGHT_SCALE`]), negated as the codes are held (z - q).
+    /// Per channel, the step of each band times 2^-15, against the basis times 2^15 (the
+    /// weights' scale, [`PAIR_WEIGHT_SCALE`]), those above band 0 negated as the codes are
+    /// held (z - q).
     steps: [[f32; PAIRED_MAX_ORDER + 1]; 3],
     /// Band 0's zero code.
     dc_zero: f32,
@@ -545,9 +556,11 @@ impl ShField {
             let steps = self.pair_steps();
             let (z, dc_zero) = (form.zero(1) as i32, form.zero(0) as f32);
             let weight = |j: usize| (basis[j] * PAIR_WEIGHT_SCALE).round_ties_even() as i32;
+            // (The lanes' basis comes times 2^15: band 0's value so, exactly.)
+            let y0 = basis[0] * PAIR_WEIGHT_SCALE;
             for (c, &count) in self.counts.iter().enumerate() {
                 let dc = self.store.code(p, at) as f32;
-                let mut acc = steps[c][0] * (dc * basis[0] - dc_zero * basis[0]);
+                let mut acc = steps[c][0] * (dc * y0 - dc_zero * y0);
                 for (l, &step) in steps[c].iter().enumerate().take(top + 1).skip(1) {
                     let sum: i32 = (l * l..(l + 1) * (l + 1))
                         .map(|j| (z - self.store.code(p, at + j) as i32) * weight(j))
@@ -591,6 +604,7 @@ impl ShField {
         self.lane_bases[top].eval([x, y, z], basis);
         let form = self.form();
         scaled(basis, form.basis_scale());
+        scaled(basis, form.leading_scale());
         self.to_rgb_lanes(self.block_colour::<f32x8>(form, b, top, basis))
     }
 
@@ -639,8 +653,8 @@ impl ShField {
         }
     }
 
-    /// [`Paired::steps`]: per channel of a field whose codes are held in pairs, band 0's
-    /// kernel step and those of the bands above it times 2^-15 (exact: a power of two).
+    /// [`Paired::steps`]: per channel of a field whose codes are held in pairs, the kernel
+    /// steps of its bands times 2^-15 (exact: a power of two), against the basis times 2^15.
     fn pair_steps(&self) -> [[f32; PAIRED_MAX_ORDER + 1]; 3] {
         let steps = self.store.kernel_steps();
         let mut out = [[0.0; PAIRED_MAX_ORDER + 1]; 3];
@@ -648,11 +662,7 @@ impl ShField {
         for (c, row) in out.iter_mut().enumerate() {
             let full = self.plan.budgets()[c] as usize;
             for (l, s) in row.iter_mut().enumerate().take(full + 1) {
-                *s = if l == 0 {
-                    steps[slot]
-                } else {
-                    steps[slot + l] / PAIR_WEIGHT_SCALE
-                };
+                *s = steps[slot + l] / PAIR_WEIGHT_SCALE;
             }
             slot += full + 1;
         }
@@ -681,6 +691,7 @@ impl ShField {
         isa: L::Isa,
         colour: C,
         basis_scale: Option<f32>,
+        leading_scale: Option<f32>,
         cloud: &PointCloud,
         eye: Vec3,
         start: usize,
@@ -693,17 +704,18 @@ impl ShField {
         #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
             colour: &impl Fn(usize, usize, &[L]) -> [L; 3],
-            scale: Option<f32>,
+            [scale, leading]: [Option<f32>; 2],
             top: usize,
             b: usize,
             dir: [L; 3],
         ) -> [L; 3] {
             let zero = L::zero(dir[0].isa());
             let mut basis = [zero; N];
-            closed_form(top, dir, &mut basis);
+            closed_form_scaled(top, dir, &mut basis, leading.map_or(1.0, f64::from));
             scaled(&mut basis, scale);
             colour(b, top, &basis)
         }
+        let scales = [basis_scale, leading_scale];
         let n = self.point_count();
         self.with_lane_buffer(
             isa,
@@ -723,11 +735,11 @@ impl ShField {
                         let top = usize::from(self.block_orders[b]);
                         let dir = [v.x, v.y, v.z];
                         let c = match top {
-                            0 => fixed::<L, 1>(&colour, basis_scale, 0, b, dir),
-                            1 => fixed::<L, 4>(&colour, basis_scale, 1, b, dir),
-                            2 => fixed::<L, 9>(&colour, basis_scale, 2, b, dir),
-                            3 => fixed::<L, 16>(&colour, basis_scale, 3, b, dir),
-                            4 => fixed::<L, 25>(&colour, basis_scale, 4, b, dir),
+                            0 => fixed::<L, 1>(&colour, scales, 0, b, dir),
+                            1 => fixed::<L, 4>(&colour, scales, 1, b, dir),
+                            2 => fixed::<L, 9>(&colour, scales, 2, b, dir),
+                            3 => fixed::<L, 16>(&colour, scales, 3, b, dir),
+                            4 => fixed::<L, 25>(&colour, scales, 4, b, dir),
                             _ => {
                                 // Above the closed forms, the recurrence on the portable lanes
                                 // (the same operations, so the same bits), its values moved over.
@@ -739,6 +751,7 @@ impl ShField {
                                     *y = L::from_wide(isa, *w);
                                 }
                                 scaled(basis, basis_scale);
+                                scaled(basis, leading_scale);
                                 colour(b, top, basis)
                             }
                         };
@@ -1096,11 +1109,12 @@ const fn band_of(j: usize) -> usize {
     l
 }
 
-/// [`ShField::block_colour`] of byte codes held in pairs ([`Ac::Pairs`]): per channel, band 0
-/// as step_0 (q Y_0 - z Y_0), as [`coded_dot`] reads it, and per band l above it the exact
-/// integer sum of its codes z - q times the basis values' 16-bit weights round(Y 2^15),
-/// converted once and multiplied by step_l 2^-15 (negated: [`Paired::steps`]), added band
-/// after band up to `top`. [`ShField::eval_with`] runs the same operations on one lane.
+/// [`ShField::block_colour`] of byte codes held in pairs ([`Ac::Pairs`]), from the block's
+/// basis times 2^15 ([`Form::leading_scale`]): per channel, band 0 as step_0 2^-15 (q Y_0
+/// 2^15 - z Y_0 2^15), as [`coded_dot`] reads it, and per band l above it the exact integer
+/// sum of its codes z - q times the basis values' 16-bit weights round(Y 2^15), converted
+/// once and multiplied by step_l 2^-15 (negated: [`Paired::steps`]), added band after band
+/// up to `top`. [`ShField::eval_with`] runs the same operations on one lane.
 ///
 /// Two codes of the eight points a `vpmaddwd` ([`Lane::madd_i8_pairs`]), each pair's weights
 /// made once for the three channels: against a conversion, a multiply and an add per code and
@@ -1158,11 +1172,12 @@ fn paired_block<L: ShLane>(b: usize, top: usize, basis: &[L], codes: Paired<'_>)
 }
 
 /// The weight of code `i` above band 0 (basis index i + 1) of [`paired_block`], round(Y
-/// 2^15) as `i32` bits, of the block's `n` codes; 0 past them.
+/// 2^15) as `i32` bits (the basis comes times 2^15: [`Form::leading_scale`]), of the block's
+/// `n` codes; 0 past them.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 fn pair_weight<L: ShLane>(basis: &[L], n: usize, i: usize) -> L {
     if i < n {
-        (basis[i + 1] * L::splat(basis[0].isa(), PAIR_WEIGHT_SCALE)).round_to_i32_bits()
+        basis[i + 1].round_to_i32_bits()
     } else {
         L::zero(basis[0].isa())
     }
@@ -1307,6 +1322,7 @@ impl<const FORM: u8> Batch<'_, FORM> {
                     #[inline(always)]
                     |b, top, basis: &[L]| field.block_colour($form, b, top, basis),
                     $form.basis_scale(),
+                    $form.leading_scale(),
                     cloud,
                     eye,
                     start,
