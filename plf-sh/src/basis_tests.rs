@@ -121,6 +121,28 @@ proptest! {
         }
     }
 
+    /// The paired byte kernel's weights, the closed forms in f32 times 2^15 rounded to
+    /// integers, fit 16-bit integers for every unit direction up to the order it takes
+    /// (`quant::PAIRED_MAX_ORDER`); and the closed forms with that factor in their leading
+    /// constants are the plain ones times it, bit for bit.
+    #[test]
+    fn paired_weights_fit_sixteen_bits_for_every_unit_direction(z in -1.0f64..=1.0, phi in 0.0f64..6.3) {
+        let d = unit(z, phi).map(|c| c as f32);
+        let order = crate::quant::PAIRED_MAX_ORDER;
+        let (mut plain, mut folded) = (vec![0.0f32; sh_count(order)], vec![0.0f32; sh_count(order)]);
+        closed_form(order, d, &mut plain);
+        crate::basis::closed_form_scaled(order, d, &mut folded, f64::from(crate::quant::PAIR_WEIGHT_SCALE));
+        for (j, (&y, &w)) in plain.iter().zip(&folded).enumerate() {
+            let scaled = y * crate::quant::PAIR_WEIGHT_SCALE;
+            prop_assert!(
+                scaled.to_bits() == w.to_bits() || (scaled.abs() < 0.5 && w.abs() < 0.5),
+                "basis {}: {} times 2^15 is {}, folded {}", j, y, scaled, w
+            );
+            let weight = w.round_ties_even();
+            prop_assert!(weight.abs() <= f32::from(i16::MAX), "basis {}: weight {}", j, weight);
+        }
+    }
+
     #[test]
     fn recurrence_matches_the_independent_evaluation_to_order_32(z in -1.0f64..=1.0, phi in 0.0f64..6.3) {
         let d = unit(z, phi);

@@ -179,9 +179,10 @@ pub(crate) enum Ac {
     },
 }
 
-/// The largest order whose byte codes are held in pairs ([`Ac::Pairs`]): its basis values
-/// times 2^15 ([`PAIR_WEIGHT_SCALE`]) fit 16-bit integers (|Y| < 0.85 up to order 4, which
-/// order 6 passes: its zonal value at the pole is 1.02).
+/// The largest order whose byte codes are held in pairs ([`Ac::Pairs`]): that of the closed
+/// forms, into which the kernel folds its weights' scale. Their values times 2^15
+/// ([`PAIR_WEIGHT_SCALE`]) fit 16-bit integers (|Y| <= 0.85 up to order 4; tested), as they
+/// would not from order 6 on (its zonal value at the pole is 1.02).
 pub(crate) const PAIRED_MAX_ORDER: usize = 4;
 
 /// The scale of the paired kernel's weights, 2^15: a basis value Y is multiplied as the
@@ -193,10 +194,10 @@ pub(crate) const PAIR_WEIGHT_SCALE: f32 = 32768.0;
 /// ceil((count - 1) / 2); otherwise none (the codes are held one a coefficient).
 pub(crate) fn paired_layout(counts: [usize; 3]) -> Option<usize> {
     let n = counts[0];
-    let order = (n as f64).sqrt() as usize - 1;
+    let root = n.isqrt();
     let paired = counts.iter().all(|&c| c == n)
-        && (order + 1) * (order + 1) == n
-        && (1..=PAIRED_MAX_ORDER).contains(&order);
+        && root * root == n
+        && (2..=PAIRED_MAX_ORDER + 1).contains(&root);
     paired.then(|| (n - 1).div_ceil(2))
 }
 
