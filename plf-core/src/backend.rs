@@ -220,6 +220,72 @@ pub trait Encoder: Send + Sync + Debug {
     fn assemble(&self, shards: &[&[u8]]) -> Result<Box<dyn Representation>>;
 }
 
+/// [`Encoder`]'s four encodes (`encode`, `encode_chunks`, `encode_fits` and `assemble`) for
+/// an encoder whose every encode is the work of one [`Fitter`](crate::Fitter), by
+/// [`crate::encode`], [`crate::encode_chunks`], [`crate::encode_fits`] and
+/// [`crate::assemble_fits`]. Written inside `impl Encoder for ...`, with the fitter made of
+/// `&self` by a closure returning `Result<F>`:
+///
+/// ```ignore
+/// impl Encoder for ValidMyParams {
+///     // kind, is_paper ...
+///     plf_core::encodes_by_fitter!(|p: &Self| MyFitter::new(*p));
+/// }
+/// ```
+#[macro_export]
+macro_rules! encodes_by_fitter {
+    ($fitter:expr) => {
+        fn encode(
+            &self,
+            samples: &$crate::SampleSet,
+            progress: &(dyn Fn(usize) + Sync),
+        ) -> $crate::Result<(
+            ::std::boxed::Box<dyn $crate::Representation>,
+            $crate::EncodeReport,
+        )> {
+            let (field, report) = $crate::encode(samples, &($fitter)(self)?, progress)?;
+            Ok((::std::boxed::Box::new(field), report))
+        }
+
+        fn encode_chunks(
+            &self,
+            chunks: &mut dyn Iterator<Item = $crate::Result<$crate::SampleSet>>,
+            progress: &(dyn Fn(usize) + Sync),
+        ) -> $crate::Result<(
+            ::std::boxed::Box<dyn $crate::Representation>,
+            $crate::PointCloud,
+            $crate::EncodeReport,
+        )> {
+            let (field, cloud, report) =
+                $crate::encode_chunks(chunks, &($fitter)(self)?, progress)?;
+            Ok((::std::boxed::Box::new(field), cloud, report))
+        }
+
+        fn encode_fits(
+            &self,
+            chunks: &mut dyn Iterator<Item = $crate::Result<$crate::SampleSet>>,
+            first_point: usize,
+            progress: &(dyn Fn(usize) + Sync),
+        ) -> $crate::Result<(
+            ::std::vec::Vec<u8>,
+            $crate::PointCloud,
+            $crate::EncodeReport,
+        )> {
+            $crate::encode_fits(chunks, first_point, &($fitter)(self)?, progress)
+        }
+
+        fn assemble(
+            &self,
+            shards: &[&[u8]],
+        ) -> $crate::Result<::std::boxed::Box<dyn $crate::Representation>> {
+            Ok(::std::boxed::Box::new($crate::assemble_fits(
+                &($fitter)(self)?,
+                shards,
+            )?))
+        }
+    };
+}
+
 /// One option a backend's specification parser accepts, for `--help` and error messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OptionDoc {

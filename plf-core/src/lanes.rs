@@ -725,6 +725,86 @@ pub fn dispatch_on<T: LaneTask>(isa: LaneIsa, task: T) -> T::Output {
     task.run_wide()
 }
 
+/// Declares a backend's batch task, one per kind of kernel, and the field's method that runs
+/// it: the struct `$name<'a, const K: T>` holding one range of
+/// [`Reconstructor::reconstruct_range`](crate::Reconstructor::reconstruct_range) (`field`,
+/// `cloud`, `eye`, `start`, `out`), [`LaneTask`] for it (running the struct's own
+/// `run_on::<L>(isa)`, which the backend writes, on [`wide::f32x8`] and on [`V3Lanes`]), and
+/// the field's private method `dispatch_batch(&self, isa, cloud, eye, start, out)`, which
+/// works out the field's kind by `kind(field) = ...;` and runs that kind's task on lanes `isa`
+/// by [`dispatch_on`]. The kinds are listed, the last after `else` taken for any other value:
+/// each kind's kernel is compiled in a function of its own, its registers not shared with the
+/// other kinds' code.
+///
+/// ```ignore
+/// plf_core::range_batch! {
+///     /// One batch of `MyField`'s kernel for the stored form `FORM`.
+///     struct Batch<const FORM: u8> for MyField;
+///     kind(field) = field.form_id();
+///     kinds [F32_ID, STEPS_ID] else HALF_ID;
+/// }
+/// ```
+#[macro_export]
+macro_rules! range_batch {
+    (
+        $(#[$meta:meta])*
+        struct $name:ident<const $k:ident: $kt:ty> for $field:ty;
+        kind($f:ident) = $kind:expr;
+        kinds [$($known:expr),* $(,)?] else $default:expr;
+    ) => {
+        $(#[$meta])*
+        struct $name<'a, const $k: $kt> {
+            field: &'a $field,
+            cloud: &'a $crate::PointCloud,
+            eye: $crate::glam::Vec3,
+            start: usize,
+            out: &'a mut [[f32; 3]],
+        }
+
+        impl<const $k: $kt> $crate::lanes::LaneTask for $name<'_, $k> {
+            type Output = $crate::Result<()>;
+
+            #[inline(always)]
+            fn run_wide(self) -> $crate::Result<()> {
+                self.run_on::<$crate::wide::f32x8>(())
+            }
+
+            #[cfg(target_arch = "x86_64")]
+            #[inline(always)]
+            fn run_v3(self, simd: $crate::pulp::x86::V3) -> $crate::Result<()> {
+                self.run_on::<$crate::lanes::V3Lanes>(simd)
+            }
+        }
+
+        impl $field {
+            /// `reconstruct_range` on lanes `isa`, by the batch task of this field's kind.
+            fn dispatch_batch(
+                &self,
+                isa: $crate::lanes::LaneIsa,
+                cloud: &$crate::PointCloud,
+                eye: $crate::glam::Vec3,
+                start: usize,
+                out: &mut [[f32; 3]],
+            ) -> $crate::Result<()> {
+                let $f = self;
+                let kind: $kt = $kind;
+                $(
+                    if kind == $known {
+                        return $crate::lanes::dispatch_on(
+                            isa,
+                            $name::<{ $known }> { field: self, cloud, eye, start, out },
+                        );
+                    }
+                )*
+                $crate::lanes::dispatch_on(
+                    isa,
+                    $name::<{ $default }> { field: self, cloud, eye, start, out },
+                )
+            }
+        }
+    };
+}
+
 /// Local view directions (unit, z >= 0, as [`crate::frame::view_direction`] returns) of the points of one
 /// block, one lane per point.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -3,8 +3,7 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    LANES, Lane, LaneTask, ViewLanes, block_count, for_each_view_block_ahead_on, mat3_lanes,
-    prefetch,
+    LANES, Lane, ViewLanes, block_count, for_each_view_block_ahead_on, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -583,30 +582,14 @@ const F32_ID: u8 = 0;
 const STEPS_ID: u8 = 1;
 const HALF_ID: u8 = 2;
 
-/// One batch of [`SgField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on the
-/// best lanes of the CPU, for a field whose stored form has the id `FORM` (`F32_ID`,
-/// `STEPS_ID` or `HALF_ID`).
-struct Batch<'a, const FORM: u8> {
-    field: &'a SgField,
-    cloud: &'a PointCloud,
-    eye: Vec3,
-    start: usize,
-    out: &'a mut [[f32; 3]],
-}
-
-impl<const FORM: u8> LaneTask for Batch<'_, FORM> {
-    type Output = Result<()>;
-
-    #[inline(always)]
-    fn run_wide(self) -> Result<()> {
-        self.run_on::<f32x8>(())
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
-        self.run_on::<plf_core::lanes::V3Lanes>(simd)
-    }
+plf_core::range_batch! {
+    /// One batch of [`SgField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
+    /// the best lanes of the CPU, for a field whose stored form has the id `FORM` (`F32_ID`,
+    /// `STEPS_ID` or `HALF_ID`): a task of its own per stored form, so that each form's kernel
+    /// is compiled in a function of its own.
+    struct Batch<const FORM: u8> for SgField;
+    kind(field) = field.form_id();
+    kinds [F32_ID, STEPS_ID] else HALF_ID;
 }
 
 impl<const FORM: u8> Batch<'_, FORM> {
@@ -672,39 +655,6 @@ impl SgField {
             None => F32_ID,
             Some(LaneCodes::Steps(_)) => STEPS_ID,
             Some(LaneCodes::Half(_)) => HALF_ID,
-        }
-    }
-
-    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per stored form,
-    /// so that each form's kernel is compiled in a function of its own, its registers not
-    /// shared with the other forms' code.
-    fn dispatch_batch(
-        &self,
-        isa: plf_core::lanes::LaneIsa,
-        cloud: &PointCloud,
-        eye: Vec3,
-        start: usize,
-        out: &mut [[f32; 3]],
-    ) -> Result<()> {
-        use plf_core::lanes::dispatch_on;
-        macro_rules! batch {
-            ($id:expr) => {
-                dispatch_on(
-                    isa,
-                    Batch::<{ $id }> {
-                        field: self,
-                        cloud,
-                        eye,
-                        start,
-                        out,
-                    },
-                )
-            };
-        }
-        match self.form_id() {
-            F32_ID => batch!(F32_ID),
-            STEPS_ID => batch!(STEPS_ID),
-            _ => batch!(HALF_ID),
         }
     }
 }

@@ -3,8 +3,8 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    F16_SCALE, LANES, Lane, LaneTask, STREAM_AHEAD, ViewLanes, block_count,
-    for_each_view_block_ahead_on, mat3_lanes, prefetch_run, prefetch_short_run,
+    F16_SCALE, LANES, Lane, STREAM_AHEAD, ViewLanes, block_count, for_each_view_block_ahead_on,
+    mat3_lanes, prefetch_run, prefetch_short_run,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Error, PointCloud, Reconstructor, Representation, Result};
@@ -1239,68 +1239,21 @@ impl Reconstructor for ShField {
     }
 }
 
-impl ShField {
-    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per stored form
-    /// ([`Form::id`]), so that each form's kernels are compiled in a function of their own,
-    /// their registers not shared with the other forms' code.
-    fn dispatch_batch(
-        &self,
-        isa: plf_core::lanes::LaneIsa,
-        cloud: &PointCloud,
-        eye: Vec3,
-        start: usize,
-        out: &mut [[f32; 3]],
-    ) -> Result<()> {
-        use plf_core::lanes::dispatch_on;
-        macro_rules! batch {
-            ($id:expr) => {
-                dispatch_on(
-                    isa,
-                    Batch::<{ $id }> {
-                        field: self,
-                        cloud,
-                        eye,
-                        start,
-                        out,
-                    },
-                )
-            };
-        }
-        match self.form().id() {
-            Form::F32_ID => batch!(Form::F32_ID),
-            Form::F16_ID => batch!(Form::F16_ID),
-            Form::CODEBOOK_ID => batch!(Form::CODEBOOK_ID),
-            Form::BYTES_ID => batch!(Form::BYTES_ID),
-            Form::NIBBLES_ID => batch!(Form::NIBBLES_ID),
-            Form::PAIRS_ID => batch!(Form::PAIRS_ID),
-            _ => batch!(Form::EMPTY_ID),
-        }
-    }
-}
-
-/// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
-/// the best lanes of the CPU, for a field whose stored form has the id `FORM` ([`Form::id`]).
-struct Batch<'a, const FORM: u8> {
-    field: &'a ShField,
-    cloud: &'a PointCloud,
-    eye: Vec3,
-    start: usize,
-    out: &'a mut [[f32; 3]],
-}
-
-impl<const FORM: u8> LaneTask for Batch<'_, FORM> {
-    type Output = Result<()>;
-
-    #[inline(always)]
-    fn run_wide(self) -> Result<()> {
-        self.run_on::<f32x8>(())
-    }
-
-    #[inline(always)]
-    #[cfg(target_arch = "x86_64")]
-    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
-        self.run_on::<plf_core::lanes::V3Lanes>(simd)
-    }
+plf_core::range_batch! {
+    /// One batch of [`ShField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
+    /// the best lanes of the CPU, for a field whose stored form has the id `FORM`
+    /// ([`Form::id`]): a task of its own per stored form, so that each form's kernels are
+    /// compiled in a function of their own.
+    struct Batch<const FORM: u8> for ShField;
+    kind(field) = field.form().id();
+    kinds [
+        Form::F32_ID,
+        Form::F16_ID,
+        Form::CODEBOOK_ID,
+        Form::BYTES_ID,
+        Form::NIBBLES_ID,
+        Form::PAIRS_ID,
+    ] else Form::EMPTY_ID;
 }
 
 impl<const FORM: u8> Batch<'_, FORM> {

@@ -4,8 +4,7 @@
 
 use plf_color::{COLOR_OPTIONS, ChannelPlan, color_options};
 use plf_core::{
-    BUDGET_OPTION, Backend, Budget, EncodeReport, Encoder, Error, MatrixRow, OptionDoc, PointCloud,
-    Representation, Result, SampleSet, SpecOptions, encode, encode_chunks,
+    BUDGET_OPTION, Backend, Budget, Encoder, Error, MatrixRow, OptionDoc, Result, SpecOptions,
 };
 
 use crate::field::KIND;
@@ -140,39 +139,7 @@ impl Encoder for ValidSvdParams {
             && self.plan() == ChannelPlan::paper(self.plan().space(), ChannelPlan::UNLIMITED)
     }
 
-    fn encode(
-        &self,
-        samples: &SampleSet,
-        progress: &(dyn Fn(usize) + Sync),
-    ) -> Result<(Box<dyn Representation>, EncodeReport)> {
-        let (field, report) = encode(samples, &SvdFitter::new(*self)?, progress)?;
-        Ok((Box::new(field), report))
-    }
-
-    fn encode_chunks(
-        &self,
-        chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
-        progress: &(dyn Fn(usize) + Sync),
-    ) -> Result<(Box<dyn Representation>, PointCloud, EncodeReport)> {
-        let (field, cloud, report) = encode_chunks(chunks, &SvdFitter::new(*self)?, progress)?;
-        Ok((Box::new(field), cloud, report))
-    }
-
-    fn encode_fits(
-        &self,
-        chunks: &mut dyn Iterator<Item = Result<SampleSet>>,
-        first_point: usize,
-        progress: &(dyn Fn(usize) + Sync),
-    ) -> Result<(Vec<u8>, PointCloud, EncodeReport)> {
-        plf_core::encode_fits(chunks, first_point, &SvdFitter::new(*self)?, progress)
-    }
-
-    fn assemble(&self, shards: &[&[u8]]) -> Result<Box<dyn Representation>> {
-        Ok(Box::new(plf_core::assemble_fits(
-            &SvdFitter::new(*self)?,
-            shards,
-        )?))
-    }
+    plf_core::encodes_by_fitter!(|p: &Self| SvdFitter::new(*p));
 }
 
 fn parse_boxed(spec: &str, options: &SpecOptions) -> Result<Box<dyn Encoder>> {

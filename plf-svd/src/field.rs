@@ -3,7 +3,7 @@
 use plf_color::ChannelPlan;
 use plf_core::glam::Vec3;
 use plf_core::lanes::{
-    BlockViews, LANES, Lane, LaneTask, for_each_view_block_ahead_by, mat3_lanes, prefetch,
+    BlockViews, LANES, Lane, for_each_view_block_ahead_by, mat3_lanes, prefetch,
 };
 use plf_core::wide::f32x8;
 use plf_core::{Budget, Error, PointCloud, Reconstructor, Representation, Result};
@@ -1095,67 +1095,14 @@ impl Reconstructor for SvdField {
     }
 }
 
-impl SvdField {
-    /// [`Reconstructor::reconstruct_range`] on lanes `isa`: a task of its own per lookup, so
-    /// that each lookup's kernels are compiled apart (the nearest one lost registers to the
-    /// bilinear one's beside it).
-    fn dispatch_batch(
-        &self,
-        isa: plf_core::lanes::LaneIsa,
-        cloud: &PointCloud,
-        eye: Vec3,
-        start: usize,
-        out: &mut [[f32; 3]],
-    ) -> Result<()> {
-        use plf_core::lanes::dispatch_on;
-        match self.lookup {
-            Lookup::Nearest => dispatch_on(
-                isa,
-                Batch::<false> {
-                    field: self,
-                    cloud,
-                    eye,
-                    start,
-                    out,
-                },
-            ),
-            Lookup::Bilinear => dispatch_on(
-                isa,
-                Batch::<true> {
-                    field: self,
-                    cloud,
-                    eye,
-                    start,
-                    out,
-                },
-            ),
-        }
-    }
-}
-
-/// One batch of [`SvdField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`] on
-/// the best lanes of the CPU: of the bilinear lookup when `BILINEAR`, else of the nearest.
-struct Batch<'a, const BILINEAR: bool> {
-    field: &'a SvdField,
-    cloud: &'a PointCloud,
-    eye: Vec3,
-    start: usize,
-    out: &'a mut [[f32; 3]],
-}
-
-impl<const BILINEAR: bool> LaneTask for Batch<'_, BILINEAR> {
-    type Output = Result<()>;
-
-    #[inline(always)]
-    fn run_wide(self) -> Result<()> {
-        self.run_on::<f32x8>(())
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn run_v3(self, simd: plf_core::pulp::x86::V3) -> Result<()> {
-        self.run_on::<plf_core::lanes::V3Lanes>(simd)
-    }
+plf_core::range_batch! {
+    /// One batch of [`SvdField::reconstruct_range`], run by [`plf_core::lanes::dispatch_on`]
+    /// on the best lanes of the CPU: of the bilinear lookup when `BILINEAR`, else of the
+    /// nearest. A task of its own per lookup, so that each lookup's kernels are compiled apart
+    /// (the nearest one lost registers to the bilinear one's beside it).
+    struct Batch<const BILINEAR: bool> for SvdField;
+    kind(field) = field.lookup == Lookup::Bilinear;
+    kinds [false] else true;
 }
 
 impl<const BILINEAR: bool> Batch<'_, BILINEAR> {
