@@ -786,57 +786,28 @@ impl ShField {
             Form::Empty => {}
         }
         let mut colour = [L::zero(isa); 3];
-        let mut at = 0;
         match form {
             Form::Empty => {}
             Form::F32(v) => {
-                for (c, &count) in self.counts.iter().enumerate() {
-                    let v = &v[b * st + at..];
-                    // A channel holding the block's whole order reads `n` (known to the
-                    // compiler in an order's own kernel) coefficients.
-                    colour[c] = if count >= n {
-                        let v = &v[..n];
-                        channel_dot(
-                            n,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_wide(isa, v[k]),
-                        )
-                    } else {
-                        channel_dot(
-                            count,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_wide(isa, v[k]),
-                        )
-                    };
-                    at += count;
-                }
+                colour = self.dense_block(
+                    v,
+                    b,
+                    basis,
+                    #[inline(always)]
+                    |x| L::from_wide(isa, x),
+                );
             }
             // The basis comes scaled by F16_SCALE (`Form::basis_scale`), once for the three
             // channels, so the half floats are read without their multiply by it: the same
             // products, bit for bit (`Lane::from_f16s_scaled_down`), a multiply less each.
             Form::F16(v) => {
-                for (c, &count) in self.counts.iter().enumerate() {
-                    let v = &v[b * st + at..];
-                    colour[c] = if count >= n {
-                        let v = &v[..n];
-                        channel_dot(
-                            n,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_f16s_scaled_down(isa, v[k]),
-                        )
-                    } else {
-                        channel_dot(
-                            count,
-                            basis,
-                            #[inline(always)]
-                            |k| L::from_f16s_scaled_down(isa, v[k]),
-                        )
-                    };
-                    at += count;
-                }
+                colour = self.dense_block(
+                    v,
+                    b,
+                    basis,
+                    #[inline(always)]
+                    |x| L::from_f16s_scaled_down(isa, x),
+                );
             }
             Form::Codebook(dc, index, cb) => {
                 let idx = index[b].map(usize::from);
@@ -888,6 +859,45 @@ impl ShField {
                 );
             }
             Form::Pairs(codes) => colour = paired_block(b, top, basis, codes),
+        }
+        colour
+    }
+
+    /// [`ShField::block_colour`] of a form of one lane block a coefficient (`v`, `stride` a
+    /// block, the channels' coefficients one after the other), each read by `load`.
+    #[cfg_attr(not(plf_unoptimized), inline(always))]
+    fn dense_block<L: ShLane, T: Copy>(
+        &self,
+        v: &[T],
+        b: usize,
+        basis: &[L],
+        load: impl Fn(T) -> L,
+    ) -> [L; 3] {
+        let n = basis.len();
+        let mut colour = [L::zero(basis[0].isa()); 3];
+        let st = self.stride();
+        let mut at = 0;
+        for (c, &count) in self.counts.iter().enumerate() {
+            let v = &v[b * st + at..];
+            // A channel holding the block's whole order reads `n` (known to the compiler in
+            // an order's own kernel) coefficients.
+            colour[c] = if count >= n {
+                let v = &v[..n];
+                channel_dot(
+                    n,
+                    basis,
+                    #[inline(always)]
+                    |k| load(v[k]),
+                )
+            } else {
+                channel_dot(
+                    count,
+                    basis,
+                    #[inline(always)]
+                    |k| load(v[k]),
+                )
+            };
+            at += count;
         }
         colour
     }
