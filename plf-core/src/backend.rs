@@ -133,6 +133,16 @@ impl SpecOptions {
         }
     }
 
+    /// Refuse any key not named in `docs`: a backend's own options and the common ones, as
+    /// its `--help` lists them.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSpec`] naming `spec`, the key, and the keys accepted.
+    pub fn only_documented(&self, docs: &[&[OptionDoc]], spec: &str) -> Result<()> {
+        let known: Vec<&str> = docs.iter().flat_map(|d| d.iter().map(|o| o.name)).collect();
+        self.only(&known, spec)
+    }
+
     /// The value of `key` parsed, or `default` when it is not set.
     ///
     /// # Errors

@@ -87,4 +87,29 @@ mod tests {
             assert!(parse_spec(&format!("{}:", b.kind()), &b.paper()).is_err());
         }
     }
+
+    #[test]
+    fn every_backend_refuses_an_option_it_does_not_document_and_lists_those_it_does() {
+        for b in BACKENDS {
+            let row = &(b.matrix_rows)()[0];
+            let mut options = row.options.clone();
+            options.set("frobnicate", "1");
+            let e = parse_spec(&row.spec, &options).err().unwrap().to_string();
+            assert!(e.contains("no option `frobnicate`"), "{}: {e}", row.spec);
+            for doc in b.options.iter().chain(&plf_color::COLOR_OPTIONS) {
+                assert!(
+                    e.contains(doc.name),
+                    "{}: `{}` not listed: {e}",
+                    row.spec,
+                    doc.name
+                );
+                // A documented key is never refused as unknown (its value may be wrong).
+                let mut options = row.options.clone();
+                options.set(doc.name, doc.default);
+                if let Err(e) = parse_spec(&row.spec, &options) {
+                    assert!(!e.to_string().contains("no option"), "{}: {e}", row.spec);
+                }
+            }
+        }
+    }
 }

@@ -71,12 +71,7 @@ fn bad(spec: &str, reason: impl Into<String>) -> Error {
 /// # Errors
 /// [`Error::InvalidSpec`] naming the specification and what is wrong.
 pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidShParams> {
-    let known: Vec<&str> = OPTIONS
-        .iter()
-        .chain(&COLOR_OPTIONS)
-        .map(|o| o.name)
-        .collect();
-    options.only(&known, spec)?;
+    options.only_documented(&[&OPTIONS, &COLOR_OPTIONS], spec)?;
     let parts: Vec<&str> = spec.split(':').collect();
     let (order, directions) = match parts.as_slice() {
         ["sh", l] => (*l, None),

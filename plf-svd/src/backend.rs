@@ -63,12 +63,7 @@ fn bad(spec: &str, reason: impl Into<String>) -> Error {
 /// # Errors
 /// [`Error::InvalidSpec`] naming the specification and what is wrong.
 pub fn parse(spec: &str, options: &SpecOptions) -> Result<ValidSvdParams> {
-    let known: Vec<&str> = OPTIONS
-        .iter()
-        .chain(&COLOR_OPTIONS)
-        .map(|o| o.name)
-        .collect();
-    options.only(&known, spec)?;
+    options.only_documented(&[&OPTIONS, &COLOR_OPTIONS], spec)?;
     let ["svd", grid, rule] = spec.split(':').collect::<Vec<_>>()[..] else {
         return Err(bad(spec, "unknown form"));
     };
