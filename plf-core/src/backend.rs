@@ -233,15 +233,9 @@ pub trait Encoder: Send + Sync + Debug {
 /// [`Encoder`]'s four encodes (`encode`, `encode_chunks`, `encode_fits` and `assemble`) for
 /// an encoder whose every encode is the work of one [`Fitter`](crate::Fitter), by
 /// [`crate::encode`], [`crate::encode_chunks`], [`crate::encode_fits`] and
-/// [`crate::assemble_fits`]. Written inside `impl Encoder for ...`, with the fitter made of
-/// `&self` by a closure returning `Result<F>`:
-///
-/// ```ignore
-/// impl Encoder for ValidMyParams {
-///     // kind, is_paper ...
-///     plf_core::encodes_by_fitter!(|p: &Self| MyFitter::new(*p));
-/// }
-/// ```
+/// [`crate::assemble_fits`]. Written inside `impl Encoder for ...` beside `kind` and
+/// `is_paper`, with the fitter made of `&self` by a closure returning `Result<F>`: plf-sh's
+/// is `plf_core::encodes_by_fitter!(|p: &Self| ShFitter::new(*p));`.
 #[macro_export]
 macro_rules! encodes_by_fitter {
     ($fitter:expr) => {

@@ -736,13 +736,41 @@ pub fn dispatch_on<T: LaneTask>(isa: LaneIsa, task: T) -> T::Output {
 /// each kind's kernel is compiled in a function of its own, its registers not shared with the
 /// other kinds' code.
 ///
-/// ```ignore
-/// plf_core::range_batch! {
-///     /// One batch of `MyField`'s kernel for the stored form `FORM`.
-///     struct Batch<const FORM: u8> for MyField;
-///     kind(field) = field.form_id();
-///     kinds [F32_ID, STEPS_ID] else HALF_ID;
+/// ```
+/// use plf_core::glam::Vec3;
+/// use plf_core::lanes::{Lane, lane_isa};
+/// use plf_core::{PointCloud, Result};
+///
+/// /// A field of one colour everywhere, dimmed or not: two kinds of kernel.
+/// struct Flat {
+///     rgb: [f32; 3],
+///     dim: bool,
 /// }
+///
+/// plf_core::range_batch! {
+///     /// One batch of a `Flat` field, dimmed when `DIM`.
+///     struct Batch<const DIM: bool> for Flat;
+///     kind(field) = field.dim;
+///     kinds [false] else true;
+/// }
+///
+/// impl<const DIM: bool> Batch<'_, DIM> {
+///     fn run_on<L: Lane>(self, _isa: L::Isa) -> Result<()> {
+///         let scale = if DIM { 0.5 } else { 1.0 };
+///         let _ = (self.cloud, self.eye, self.start);
+///         for c in self.out.iter_mut() {
+///             *c = self.field.rgb.map(|v| v * scale);
+///         }
+///         Ok(())
+///     }
+/// }
+///
+/// let cloud = PointCloud::new(vec![Vec3::ZERO, Vec3::X], vec![Vec3::Z; 2])?;
+/// let mut out = [[0.0; 3]; 2];
+/// let field = Flat { rgb: [1.0, 0.5, 0.25], dim: true };
+/// field.dispatch_batch(lane_isa(), &cloud, Vec3::ONE, 0, &mut out)?;
+/// assert_eq!(out, [[0.5, 0.25, 0.125]; 2]);
+/// # Ok::<(), plf_core::Error>(())
 /// ```
 #[macro_export]
 macro_rules! range_batch {
