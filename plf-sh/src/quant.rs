@@ -624,6 +624,7 @@ impl Store {
                             (self.form.zero(1) as i32 - r) as u32
                         }
                         Ac::Pairs { pairs, per_channel } => {
+                            // (Paired channels all hold counts[0] coefficients.)
                             let i = j - c * self.counts[0] - 1;
                             let e = pairs[(b * 3 + c) * per_channel + i / 2][2 * lane + i % 2];
                             (self.form.zero(1) as i32 - i32::from(e)) as u32
