@@ -1144,17 +1144,22 @@ fn paired_block<L: ShLane>(b: usize, top: usize, basis: &[L], codes: Paired<'_>)
     } = codes;
     // The block this batch will read STREAM_AHEAD blocks on, on its way.
     prefetch_run(dc, (b + STREAM_AHEAD) * 3, 3);
-    // The codes above band 0 the block's order reads, and the pairs that hold them (never
-    // more than a channel holds: the block's order is at most the channels').
+    // The codes above band 0 the block's order reads, and the pairs that hold them: never
+    // more than a channel holds, `m` (the block's order is at most the channels', which all
+    // have the plan's largest: `ShField::from_stored` checks every point's against it).
     let n = sh_count(top) - 1;
-    let used = n.div_ceil(2).min(m);
+    let used = n.div_ceil(2);
     // (The length a block of the field's order has, known to the compiler in an order's own
     // kernel: a block of a lower order prefetches the start of the run only.)
     prefetch_short_run(pairs, (b + STREAM_AHEAD) * 3 * m, 3 * n.div_ceil(2));
     let run = &pairs[b * 3 * m..(b + 1) * 3 * m];
     let (r0, rest) = run.split_at(m);
     let (r1, r2) = rest.split_at(m);
-    let runs = [r0, r1, r2];
+    // Each channel's pairs the block reads, of a length known to the compiler in an order's
+    // own kernel (`used`), so that no pair is checked against it: one check a channel, not
+    // two a pair (69.7 instructions a point at l = 4 where the channels' full runs took
+    // 75.5, 42.7 at l = 2 where they took 44.4).
+    let runs = [&r0[..used], &r1[..used], &r2[..used]];
     let mut sums = [[zero; PAIRED_MAX_ORDER + 1]; 3];
     macro_rules! pairs {
         ($($k:literal)*) => {
