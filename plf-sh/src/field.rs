@@ -1659,6 +1659,62 @@ mod tests {
         }
     }
 
+    /// The paired kernel reads a block's pairs up to the block's own order, which it takes to
+    /// be at most the channels' (all of them the plan's largest): blocks of every order below
+    /// the field's agree with the scalar path bit for bit, and a stored field one of whose
+    /// points has an order above the plan's is refused with an error naming the point.
+    #[test]
+    fn paired_blocks_of_lower_orders_read_their_own_pairs_and_orders_above_the_plan_are_refused() {
+        for order in 1..=PAIRED_MAX_ORDER {
+            // Block b's points all of order b, up to the field's; a partial last block.
+            let points = LANES * (order + 1) + 3;
+            let per_point = (0..points).map(|p| (p / LANES).min(order) as u8).collect();
+            let f = field([order as u32; 3], points)
+                .with_orders(Budget::Auto { db: 0.5 }, per_point)
+                .unwrap()
+                .quantized(ShQuantize::Q8)
+                .unwrap();
+            assert!(f.store.pair_layout().is_some(), "order {order} is paired");
+            let n = sh_count(order);
+            let mut buf = vec![0.0f32; 3 * n];
+            let mut lane_buf = vec![f32x8::ZERO; 2 * n];
+            for b in 0..block_count(points) {
+                assert_eq!(usize::from(f.block_orders[b]), b.min(order));
+                let dir = |k: usize| {
+                    let t = (b * LANES + k) as f32 * 0.53;
+                    Vec3::new(t.cos() * 0.5, t.sin() * 0.5, -0.7).normalize()
+                };
+                let lanes = |c: fn(Vec3) -> f32| f32x8::new(std::array::from_fn(|k| c(dir(k))));
+                let got = f.eval_block(
+                    b,
+                    lanes(|v| v.x),
+                    lanes(|v| v.y),
+                    lanes(|v| v.z),
+                    &mut lane_buf,
+                );
+                for k in 0..LANES.min(points - b * LANES) {
+                    let p = b * LANES + k;
+                    let want = f.eval_with(p, dir(k), &mut buf);
+                    let got = got.map(|c| c.as_array()[k]);
+                    assert_eq!(
+                        got.map(f32::to_bits),
+                        want.map(f32::to_bits),
+                        "order {order}, point {p} of a block of order {}",
+                        b.min(order)
+                    );
+                }
+            }
+            let mut data = ShFieldData::from(f);
+            data.orders[5] = order as u8 + 1;
+            let err = ShField::try_from(data).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("point 5 has order {}", order + 1))
+                    && err.contains("above the plan's largest"),
+                "{err}"
+            );
+        }
+    }
+
     #[test]
     fn batch_ranges_equal_the_single_direction_call_bit_for_bit() {
         let f = field([4, 2, 1], 29);
