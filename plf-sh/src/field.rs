@@ -1499,33 +1499,47 @@ mod tests {
             } else {
                 f.quantized(form).unwrap()
             };
-            let basis = ShBasis::<f32>::new(f.max_order());
-            let mut buf = vec![0.0f32; 3 * basis.len()];
-            let mut lane_buf = vec![f32x8::ZERO; 2 * basis.len()];
             for b in 0..block_count(21) {
-                let dir = |k: usize| {
-                    let t = (b * LANES + k) as f32 * 0.37;
-                    Vec3::new(t.cos() * 0.6, t.sin() * 0.6, 0.8).normalize()
-                };
-                let lanes = |c: fn(Vec3) -> f32| f32x8::new(std::array::from_fn(|k| c(dir(k))));
-                let got = f.eval_block(
+                assert_block_equals_the_scalar_path(
+                    &f,
                     b,
-                    lanes(|v| v.x),
-                    lanes(|v| v.y),
-                    lanes(|v| v.z),
-                    &mut lane_buf,
+                    0.37,
+                    0.8,
+                    &format!("{orders:?} {form:?}"),
                 );
-                for k in 0..LANES.min(21 - b * LANES) {
-                    let want = f.eval_with(b * LANES + k, dir(k), &mut buf);
-                    let got = got.map(|c| c.as_array()[k]);
-                    assert_eq!(
-                        got.map(f32::to_bits),
-                        want.map(f32::to_bits),
-                        "orders {orders:?}, {form:?}, point {}",
-                        b * LANES + k
-                    );
-                }
             }
+        }
+    }
+
+    /// Block `b` of `f`, its point p toward the direction of azimuth `turn` p and height `z`,
+    /// by the batch kernel and by the scalar path: the same bits.
+    fn assert_block_equals_the_scalar_path(f: &ShField, b: usize, turn: f32, z: f32, what: &str) {
+        let n = sh_count(f.max_order());
+        let mut buf = vec![0.0f32; 3 * n];
+        let mut lane_buf = vec![f32x8::ZERO; 2 * n];
+        let r = (1.0 - z * z).sqrt();
+        let dir = |k: usize| {
+            let t = (b * LANES + k) as f32 * turn;
+            Vec3::new(t.cos() * r, t.sin() * r, z).normalize()
+        };
+        let lanes = |c: fn(Vec3) -> f32| f32x8::new(std::array::from_fn(|k| c(dir(k))));
+        let got = f.eval_block(
+            b,
+            lanes(|v| v.x),
+            lanes(|v| v.y),
+            lanes(|v| v.z),
+            &mut lane_buf,
+        );
+        for k in 0..LANES.min(f.points - b * LANES) {
+            let p = b * LANES + k;
+            let want = f.eval_with(p, dir(k), &mut buf);
+            let got = got.map(|c| c.as_array()[k]);
+            assert_eq!(
+                got.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "{what}, point {p} (a block of order {})",
+                f.block_orders[b]
+            );
         }
     }
 
@@ -1675,34 +1689,9 @@ mod tests {
                 .quantized(ShQuantize::Q8)
                 .unwrap();
             assert!(f.store.pair_layout().is_some(), "order {order} is paired");
-            let n = sh_count(order);
-            let mut buf = vec![0.0f32; 3 * n];
-            let mut lane_buf = vec![f32x8::ZERO; 2 * n];
             for b in 0..block_count(points) {
                 assert_eq!(usize::from(f.block_orders[b]), b.min(order));
-                let dir = |k: usize| {
-                    let t = (b * LANES + k) as f32 * 0.53;
-                    Vec3::new(t.cos() * 0.5, t.sin() * 0.5, -0.7).normalize()
-                };
-                let lanes = |c: fn(Vec3) -> f32| f32x8::new(std::array::from_fn(|k| c(dir(k))));
-                let got = f.eval_block(
-                    b,
-                    lanes(|v| v.x),
-                    lanes(|v| v.y),
-                    lanes(|v| v.z),
-                    &mut lane_buf,
-                );
-                for k in 0..LANES.min(points - b * LANES) {
-                    let p = b * LANES + k;
-                    let want = f.eval_with(p, dir(k), &mut buf);
-                    let got = got.map(|c| c.as_array()[k]);
-                    assert_eq!(
-                        got.map(f32::to_bits),
-                        want.map(f32::to_bits),
-                        "order {order}, point {p} of a block of order {}",
-                        b.min(order)
-                    );
-                }
+                assert_block_equals_the_scalar_path(&f, b, 0.53, -0.7, &format!("order {order}"));
             }
             let mut data = ShFieldData::from(f);
             data.orders[5] = order as u8 + 1;
