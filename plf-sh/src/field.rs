@@ -653,12 +653,6 @@ impl ShField {
         }
     }
 
-    /// The order of every block, when they all have one: the plan's largest, where no point
-    /// has an order of its own.
-    fn uniform_order(&self) -> Option<usize> {
-        self.orders.is_empty().then_some(self.max_order)
-    }
-
     /// [`Paired::steps`]: per channel of a field whose codes are held in pairs, the kernel
     /// steps of its bands times 2^-15 (exact: a power of two), against the basis times 2^15.
     fn pair_steps(&self) -> [[f32; PAIRED_MAX_ORDER + 1]; 3] {
@@ -685,16 +679,14 @@ impl ShField {
     /// that every form gets its own instance of this loop and of the driver with nothing of the
     /// others in it (a form passed as a value made one instance that tested it in every block).
     /// Blocks of order 4 or less take a copy of the kernel made for their order (the basis in
-    /// closed form, every loop over bands and coefficients of known length), chosen per block
-    /// by its order; or, where `TOP` is an order (not [`ANY_ORDER`]: a field whose blocks all
-    /// have it), every block that order's copy alone, with no choice made per block.
+    /// closed form, every loop over bands and coefficients of known length).
     ///
     /// Forced inline, as the functions per order and per form below it, except in unoptimised
     /// builds (`cfg(plf_unoptimized)`, `build.rs`), where inlining them all into one function
     /// made its stack frame 11 MB.
     #[cfg_attr(not(plf_unoptimized), inline(always))]
     #[allow(clippy::too_many_arguments)] // the driver's inputs, and the form's kernel and scale
-    fn batch<L: ShLane, C, const TOP: usize>(
+    fn batch<L: ShLane, C>(
         &self,
         isa: L::Isa,
         colour: C,
@@ -740,11 +732,7 @@ impl ShField {
                     |_, v| v,
                     #[inline(always)]
                     |b, v: &ViewLanes<L>| {
-                        let top = if TOP == ANY_ORDER {
-                            usize::from(self.block_orders[b])
-                        } else {
-                            TOP
-                        };
+                        let top = usize::from(self.block_orders[b]);
                         let dir = [v.x, v.y, v.z];
                         let c = match top {
                             0 => fixed::<L, 1>(&colour, scales, 0, b, dir),
@@ -1122,9 +1110,6 @@ fn coded_dot<T: Arith>(
     acc
 }
 
-/// `ShField::batch`'s order for a batch whose blocks each take the kernel of their own order.
-const ANY_ORDER: usize = usize::MAX;
-
 /// The band of basis index `j` (its l, with l^2 <= j < (l + 1)^2).
 const fn band_of(j: usize) -> usize {
     let mut l = 0;
@@ -1300,10 +1285,7 @@ impl<const FORM: u8> Batch<'_, FORM> {
         } = self;
         macro_rules! with_form {
             ($form:expr) => {
-                with_form!($form, ANY_ORDER)
-            };
-            ($form:expr, $top:expr) => {
-                field.batch::<L, _, { $top }>(
+                field.batch::<L, _>(
                     isa,
                     #[inline(always)]
                     |b, top, basis: &[L]| field.block_colour($form, b, top, basis),
@@ -1324,16 +1306,7 @@ impl<const FORM: u8> Batch<'_, FORM> {
             }
             Form::Bytes(c) if FORM == Form::BYTES_ID => with_form!(Form::Bytes(c)),
             Form::Nibbles(c) if FORM == Form::NIBBLES_ID => with_form!(Form::Nibbles(c)),
-            // The paired kernel, the 8-bit rows' (a few instructions a block spent on the
-            // choice of a block's order), gets a batch per order for fields whose blocks all
-            // have one (no per-point orders).
-            Form::Pairs(c) if FORM == Form::PAIRS_ID => match field.uniform_order() {
-                Some(1) => with_form!(Form::Pairs(c), 1),
-                Some(2) => with_form!(Form::Pairs(c), 2),
-                Some(3) => with_form!(Form::Pairs(c), 3),
-                Some(4) => with_form!(Form::Pairs(c), 4),
-                _ => with_form!(Form::Pairs(c)),
-            },
+            Form::Pairs(c) if FORM == Form::PAIRS_ID => with_form!(Form::Pairs(c)),
             Form::Empty if FORM == Form::EMPTY_ID => with_form!(Form::Empty),
             // (`dispatch_batch` picks FORM by the field's form.)
             form => Err(Error::Layout(format!(
@@ -1583,7 +1556,7 @@ mod tests {
         let cloud = PointCloud::new(positions, normals).unwrap();
         // Orders in closed form and above it (the recurrence), every stored form, a codebook,
         // and points truncated to their own orders; one order for all three channels from 1
-        // to 4, whose byte codes have a batch per order (`ShField::uniform_order`).
+        // to 4 (byte codes held in pairs).
         for orders in [
             [4, 2, 1],
             [1, 1, 1],
