@@ -856,6 +856,18 @@ impl ViewLanes {
 }
 
 impl<L: Lane> ViewLanes<L> {
+    /// Zero in every lane: a state for [`for_each_view_block_ahead_on`] to start from (its
+    /// first stage overwrites it before any kernel reads it).
+    #[inline(always)]
+    pub fn zero(isa: L::Isa) -> Self {
+        let zero = L::zero(isa);
+        Self {
+            x: zero,
+            y: zero,
+            z: zero,
+        }
+    }
+
     /// [`ViewLanes::compute`] on lanes `L`.
     #[inline(always)]
     pub fn compute_on(
@@ -1069,10 +1081,29 @@ where
     P: FnMut(usize, ViewLanes) -> S,
     K: FnMut(usize, &S) -> [f32x8; 3],
 {
-    for_each_view_block_ahead_on((), cloud, n, eye, start, out, prepare, kernel)
+    let (mut prepare, mut kernel) = (prepare, kernel);
+    two_stages::<AHEAD, true, f32x8, Option<S>, _, _>(
+        (),
+        cloud,
+        n,
+        eye,
+        start,
+        out,
+        || None,
+        |block, views: BlockViews<'_, f32x8>, slot: &mut Option<S>| {
+            *slot = Some(prepare(block, views.get()));
+        },
+        |block, ready: &Option<S>| match ready {
+            Some(ready) => kernel(block, ready),
+            // (Never: the driver prepares every block before its kernel.)
+            None => [f32x8::ZERO; 3],
+        },
+    )
 }
 
-/// [`for_each_view_block_ahead`] on lanes `L` (made with `isa`).
+/// [`for_each_view_block_ahead`] on lanes `L` (made with `isa`), its first stage writing each
+/// block's state in place, `prepare(block, views, &mut state)`, into one of [`AHEAD`] states
+/// that start as clones of `init` (a state returned would be moved into the driver's ring).
 ///
 /// The blocks go two a step: the kernels of blocks b and b + 1, then the views of b + AHEAD
 /// and b + AHEAD + 1 one after the other, so that the two blocks' chains of square roots and
@@ -1088,18 +1119,19 @@ where
 /// As [`for_each_view_block`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
-pub fn for_each_view_block_ahead_on<L: Lane, S, P, K>(
+pub fn for_each_view_block_ahead_on<L: Lane, S: Clone, P, K>(
     isa: L::Isa,
     cloud: &PointCloud,
     n: usize,
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
+    init: S,
     prepare: P,
     kernel: K,
 ) -> Result<()>
 where
-    P: FnMut(usize, ViewLanes<L>) -> S,
+    P: FnMut(usize, ViewLanes<L>, &mut S),
     K: FnMut(usize, &S) -> [L; 3],
 {
     let mut prepare = prepare;
@@ -1110,8 +1142,9 @@ where
         eye,
         start,
         out,
+        || init.clone(),
         #[inline(always)]
-        |block, views: BlockViews<'_, L>| prepare(block, views.get()),
+        |block, views: BlockViews<'_, L>, state: &mut S| prepare(block, views.get(), state),
         kernel,
     )
 }
@@ -1143,28 +1176,42 @@ impl<L: Lane> BlockViews<'_, L> {
 /// [`AHEAD`] (at least 1): farther for a kernel whose first stage prefetches lines that come
 /// from memory rather than from a cache, so that they arrive before the second stage reads
 /// them. Its first stage gets a block's views as [`BlockViews`], to work out only if it needs
-/// them. It goes one block a step (the SVD lookups, which run on it, were slower two a step:
-/// `BENCHMARKS.md`).
+/// them, and writes the block's state in place, `prepare(block, views, &mut state)`, into
+/// one of `D` states that start as clones of `init`: a state it returned would be moved into
+/// the driver's ring (twice, for the SVD lookups' 200 bytes a block), and a state it writes
+/// need not set what its kernel will not read. It goes one block a step (the SVD lookups,
+/// which run on it, were slower two a step: `BENCHMARKS.md`).
 ///
 /// # Errors
 /// As [`for_each_view_block`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
-pub fn for_each_view_block_ahead_by<const D: usize, L: Lane, S, P, K>(
+pub fn for_each_view_block_ahead_by<const D: usize, L: Lane, S: Clone, P, K>(
     isa: L::Isa,
     cloud: &PointCloud,
     n: usize,
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
+    init: S,
     prepare: P,
     kernel: K,
 ) -> Result<()>
 where
-    P: FnMut(usize, BlockViews<'_, L>) -> S,
+    P: FnMut(usize, BlockViews<'_, L>, &mut S),
     K: FnMut(usize, &S) -> [L; 3],
 {
-    two_stages::<D, false, L, S, P, K>(isa, cloud, n, eye, start, out, prepare, kernel)
+    two_stages::<D, false, L, S, P, K>(
+        isa,
+        cloud,
+        n,
+        eye,
+        start,
+        out,
+        || init.clone(),
+        prepare,
+        kernel,
+    )
 }
 
 /// The two-stage driver, `D` blocks apart, one block a step or (`PAIRS`) two: the kernels of
@@ -1172,7 +1219,9 @@ where
 /// that two blocks' chains of square roots and divisions overlap each other, from their
 /// views' first steps ([`RawViews`]) taken a pair before, and then the first steps of
 /// b + D + 2 and b + D + 3. Each stage runs once per block, in the order of the blocks,
-/// either way.
+/// either way; the first writes its block's state in place into a ring of `D` states, each
+/// made by `fresh` to start with, and every block's kernel reads the state its own first
+/// stage wrote.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the driver's inputs and its two stages
 fn two_stages<const D: usize, const PAIRS: bool, L: Lane, S, P, K>(
@@ -1182,11 +1231,12 @@ fn two_stages<const D: usize, const PAIRS: bool, L: Lane, S, P, K>(
     eye: Vec3,
     start: usize,
     out: &mut [[f32; 3]],
+    fresh: impl Fn() -> S,
     mut prepare: P,
     mut kernel: K,
 ) -> Result<()>
 where
-    P: FnMut(usize, BlockViews<'_, L>) -> S,
+    P: FnMut(usize, BlockViews<'_, L>, &mut S),
     K: FnMut(usize, &S) -> [L; 3],
 {
     // (Two a step refill two slots of the ring at once, so they need two.)
@@ -1201,11 +1251,11 @@ where
     let blocks = Blocks::new(isa, cloud, eye, start, end);
     let mut out = Outputs::new(out, start, &blocks);
     let (first, last) = (blocks.first, blocks.last);
-    let mut ring: [Option<S>; D] = std::array::from_fn(|_| None);
+    let mut ring: [S; D] = std::array::from_fn(|_| fresh());
     for (k, slot) in ring.iter_mut().enumerate() {
         if first + k < last {
             let block = first + k;
-            *slot = Some(prepare(block, blocks.lazy(block)));
+            prepare(block, blocks.lazy(block), slot);
         }
     }
     // (Pairs: the first steps of the views of the two blocks after the ring's.)
@@ -1219,13 +1269,12 @@ where
     }
     for block in first..last {
         let at = (block - first) % D;
-        // Read in place and then overwritten: no copy of a block's state out of the ring.
-        if let Some(ready) = ring[at].as_ref() {
-            out.put(block, kernel(block, ready));
-        }
+        // Read in place and then overwritten in place: no copy of a block's state into the
+        // ring or out of it. (Every block of the range was prepared, D blocks before.)
+        out.put(block, kernel(block, &ring[at]));
         if !PAIRS {
             if block + D < last {
-                ring[at] = Some(prepare(block + D, blocks.lazy(block + D)));
+                prepare(block + D, blocks.lazy(block + D), &mut ring[at]);
             }
         } else if (block - first) % 2 == 1 {
             // The second block of a pair: the first stages of the two blocks D on from the
@@ -1236,7 +1285,7 @@ where
                 if b + D < last {
                     let mut views = blocks.lazy(b + D);
                     views.raw = raw[(b - first) % 2].take();
-                    ring[(b - first) % D] = Some(prepare(b + D, views));
+                    prepare(b + D, views, &mut ring[(b - first) % D]);
                 }
             }
             for b in [block - 1, block] {
@@ -1738,9 +1787,10 @@ mod tests {
                 eye,
                 start,
                 &mut out,
-                |b, views: BlockViews<'_, f32x8>| {
+                || (usize::MAX, ViewLanes::zero(())),
+                |b, views: BlockViews<'_, f32x8>, state: &mut (usize, ViewLanes)| {
                     prepared.push(b);
-                    (b, views.get())
+                    *state = (b, views.get());
                 },
                 |b, (own, v): &(usize, ViewLanes)| {
                     assert_eq!(*own, b, "block {b} given block {own}'s state (D = {D})");

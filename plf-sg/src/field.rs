@@ -614,8 +614,9 @@ impl<const FORM: u8> Batch<'_, FORM> {
                     eye,
                     start,
                     out,
+                    ViewLanes::zero(isa),
                     #[inline(always)]
-                    |b, v: ViewLanes<L>| {
+                    |b, v: ViewLanes<L>, state: &mut ViewLanes<L>| {
                         // The block's lobes, a cache line (two vectors) at a time.
                         let lobes =
                             &field.block_lobes[field.block_start[b]..field.block_start[b + 1]];
@@ -625,7 +626,7 @@ impl<const FORM: u8> Batch<'_, FORM> {
                             i += 2;
                         }
                         prefetch(&$means[3 * b]);
-                        v
+                        *state = v;
                     },
                     #[inline(always)]
                     |$b, $v: &ViewLanes<L>| $kernel,

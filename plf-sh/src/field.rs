@@ -728,8 +728,9 @@ impl ShField {
                     eye,
                     start,
                     out,
+                    ViewLanes::zero(isa),
                     #[inline(always)]
-                    |_, v| v,
+                    |_, v, state: &mut ViewLanes<L>| *state = v,
                     #[inline(always)]
                     |b, v: &ViewLanes<L>| {
                         let top = usize::from(self.block_orders[b]);

@@ -736,6 +736,7 @@ fn set_lane(out: &mut [[f32; LANES]; 3], k: usize, c: [f32; 3]) {
 const PREFETCH_AHEAD: usize = 4;
 
 /// What the first stage of a nearest-lookup batch hands the second for one block.
+#[derive(Clone)]
 struct Prepared {
     /// Bit k set when lane k has a non-zero rank.
     ranked: u32,
@@ -745,6 +746,7 @@ struct Prepared {
 }
 
 /// What the first stage of a bilinear-lookup batch hands the second for one block.
+#[derive(Clone)]
 struct PreparedBilinear<L> {
     /// Bit k set when lane k has a non-zero rank.
     ranked: u32,
@@ -882,19 +884,22 @@ fn code_load<L: Lane>(isa: L::Isa, codes: &[u8], at: usize) -> L {
 }
 
 impl SvdField {
-    /// The first stage of the nearest-lookup batch for block `b`: the lanes of non-zero rank
-    /// (a bit mask), their cell offsets, and a prefetch of the row and the column each will
-    /// read. Lanes of rank zero need only their mean, and a block of only those no views.
+    /// The first stage of the nearest-lookup batch for block `b`, into `prepared`: the lanes
+    /// of non-zero rank (a bit mask), their cell offsets (the other lanes' left as they were),
+    /// and a prefetch of the row and the column each will read. Lanes of rank zero need only
+    /// their mean, and a block of only those no views.
     #[inline(always)]
     fn prepare_block_nearest<L: Lane, F: Factors>(
         &self,
         factors: F,
         b: usize,
         views: BlockViews<'_, L>,
-    ) -> Prepared {
+        prepared: &mut Prepared,
+    ) {
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
-        let mut cells = [(0usize, 0usize, 0usize); LANES];
+        prepared.ranked = ranked;
+        let cells = &mut prepared.cells;
         if ranked != 0 {
             // A block without a ranked point needs no view directions.
             let v = views.get();
@@ -912,7 +917,6 @@ impl SvdField {
                 first += total;
             }
         }
-        Prepared { ranked, cells }
     }
 
     /// The means of block `b`'s points as lanes (zeros past the last point).
@@ -962,23 +966,26 @@ impl SvdField {
         }
     }
 
-    /// The first stage of the bilinear-lookup batch for block `b`: its lanes' two columns and
-    /// two rows and their weights, and for its ranked lanes the offsets of those rows and
-    /// columns, prefetched. Every lane needs its weights, so every block its views.
+    /// The first stage of the bilinear-lookup batch for block `b`, into `prepared`: its
+    /// lanes' two columns and two rows and their weights, and for its ranked lanes the
+    /// offsets of those rows and columns, prefetched (the other lanes' left as they were).
+    /// Every lane needs its weights, so every block its views.
     #[inline(always)]
     fn prepare_block_bilinear<L: Lane, F: Factors>(
         &self,
         factors: F,
         b: usize,
         views: BlockViews<'_, L>,
-    ) -> PreparedBilinear<L> {
+        prepared: &mut PreparedBilinear<L>,
+    ) {
         let v = views.get();
         let (j0, j1, wu) = bilinear_cells_lanes(v.x, self.cols);
         let (i0, i1, wv) = bilinear_cells_lanes(v.y, self.rows);
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
-        let mut cells = [(0usize, 0usize); LANES];
-        let mut steps = [0u8; LANES];
+        prepared.ranked = ranked;
+        prepared.weights = [wu, wv];
+        let (cells, steps) = (&mut prepared.cells, &mut prepared.steps);
         if ranked != 0 {
             let mut first = self.firsts[b];
             let mut todo = ranked;
@@ -995,12 +1002,6 @@ impl SvdField {
                 steps[k] = (di + 2 * dj) as u8;
                 first += total;
             }
-        }
-        PreparedBilinear {
-            ranked,
-            cells,
-            steps,
-            weights: [wu, wv],
         }
     }
 
@@ -1134,8 +1135,14 @@ impl<const BILINEAR: bool> Batch<'_, BILINEAR> {
                 eye,
                 start,
                 out,
+                Prepared {
+                    ranked: 0,
+                    cells: [(0, 0, 0); LANES],
+                },
                 #[inline(always)]
-                |b, views: BlockViews<'_, L>| field.prepare_block_nearest(factors, b, views),
+                |b, views: BlockViews<'_, L>, prepared: &mut Prepared| {
+                    field.prepare_block_nearest(factors, b, views, prepared);
+                },
                 #[inline(always)]
                 |b, cells| field.eval_block_nearest(isa, factors, b, cells),
             )
@@ -1157,8 +1164,16 @@ impl<const BILINEAR: bool> Batch<'_, BILINEAR> {
                 eye,
                 start,
                 out,
+                PreparedBilinear {
+                    ranked: 0,
+                    cells: [(0, 0); LANES],
+                    steps: [0; LANES],
+                    weights: [L::zero(isa); 2],
+                },
                 #[inline(always)]
-                |b, views: BlockViews<'_, L>| field.prepare_block_bilinear(factors, b, views),
+                |b, views: BlockViews<'_, L>, prepared: &mut PreparedBilinear<L>| {
+                    field.prepare_block_bilinear(factors, b, views, prepared);
+                },
                 #[inline(always)]
                 |b, prepared| field.eval_block_bilinear(isa, factors, b, prepared),
             )
