@@ -6,7 +6,10 @@
 //!
 //! `row_probe SPEC ROUNDS [POINTS]`: `SPEC` as `plf-eval bench --spec` takes it (`"sg:2
 //! quantize=q8"`), `POINTS` 4,096 unless given. It reconstructs the field `10 * ROUNDS` times
-//! and prints the fastest round's ns a point. The instructions a point are the difference of
+//! and prints the fastest round's ns a point; with `PLF_PROBE_CHUNK=N`, it writes the colours
+//! of each N points in turn into one buffer of N (in cache for a few thousand), so that at a
+//! million points (`POINTS` 1000000) the time is that of the field's reads without the colours'
+//! writes to memory. The instructions a point are the difference of
 //! two counts over `10 * ROUNDS * POINTS` points (the simulation and fit run single-threaded,
 //! so the counts repeat exactly):
 //!
@@ -39,15 +42,26 @@ fn main() {
         .encode(&sim.samples, &|_| {})
         .unwrap();
     let (cloud, field) = tile(sim.samples.points(), repr.as_ref(), points).unwrap();
-    let mut out = vec![[0.0f32; 3]; points];
+    // With `PLF_PROBE_CHUNK=N`, the colours of each N points in turn into one buffer of N
+    // (in cache for a few thousand), so that a large field's time is its reads' alone.
+    let chunk = std::env::var("PLF_PROBE_CHUNK")
+        .ok()
+        .map_or(points, |c| {
+            c.parse::<usize>().expect("PLF_PROBE_CHUNK: a count")
+        })
+        .clamp(1, points.max(1));
+    let mut out = vec![[0.0f32; 3]; chunk];
     let mut best = f64::INFINITY;
     for _ in 0..rounds {
         let t = std::time::Instant::now();
         for _ in 0..10 {
-            field
-                .reconstruct_range(&cloud, black_box(EYE), 0, &mut out)
-                .unwrap();
-            black_box(&out);
+            for start in (0..points).step_by(chunk) {
+                let len = chunk.min(points - start);
+                field
+                    .reconstruct_range(&cloud, black_box(EYE), start, &mut out[..len])
+                    .unwrap();
+                black_box(&out);
+            }
         }
         best = best.min(t.elapsed().as_nanos() as f64 / (10 * points) as f64);
     }

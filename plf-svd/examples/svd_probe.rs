@@ -13,7 +13,9 @@
 //! which was not that field's mix); `sparse POINTS` makes it POINTS points
 //! (1000000 for the bench's size, where the field no longer fits in any cache) and times
 //! `ROUNDS` single reconstructions of all of it, the fastest of which is steadier on a shared
-//! machine than the bench's median. Instructions per point: the difference of
+//! machine than the bench's median; `PLF_PROBE_MEANS=1` gives that field's points rank zero
+//! (their means only), so that the difference of the two times is what the ranked points
+//! cost. Instructions per point: the difference of
 //! the counts of `ROUNDS` 2 and 0 over `20 * 4096`, as in plf-sh's `kernel_probe` (with
 //! `sparse` after each for the sparse field):
 //!
@@ -116,10 +118,11 @@ const RANKED: [([u16; 3], u32); 6] = [
 /// on the 73 % of the sphere with z > -0.46, about every other one of them (by the hash).
 fn sparse(quantize: SvdQuantize, points: usize) -> SvdField {
     let hash = |p: usize| (p as u32).wrapping_mul(2_654_435_761) >> 8;
+    let means_only = std::env::var_os("PLF_PROBE_MEANS").is_some();
     let ranks: Vec<[u16; 3]> = (0..points)
         .map(|p| {
             let h = hash(p);
-            if common::sphere_point(p, points).z <= -0.46 || h % 100 >= 48 {
+            if means_only || common::sphere_point(p, points).z <= -0.46 || h % 100 >= 48 {
                 return [0; 3];
             }
             let mut pick = (h >> 8) % 100;
