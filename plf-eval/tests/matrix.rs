@@ -218,6 +218,28 @@ fn the_default_matrix_holds_every_figure_3_row() {
 }
 
 #[test]
+fn the_readme_counts_the_default_matrix_rows() {
+    // The README's account of the main job names how many rows it runs: a row added to a
+    // backend's list must be counted there too.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
+    let readme = std::fs::read_to_string(path).unwrap();
+    let needle = " rows, each backend contributing";
+    let at = readme
+        .find(needle)
+        .unwrap_or_else(|| panic!("README.md no longer says \"N{needle}\""));
+    let count: usize = readme[..at]
+        .rsplit(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("README.md: no count before \"{needle}\""));
+    assert_eq!(
+        count,
+        default_rows().len(),
+        "README.md counts {count} rows of the default matrix"
+    );
+}
+
+#[test]
 fn the_bench_command_reports_every_row_and_field() {
     // A smoke test of the command's output, not a timing test: figures come from benchmarks.
     let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
