@@ -50,23 +50,33 @@ where
     let (ymin, ymax) = finite.iter().fold((f64::MAX, f64::MIN), |(a, b), r| {
         (a.min(r.psnr_heldout_db), b.max(r.psnr_heldout_db))
     });
+    let (x0, x1) = (xmin * 0.8, xmax * 1.25);
+    let (ticks, grid) = log_ticks(x0, x1);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(
-            (xmin * 0.8..xmax * 1.25).log_scale(),
-            (ymin - 0.5)..(ymax + 0.5),
+            (x0..x1)
+                .log_scale()
+                .with_key_points(ticks)
+                .with_light_points(grid),
+            // Room below the lowest row for the legend, so that it hides none.
+            (ymin - 0.5 - 0.25 * (ymax - ymin))..(ymax + 0.5),
         )
         .map_err(e)?;
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc("held-out PSNR (dB)")
+        .x_label_formatter(&|v| tick_label(*v))
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
+    // Paper-row labels that would overprint one already drawn are left out (the tables name
+    // every row): boxes in pixels, from the font's size.
+    let mut placed: Vec<[i32; 4]> = Vec::new();
     // One colour per backend, in the backend list's order.
     const PALETTE: [RGBColor; 6] = [
         RGBColor(31, 119, 180),
@@ -127,13 +137,30 @@ where
             )))
             .map_err(e)?;
         if r.paper_kb.is_some() {
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    r.label.clone(),
-                    (cost(r), r.psnr_heldout_db),
-                    ("sans-serif", 10).into_font().color(&BLACK.mix(0.8)),
-                )))
-                .map_err(e)?;
+            let (px, py) = chart.backend_coord(&(cost(r), r.psnr_heldout_db));
+            // About 5.5 pixels a character at 10 points, 11 a line; tried at the point, then
+            // a line above and a line below it.
+            let width = (r.label.chars().count() as f64 * 5.5).ceil() as i32;
+            let free = [0, -12, 12].into_iter().map(|dy| {
+                let (x, y) = (px + 6, py - 5 + dy);
+                [x, y, x + width, y + 11]
+            });
+            let spot = free
+                .into_iter()
+                .find(|b| placed.iter().all(|p| !overlaps(b, p)));
+            if let Some(b) = spot {
+                placed.push(b);
+                chart
+                    .draw_series(std::iter::once(
+                        EmptyElement::at((cost(r), r.psnr_heldout_db))
+                            + Text::new(
+                                r.label.clone(),
+                                (b[0] - px, b[1] - py),
+                                ("sans-serif", 10).into_font().color(&BLACK.mix(0.8)),
+                            ),
+                    ))
+                    .map_err(e)?;
+            }
         }
     }
     let mut front: Vec<&RowResult> = finite.iter().copied().filter(|r| on_front(r)).collect();
@@ -148,8 +175,9 @@ where
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2)));
     for b in BACKENDS {
         let c = colour_of(b.kind());
+        // An empty series: its legend entry only.
         chart
-            .draw_series(std::iter::once(Circle::new((xmin, ymin), 0, c.filled())))
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .map_err(e)?
             .label(format!("{} (pale: YIQ)", b.kind()))
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, c.filled()));
@@ -164,6 +192,80 @@ where
         .map_err(e)?;
     area.present().map_err(e)?;
     Ok(())
+}
+
+/// `image` with each caption's lines drawn on it in white, 12-point sans-serif, from its top
+/// left corner (pixels) down: the labels of a sheet of renders.
+///
+/// # Errors
+/// The drawing backend's error, as text.
+pub(crate) fn captioned(
+    image: &image::RgbaImage,
+    captions: &[((i32, i32), Vec<String>)],
+) -> Result<image::RgbaImage, String> {
+    register_font();
+    let size = image.dimensions();
+    let mut rgb = image::DynamicImage::ImageRgba8(image.clone())
+        .to_rgb8()
+        .into_raw();
+    {
+        let area = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        let style = ("sans-serif", 12).into_font().color(&WHITE);
+        for ((x, y), lines) in captions {
+            for (i, line) in lines.iter().enumerate() {
+                area.draw(&Text::new(line.as_str(), (*x, *y + 15 * i as i32), &style))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        area.present().map_err(|e| e.to_string())?;
+    }
+    let rgb = image::RgbImage::from_raw(size.0, size.1, rgb)
+        .ok_or_else(|| "caption buffer of the wrong size".to_owned())?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+}
+
+/// The labelled ticks (1, 2 and 5 times the powers of ten) and the grid lines (every integer
+/// multiple of each power of ten) of a log axis over `lo..hi` (both > 0); at least the two ends
+/// labelled where the range holds no such tick.
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    let (mut ticks, mut grid) = (Vec::new(), Vec::new());
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return (ticks, grid);
+    }
+    let mut decade = 10f64.powf(lo.log10().floor());
+    while decade <= hi {
+        for m in 1..10 {
+            let v = decade * f64::from(m);
+            if (lo..=hi).contains(&v) {
+                grid.push(v);
+                if matches!(m, 1 | 2 | 5) {
+                    ticks.push(v);
+                }
+            }
+        }
+        decade *= 10.0;
+    }
+    if ticks.len() < 2 {
+        ticks = vec![lo, hi];
+    }
+    (ticks, grid)
+}
+
+/// A log axis's tick to three significant digits, without trailing zeros (`200`, `1000`,
+/// `0.5`, `0.02`, `1.1`).
+fn tick_label(v: f64) -> String {
+    let digits = (2.0 - v.abs().log10().floor()).clamp(0.0, 6.0) as usize;
+    let text = format!("{v:.digits$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        text
+    }
+}
+
+/// Whether two pixel boxes `[x0, y0, x1, y1]` share any area.
+fn overlaps(a: &[i32; 4], b: &[i32; 4]) -> bool {
+    a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3]
 }
 
 /// Write `psnr_vs_time.{png,svg}` and `psnr_vs_size.{png,svg}` into `dir`; returns the paths.
@@ -219,4 +321,36 @@ pub fn write_plots(
         written.push(svg);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_are_one_two_five_and_label_without_spurious_decimals() {
+        let (ticks, grid) = log_ticks(30.0, 2500.0);
+        assert_eq!(ticks, vec![50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0]);
+        assert_eq!(grid.first(), Some(&30.0));
+        assert_eq!(grid.last(), Some(&2000.0));
+        assert_eq!(grid.len(), 7 + 9 + 2);
+        let (ticks, _) = log_ticks(0.7, 60.0);
+        assert_eq!(ticks, vec![1.0, 2.0, 5.0, 10.0, 20.0, 50.0]);
+        // No tick inside: the ends.
+        assert_eq!(log_ticks(1.1, 1.9).0, vec![1.1, 1.9]);
+        assert!(log_ticks(0.0, 1.0).0.is_empty());
+        assert_eq!(tick_label(1000.0), "1000");
+        assert_eq!(tick_label(0.5), "0.5");
+        assert_eq!(tick_label(0.02), "0.02");
+        assert_eq!(tick_label(0.1 * 3.0), "0.3");
+        assert_eq!(tick_label(1.1), "1.1");
+        assert_eq!(tick_label(2500.0), "2500");
+    }
+
+    #[test]
+    fn label_boxes_overlap_only_when_they_share_area() {
+        assert!(overlaps(&[0, 0, 10, 10], &[5, 5, 15, 15]));
+        assert!(!overlaps(&[0, 0, 10, 10], &[10, 0, 20, 10]));
+        assert!(!overlaps(&[0, 0, 10, 10], &[0, 12, 10, 22]));
+    }
 }

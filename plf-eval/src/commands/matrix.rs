@@ -182,6 +182,11 @@ fn comparison(
     let mut panels = vec![truth.clone()];
     let black = image::Rgba([0, 0, 0, 255]);
     let mut errors = vec![RgbaImage::from_pixel(cam.width, cam.height, black)];
+    // Each panel's caption: what it shows, and how close it is.
+    let mut captions = vec![
+        vec!["exact colours".to_owned(), "(held-out camera 1)".to_owned()],
+        vec!["error x4 below each render".to_owned()],
+    ];
     let mut written = Vec::new();
     let p = dir.join("truth.png");
     save_image(&p, &truth)?;
@@ -202,6 +207,11 @@ fn comparison(
         }
         panels.push(img);
         errors.push(e);
+        captions.push(vec![
+            fit_caption(label, 46),
+            format!("{:.2} dB held-out PSNR", row.result.psnr_heldout_db),
+        ]);
+        captions.push(vec![format!("error x4, image PSNR {psnr:.2} dB")]);
     }
     // One sheet: the renders on top, their error images (x4) below.
     let (w, h) = (cam.width, cam.height);
@@ -211,8 +221,25 @@ fn comparison(
         image::imageops::overlay(&mut sheet, a, i64::from(w) * i as i64, 0);
         image::imageops::overlay(&mut sheet, b, i64::from(w) * i as i64, i64::from(h));
     }
+    let at = |i: usize, row: u32| (w as i32 * i as i32 + 6, (row * h) as i32 + 4);
+    let captions: Vec<_> = captions
+        .into_iter()
+        .enumerate()
+        .map(|(k, lines)| (at(k / 2, (k % 2) as u32), lines))
+        .collect();
     let p = dir.join("comparison.png");
+    let sheet = crate::plots::captioned(&sheet, &captions)
+        .map_err(|e| crate::error::Error::input(format!("{}: {e}", p.display())))?;
     save_image(&p, &sheet)?;
     written.push(p);
     Ok(written)
+}
+
+/// `text` cut to at most `max` characters, its end replaced by an ellipsis when cut.
+fn fit_caption(text: &str, max: usize) -> String {
+    if text.chars().count() <= max {
+        return text.to_owned();
+    }
+    let kept: String = text.chars().take(max.saturating_sub(1)).collect();
+    format!("{kept}\u{2026}")
 }
