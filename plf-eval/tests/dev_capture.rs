@@ -50,6 +50,16 @@ fn the_development_capture_matrix_reproduces_the_reference_figures_and_ranks_the
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     println!("{}", String::from_utf8_lossy(&o.stdout));
+    // The comparison sheet against the first held-out photograph (200 x 200): it and the best
+    // row of each backend the spec runs (SH and SVD), their error images below.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("against the held-out photograph"),
+        "{stderr}"
+    );
+    let sheet = image::open(out.join("comparison.png")).unwrap();
+    assert_eq!((sheet.width(), sheet.height()), (3 * 200, 2 * 200));
+    assert!(out.join("best_sh_error.png").exists() && out.join("truth.png").exists());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("matrix.json")).unwrap()).unwrap();
     let rows = v["rows"].as_array().unwrap();

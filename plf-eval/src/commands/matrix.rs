@@ -6,6 +6,7 @@ use image::RgbaImage;
 use plf_color::ColorEncoding;
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
+use plf_io::capture::{Dataset, View};
 use plf_io::plf::WriteOptions;
 
 use crate::backends::BACKENDS;
@@ -21,8 +22,9 @@ use crate::scene::{Camera, Scene};
 
 /// The accuracy, size and time matrix (the paper's Figure 3 with accuracy and time added) over
 /// every backend combination. Writes matrix.md, matrix.csv, matrix.json, the plots
-/// psnr_vs_time and psnr_vs_size (PNG and SVG) and, for a scene, comparison images from a
-/// held-out camera; prints the Markdown table.
+/// psnr_vs_time and psnr_vs_size (PNG and SVG) and, for a scene or a dataset, comparison images
+/// from a held-out camera (against the exact colours, or the held-out photograph); prints the
+/// Markdown table.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// A scene file (.toml), a dataset folder (train split fitted, test split scored) or a
@@ -126,6 +128,12 @@ pub fn run(a: Args) -> Result<()> {
     let mut files = crate::plots::write_plots(out, &results)?;
     if let Some(s) = &scene {
         files.extend(comparison(out, s, &cloud, &fitted, eval.encoding)?);
+    } else if let Input::Dataset(p, opts) = &input {
+        // The first held-out photograph, its pose as the capture reads it.
+        let test = Dataset::load_with(p, "test", opts)?;
+        if let Some(view) = test.views.first() {
+            files.extend(photo_comparison(out, view, &cloud, &fitted, eval.encoding)?);
+        }
     }
     println!("{md}");
     eprintln!(
@@ -179,27 +187,98 @@ fn comparison(
     };
     let params = SplatParams::for_cloud(cloud);
     let truth = render_points(cloud, &truth_colours(scene, cam.position), &cam, params);
+    let caption = vec!["exact colours".to_owned(), "(held-out camera 1)".to_owned()];
+    let reference = Reference {
+        image: &truth,
+        caption,
+        noun: "the exact colours",
+    };
+    sheet(dir, &reference, &cam, cloud, fitted, encoding)
+}
+
+/// From the first held-out view of a dataset: its photograph, each backend's best row rendered
+/// from the photograph's camera at its size, and their error images (x4) against it, as
+/// [`comparison`] writes them.
+fn photo_comparison(
+    dir: &Path,
+    view: &View,
+    cloud: &PointCloud,
+    fitted: &[FittedRow],
+    encoding: ColorEncoding,
+) -> Result<Vec<PathBuf>> {
+    let (width, height) = view.image.dimensions();
+    let cam = Camera {
+        position: view.position,
+        right: view.axes[0],
+        up: view.axes[1],
+        forward: -view.axes[2],
+        fov_x: 2.0 * (0.5 * width as f32 / view.focal[0]).atan(),
+        width,
+        height,
+    };
+    let name = view
+        .path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let caption = vec![
+        "held-out photograph".to_owned(),
+        fit_caption(&plf_io::files::escape_control(&name, false), 46),
+    ];
+    let reference = Reference {
+        image: &view.image,
+        caption,
+        noun: "the held-out photograph",
+    };
+    sheet(dir, &reference, &cam, cloud, fitted, encoding)
+}
+
+/// What a comparison sheet's renders are set against.
+struct Reference<'a> {
+    /// The image, of the camera's size.
+    image: &'a RgbaImage,
+    /// Its panel's caption.
+    caption: Vec<String>,
+    /// What it is, in a sentence ("the exact colours").
+    noun: &'static str,
+}
+
+/// The reference, each backend's best row rendered from `cam` and their error images (x4),
+/// singly (`truth.png`, `best_KIND.png`, `best_KIND_error.png`) and on one captioned sheet
+/// (`comparison.png`).
+fn sheet(
+    dir: &Path,
+    reference: &Reference<'_>,
+    cam: &Camera,
+    cloud: &PointCloud,
+    fitted: &[FittedRow],
+    encoding: ColorEncoding,
+) -> Result<Vec<PathBuf>> {
+    let params = SplatParams::for_cloud(cloud);
+    let truth = reference.image;
     let mut panels = vec![truth.clone()];
     let black = image::Rgba([0, 0, 0, 255]);
     let mut errors = vec![RgbaImage::from_pixel(cam.width, cam.height, black)];
     // Each panel's caption: what it shows, and how close it is.
     let mut captions = vec![
-        vec!["exact colours".to_owned(), "(held-out camera 1)".to_owned()],
+        reference.caption.clone(),
         vec!["error x4 below each render".to_owned()],
     ];
     let mut written = Vec::new();
     let p = dir.join("truth.png");
-    save_image(&p, &truth)?;
+    save_image(&p, truth)?;
     written.push(p);
     for row in best_per_backend(fitted) {
         let mut colours = vec![[0.0f32; 3]; cloud.len()];
         row.representation
             .reconstruct_all(cloud, cam.position, &mut colours)?;
         into_display(encoding, &mut colours);
-        let img = render_points(cloud, &colours, &cam, params);
-        let (e, psnr) = error_image(&img, &truth, 4.0);
+        let img = render_points(cloud, &colours, cam, params);
+        let (e, psnr) = error_image(&img, truth, 4.0);
         let label = &row.result.label;
-        eprintln!("comparison {label}: image PSNR {psnr:.2} dB against the exact colours");
+        eprintln!(
+            "comparison {label}: image PSNR {psnr:.2} dB against {}",
+            reference.noun
+        );
         for (img, suffix) in [(&img, ""), (&e, "_error")] {
             let p = dir.join(format!("best_{}{suffix}.png", row.result.backend));
             save_image(&p, img)?;
