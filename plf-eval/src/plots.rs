@@ -233,7 +233,8 @@ fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
         return (ticks, grid);
     }
     let mut decade = 10f64.powf(lo.log10().floor());
-    while decade <= hi {
+    // (A power of ten below f64's range is zero: no grid, the ends labelled.)
+    while decade > 0.0 && decade <= hi {
         for m in 1..10 {
             let v = decade * f64::from(m);
             if (lo..=hi).contains(&v) {
@@ -339,6 +340,7 @@ mod tests {
         // No tick inside: the ends.
         assert_eq!(log_ticks(1.1, 1.9).0, vec![1.1, 1.9]);
         assert!(log_ticks(0.0, 1.0).0.is_empty());
+        assert_eq!(log_ticks(5e-324, 1e-323).0, vec![5e-324, 1e-323]);
         assert_eq!(tick_label(1000.0), "1000");
         assert_eq!(tick_label(0.5), "0.5");
         assert_eq!(tick_label(0.02), "0.02");
