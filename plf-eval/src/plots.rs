@@ -225,8 +225,8 @@ pub(crate) fn captioned(
 }
 
 /// The labelled ticks (1, 2 and 5 times the powers of ten) and the grid lines (every integer
-/// multiple of each power of ten) of a log axis over `lo..hi` (both > 0); at least the two ends
-/// labelled where the range holds no such tick.
+/// multiple of each power of ten) of a log axis over `lo..hi` (both > 0), the two ends
+/// labelled too where the range holds fewer than two such ticks.
 fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
     let (mut ticks, mut grid) = (Vec::new(), Vec::new());
     if !(lo > 0.0 && hi > lo && hi.is_finite()) {
@@ -247,7 +247,9 @@ fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
         decade *= 10.0;
     }
     if ticks.len() < 2 {
-        ticks = vec![lo, hi];
+        ticks.insert(0, lo);
+        ticks.push(hi);
+        ticks.dedup();
     }
     (ticks, grid)
 }
@@ -339,6 +341,7 @@ mod tests {
         assert_eq!(ticks, vec![1.0, 2.0, 5.0, 10.0, 20.0, 50.0]);
         // No tick inside: the ends.
         assert_eq!(log_ticks(1.1, 1.9).0, vec![1.1, 1.9]);
+        assert_eq!(log_ticks(0.8, 1.25).0, vec![0.8, 1.0, 1.25]);
         assert!(log_ticks(0.0, 1.0).0.is_empty());
         assert_eq!(log_ticks(5e-324, 1e-323).0, vec![5e-324, 1e-323]);
         assert_eq!(tick_label(1000.0), "1000");
