@@ -389,6 +389,7 @@ impl Input {
                     samples,
                     heldout,
                     encoding,
+                    photograph: test.views.into_iter().next(),
                 };
                 Ok((e, None))
             }
@@ -404,6 +405,7 @@ impl Input {
                     samples,
                     heldout: heldout_of(&truth, Vec::new()),
                     encoding,
+                    photograph: None,
                 };
                 Ok((e, None))
             }
@@ -420,6 +422,7 @@ impl Input {
                     samples: sim.samples,
                     heldout: sim.heldout,
                     encoding,
+                    photograph: None,
                 };
                 Ok((e, Some(s)))
             }

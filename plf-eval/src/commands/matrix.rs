@@ -6,7 +6,7 @@ use image::RgbaImage;
 use plf_color::ColorEncoding;
 use plf_core::PointCloud;
 use plf_core::glam::Vec3;
-use plf_io::capture::{Dataset, View};
+use plf_io::capture::View;
 use plf_io::plf::WriteOptions;
 
 use crate::backends::BACKENDS;
@@ -128,12 +128,8 @@ pub fn run(a: Args) -> Result<()> {
     let mut files = crate::plots::write_plots(out, &results)?;
     if let Some(s) = &scene {
         files.extend(comparison(out, s, &cloud, &fitted, eval.encoding)?);
-    } else if let Input::Dataset(p, opts) = &input {
-        // The first held-out photograph, its pose as the capture reads it.
-        let test = Dataset::load_with(p, "test", opts)?;
-        if let Some(view) = test.views.first() {
-            files.extend(photo_comparison(out, view, &cloud, &fitted, eval.encoding)?);
-        }
+    } else if let Some(view) = &eval.photograph {
+        files.extend(photo_comparison(out, view, &cloud, &fitted, eval.encoding)?);
     }
     println!("{md}");
     eprintln!(
@@ -193,7 +189,7 @@ fn comparison(
         caption,
         noun: "the exact colours",
     };
-    sheet(dir, &reference, &cam, cloud, fitted, encoding)
+    sheet(dir, &reference, &cam, params, cloud, fitted, encoding)
 }
 
 /// From the first held-out view of a dataset: its photograph, each backend's best row rendered
@@ -229,7 +225,8 @@ fn photo_comparison(
         caption,
         noun: "the held-out photograph",
     };
-    sheet(dir, &reference, &cam, cloud, fitted, encoding)
+    let params = SplatParams::for_cloud(cloud);
+    sheet(dir, &reference, &cam, params, cloud, fitted, encoding)
 }
 
 /// What a comparison sheet's renders are set against.
@@ -242,18 +239,18 @@ struct Reference<'a> {
     noun: &'static str,
 }
 
-/// The reference, each backend's best row rendered from `cam` and their error images (x4),
-/// singly (`truth.png`, `best_KIND.png`, `best_KIND_error.png`) and on one captioned sheet
-/// (`comparison.png`).
+/// The reference, each backend's best row rendered from `cam` (with `params`) and their error
+/// images (x4), singly (`truth.png`, `best_KIND.png`, `best_KIND_error.png`) and on one
+/// captioned sheet (`comparison.png`).
 fn sheet(
     dir: &Path,
     reference: &Reference<'_>,
     cam: &Camera,
+    params: SplatParams,
     cloud: &PointCloud,
     fitted: &[FittedRow],
     encoding: ColorEncoding,
 ) -> Result<Vec<PathBuf>> {
-    let params = SplatParams::for_cloud(cloud);
     let truth = reference.image;
     let mut panels = vec![truth.clone()];
     let black = image::Rgba([0, 0, 0, 255]);

@@ -202,6 +202,9 @@ pub struct Evaluation {
     pub heldout: HeldOut,
     /// The encoding of the samples and the ground truth, and so of every field fitted.
     pub encoding: ColorEncoding,
+    /// A dataset's first held-out view (its photograph and pose), which `matrix` draws its
+    /// comparison sheet against; `None` for a scene or a samples file.
+    pub photograph: Option<plf_io::capture::View>,
 }
 
 /// Accuracy of a representation: at held-out directions (pooled, and per held-out view when
