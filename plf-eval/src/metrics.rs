@@ -185,7 +185,8 @@ pub fn ssim(a: &RgbaImage, b: &RgbaImage) -> Option<f64> {
 }
 
 /// One rendered view scored against its photograph: PSNR of display values within the
-/// foreground both cover, and SSIM over the whole image (both composited over black).
+/// foreground both cover, SSIM over the whole image (both composited over black), and how much
+/// of the photograph's foreground the render covers (its holes).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ImageScore {
     /// The photograph (or, for a scene, the camera index).
@@ -194,6 +195,9 @@ pub struct ImageScore {
     pub psnr_db: Option<f64>,
     /// SSIM (`None` when the image is smaller than the 11 x 11 window).
     pub ssim: Option<f64>,
+    /// Share of the photograph's foreground pixels (alpha >= 128) the render covers, in [0, 1]
+    /// (`None` when the photograph has no foreground).
+    pub coverage: Option<f64>,
 }
 
 impl ImageScore {
@@ -204,26 +208,44 @@ impl ImageScore {
             image,
             psnr_db: psnr.is_finite().then_some(psnr),
             ssim: ssim(render, truth),
+            coverage: coverage(render, truth),
         }
     }
 }
 
+/// Share of `truth`'s foreground pixels (alpha >= 128) that `render` covers too (same size), or
+/// `None` when `truth` has no foreground.
+pub fn coverage(render: &RgbaImage, truth: &RgbaImage) -> Option<f64> {
+    let (mut fg, mut covered) = (0u64, 0u64);
+    for (r, t) in render.pixels().zip(truth.pixels()) {
+        if t.0[3] >= 128 {
+            fg += 1;
+            covered += u64::from(r.0[3] >= 128);
+        }
+    }
+    (fg > 0).then(|| covered as f64 / fg as f64)
+}
+
 /// A Markdown table of image scores with their means.
 pub fn image_table(scores: &[ImageScore]) -> String {
-    let mut t = String::from("| image | PSNR dB (display) | SSIM |\n|---|---:|---:|\n");
+    let mut t =
+        String::from("| image | PSNR dB (display) | SSIM | coverage % |\n|---|---:|---:|---:|\n");
     let f = |v: Option<f64>, d: usize| v.map_or_else(|| "-".into(), |v| format!("{v:.d$}"));
+    let pct = |s: &ImageScore| s.coverage.map(|c| 100.0 * c);
     for s in scores {
         t.push_str(&format!(
-            "| {} | {} | {} |\n",
+            "| {} | {} | {} | {} |\n",
             s.image,
             f(s.psnr_db, 2),
-            f(s.ssim, 4)
+            f(s.ssim, 4),
+            f(pct(s), 1)
         ));
     }
     t.push_str(&format!(
-        "| mean | {} | {} |\n",
+        "| mean | {} | {} | {} |\n",
         f(mean_of(scores, |s| s.psnr_db), 2),
-        f(mean_of(scores, |s| s.ssim), 4)
+        f(mean_of(scores, |s| s.ssim), 4),
+        f(mean_of(scores, pct), 1)
     ));
     t
 }

@@ -513,6 +513,9 @@ fn the_readme_path_runs_from_the_command_line() {
     );
     let ssim = s["image_ssim_mean"].as_f64().unwrap();
     assert!(ssim > 0.0 && ssim <= 1.0, "{ssim}");
+    // The renders cover the photographs' foreground but for its edges.
+    let covered = s["image_coverage_mean"].as_f64().unwrap();
+    assert!(covered > 0.9 && covered <= 1.0, "{covered}");
     let table = run(&[
         "render",
         lin.to_str().unwrap(),
@@ -524,7 +527,8 @@ fn the_readme_path_runs_from_the_command_line() {
         d.join("views_lin").to_str().unwrap(),
     ]);
     assert!(
-        table.contains("| image | PSNR dB (display) | SSIM |") && table.contains("| mean |"),
+        table.contains("| image | PSNR dB (display) | SSIM | coverage % |")
+            && table.contains("| mean |"),
         "{table}"
     );
     // A plan whose largest order is not the specification's is refused by name.

@@ -16,6 +16,7 @@ use crate::matrix::{
     FittedRow, MatrixFile, RowSpec, baseline_rows, default_rows, mark_pareto, run_row, to_csv,
     to_markdown,
 };
+use crate::metrics::coverage;
 use crate::output::{into_display, save_image, save_text};
 use crate::render::{SplatParams, error_image, render_points, truth_colours};
 use crate::scene::{Camera, Scene};
@@ -182,14 +183,14 @@ fn comparison(
         return Ok(vec![]);
     };
     let params = SplatParams::for_cloud(cloud);
-    let truth = render_points(cloud, &truth_colours(scene, cam.position), &cam, params);
+    let truth = render_points(cloud, &truth_colours(scene, cam.position), &cam, &params);
     let caption = vec!["exact colours".to_owned(), "(held-out camera 1)".to_owned()];
     let reference = Reference {
         image: &truth,
         caption,
         noun: "the exact colours",
     };
-    sheet(dir, &reference, &cam, params, cloud, fitted, encoding)
+    sheet(dir, &reference, &cam, &params, cloud, fitted, encoding)
 }
 
 /// From the first held-out view of a dataset: its photograph, each backend's best row rendered
@@ -226,7 +227,7 @@ fn photo_comparison(
         noun: "the held-out photograph",
     };
     let params = SplatParams::for_cloud(cloud);
-    sheet(dir, &reference, &cam, params, cloud, fitted, encoding)
+    sheet(dir, &reference, &cam, &params, cloud, fitted, encoding)
 }
 
 /// What a comparison sheet's renders are set against.
@@ -246,7 +247,7 @@ fn sheet(
     dir: &Path,
     reference: &Reference<'_>,
     cam: &Camera,
-    params: SplatParams,
+    params: &SplatParams,
     cloud: &PointCloud,
     fitted: &[FittedRow],
     encoding: ColorEncoding,
@@ -271,9 +272,10 @@ fn sheet(
         into_display(encoding, &mut colours);
         let img = render_points(cloud, &colours, cam, params);
         let (e, psnr) = error_image(&img, truth, 4.0);
+        let covered = 100.0 * coverage(&img, truth).unwrap_or(0.0);
         let label = &row.result.label;
         eprintln!(
-            "comparison {label}: image PSNR {psnr:.2} dB against {}",
+            "comparison {label}: image PSNR {psnr:.2} dB against {}, covering {covered:.1} % of its foreground",
             reference.noun
         );
         for (img, suffix) in [(&img, ""), (&e, "_error")] {
@@ -287,7 +289,10 @@ fn sheet(
             fit_caption(label, 46),
             format!("{:.2} dB held-out PSNR", row.result.psnr_heldout_db),
         ]);
-        captions.push(vec![format!("error x4, image PSNR {psnr:.2} dB")]);
+        captions.push(vec![
+            format!("error x4, image PSNR {psnr:.2} dB"),
+            format!("covers {covered:.1} % of the foreground"),
+        ]);
     }
     // One sheet: the renders on top, their error images (x4) below.
     let (w, h) = (cam.width, cam.height);

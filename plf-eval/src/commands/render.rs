@@ -78,7 +78,7 @@ pub fn run(a: Args) -> Result<()> {
         f.representation
             .par_reconstruct_all(&f.points, cam.position, &mut colours)?;
         into_display(f.encoding, &mut colours);
-        let img = render_points(&f.points, &colours, &cam, params);
+        let img = render_points(&f.points, &colours, &cam, &params);
         let name = Path::new(&fr.file_path)
             .file_name()
             .map_or_else(|| "frame".into(), |n| n.to_string_lossy().into_owned());

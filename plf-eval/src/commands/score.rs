@@ -13,7 +13,7 @@ use crate::scene::Camera;
 /// Score a field against ground truth: per-point PSNR and RMSE over every (point, view) pair of
 /// a split where the point is seen (from the simulator for a scene, from the photographs for a
 /// dataset, the held-out eighth of a samples file), and image PSNR and SSIM of rendered views
-/// within the foreground; JSON on stdout.
+/// within the foreground, with the share of the foreground each render covers; JSON on stdout.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// The .plf file.
@@ -80,7 +80,7 @@ pub fn run(a: Args) -> Result<()> {
         f.representation
             .par_reconstruct_all(&f.points, cam.position, &mut colours)?;
         into_display(f.encoding, &mut colours);
-        Ok(render_points(&f.points, &colours, cam, params))
+        Ok(render_points(&f.points, &colours, cam, &params))
     };
     if let Input::Dataset(dir, opts) = &input {
         let d = plf_io::capture::Dataset::load_with(dir, split, opts)?;
@@ -109,7 +109,7 @@ pub fn run(a: Args) -> Result<()> {
         };
         for (i, c) in cams.iter().enumerate() {
             let img = render(c)?;
-            let truth = render_points(&f.points, &truth_colours(s, c.position), c, params);
+            let truth = render_points(&f.points, &truth_colours(s, c.position), c, &params);
             images.push(ImageScore::new(format!("camera {i}"), &img, &truth));
         }
     }
@@ -124,6 +124,7 @@ pub fn run(a: Args) -> Result<()> {
         "rmse": finite_or_null(total.rmse()),
         "image_psnr_db_mean": mean_of(&images, |s| s.psnr_db),
         "image_ssim_mean": mean_of(&images, |s| s.ssim),
+        "image_coverage_mean": mean_of(&images, |s| s.coverage),
         "images": images,
         "points": per_point,
     });
