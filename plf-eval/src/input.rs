@@ -27,6 +27,14 @@ pub struct DatasetArgs {
     /// through `..`).
     #[arg(long)]
     pub allow_outside: bool,
+    /// Turn each point's normal toward the training cameras that see it, where more of them
+    /// see it from behind than in front (with a mesh, by its ray test; without, by a depth
+    /// map splatted from every point): for normals estimated without a sign, or a mesh whose
+    /// patches face inward. Every split (the held-out truth too) is oriented by the same
+    /// training cameras; pass it to every command that reads the dataset (encode, matrix,
+    /// score) so the field and its truth agree.
+    #[arg(long)]
+    pub orient_normals: bool,
 }
 
 impl DatasetArgs {
@@ -35,7 +43,15 @@ impl DatasetArgs {
         CaptureOptions {
             require_manifest: !self.no_manifest,
             allow_outside: self.allow_outside,
+            orient_normals: self.orient_normals,
         }
+    }
+}
+
+/// Tell what [`CaptureOptions::orient_normals`] did to `d`'s normals, unless `quiet`.
+fn report_orientation(d: &Dataset, quiet: bool) {
+    if let (Some(o), false) = (d.orientation, quiet) {
+        eprintln!("{}: {o}", d.transforms.display());
     }
 }
 
@@ -222,6 +238,7 @@ impl Input {
         };
         if let Self::Dataset(p, opts) = self {
             let d = Dataset::load_with(p, "train", opts)?;
+            report_orientation(&d, quiet);
             let mut chunks = d.capture_chunks(chunk);
             let mut failed = None;
             let source = capture_source(p, "train");
@@ -302,6 +319,7 @@ impl Input {
         };
         let (total, source, input, (fits, cloud, report)) = if let Self::Dataset(p, opts) = self {
             let d = Dataset::load_with(p, "train", opts)?;
+            report_orientation(&d, quiet);
             let n = d.positions.len();
             let range = plf_io::part::shard_range(index, shards, n);
             let mut chunks = d.capture_chunks_in(range.clone(), chunk);
@@ -373,6 +391,7 @@ impl Input {
         match self {
             Self::Dataset(p, opts) => {
                 let train = Dataset::load_with(p, "train", opts)?;
+                report_orientation(&train, quiet);
                 let (samples, _, r) = train.capture()?;
                 let samples = samples
                     .map_values(|v| CAPTURE_ENCODING.convert(encoding, v))

@@ -30,6 +30,7 @@ fn small(name: &str, points: usize, cameras: usize, size: u32) -> Scene {
 const HAND_MADE: plf_io::capture::CaptureOptions = plf_io::capture::CaptureOptions {
     require_manifest: false,
     allow_outside: false,
+    orient_normals: false,
 };
 
 /// Compare a capture with the simulation: the fraction of simulated samples the capture kept,
@@ -223,6 +224,57 @@ fn capture_errors_name_the_file() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("points.ply") && e.contains("normals"), "{e}");
+}
+
+#[test]
+fn orienting_normals_turns_back_the_ones_turned_by_hand() {
+    let s = small("bunny", 1500, 24, 96);
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(&s, dir.path()).unwrap();
+    // Every third normal turned around, as an estimate without a sign would leave it.
+    let points = dir.path().join("points.ply");
+    let mut ply = plf_io::ply::read_ply(&points).unwrap();
+    let normals = ply.normals.as_mut().unwrap();
+    for n in normals.iter_mut().step_by(3) {
+        *n = -*n;
+    }
+    let turned = normals.len().div_ceil(3);
+    plf_io::ply::write_ply(&points, &ply, plf_io::ply::PlyEncoding::BinaryLittleEndian).unwrap();
+    let given = Dataset::load_with(dir.path(), "train", &HAND_MADE).unwrap();
+    assert!(given.orientation.is_none());
+    let orient = plf_io::capture::CaptureOptions {
+        orient_normals: true,
+        ..HAND_MADE
+    };
+    for with_mesh in [true, false] {
+        if !with_mesh {
+            std::fs::remove_file(dir.path().join("mesh.ply")).unwrap();
+        }
+        let d = Dataset::load_with(dir.path(), "train", &orient).unwrap();
+        let o = d.orientation.unwrap();
+        let wrong = (0..s.len())
+            .filter(|&k| d.normals[k].dot(s.normals[k]) < 0.0)
+            .count();
+        println!(
+            "mesh {with_mesh}: {o}; {wrong} of {} against the scene",
+            s.len()
+        );
+        assert_eq!(o.points, s.len());
+        // The turned normals come back, and almost no other turns: a point no camera sees
+        // keeps its normal as given; a grazing one may be lost either way.
+        assert!(
+            wrong <= o.unseen + s.len() / 100,
+            "mesh {with_mesh}: {wrong} wrong, {o:?}"
+        );
+        assert!(
+            o.flipped.abs_diff(turned) <= o.unseen + s.len() / 100,
+            "mesh {with_mesh}: {o:?}, {turned} turned"
+        );
+        // Another split is oriented by the same training cameras.
+        let test = Dataset::load_with(dir.path(), "test", &orient).unwrap();
+        assert_eq!(test.normals, d.normals, "mesh {with_mesh}");
+        assert_eq!(test.orientation, Some(o));
+    }
 }
 
 #[test]

@@ -29,6 +29,11 @@ pub const SPLAT_DEPTH_TOLERANCE: f32 = 3.0;
 /// point, along the ray, is the point's own surface.
 pub const MESH_DEPTH_TOLERANCE: f32 = 0.5;
 
+/// Depth tolerance of [`orient_normals`]'s splatted test, in point spacings: tighter than the
+/// capture's ([`SPLAT_DEPTH_TOLERANCE`]), so that the far side of a part thinner than a few
+/// spacings (an ear, a handle) does not vote as seen.
+pub const ORIENT_DEPTH_TOLERANCE: f32 = 1.0;
+
 /// The encoding of every colour a capture yields: the display values of its images.
 pub const CAPTURE_ENCODING: plf_color::ColorEncoding = plf_color::ColorEncoding::Display;
 
@@ -147,9 +152,54 @@ impl Transforms {
             (None, a) => a,
         }
     }
+
+    /// Focal lengths and principal point, pixels, of frame `i` for images `width` x `height`:
+    /// `fl_x` (else from `camera_angle_x`), `fl_y` (else `fl_x`), `cx`, `cy` (else the centre).
+    ///
+    /// # Errors
+    /// [`IoError::Format`] naming `tpath` and frame `i` when neither `fl_x` nor
+    /// `camera_angle_x` is given.
+    pub fn intrinsics(
+        &self,
+        i: usize,
+        width: u32,
+        height: u32,
+        tpath: &Path,
+    ) -> Result<([f32; 2], [f32; 2])> {
+        let (w, h) = (width as f32, height as f32);
+        let fx = match (self.fl_x, self.camera_angle_x) {
+            (Some(f), _) => f,
+            (None, Some(a)) => 0.5 * w / (0.5 * a).tan(),
+            (None, None) => {
+                return Err(IoError::format(
+                    tpath,
+                    format!("frame {i}: neither fl_x nor camera_angle_x"),
+                ));
+            }
+        };
+        Ok((
+            [fx, self.fl_y.unwrap_or(fx)],
+            [self.cx.unwrap_or(0.5 * w), self.cy.unwrap_or(0.5 * h)],
+        ))
+    }
 }
 
 impl FrameJson {
+    /// Refuse a `file_path` that leaves the dataset folder (absolute, or through `..`) unless
+    /// `options` allow it.
+    fn check_inside(&self, i: usize, tpath: &Path, options: &CaptureOptions) -> Result<()> {
+        if options.allow_outside || crate::manifest::stays_inside(Path::new(&self.file_path)) {
+            return Ok(());
+        }
+        Err(IoError::format(
+            tpath,
+            format!(
+                "frame {i}: file_path {:?} leaves the dataset folder (absolute or through ..); pass --allow-outside to read it anyway",
+                self.file_path
+            ),
+        ))
+    }
+
     /// Camera centre and unit axes (+X, +Y, +Z backward) of the frame.
     ///
     /// # Errors
@@ -191,7 +241,22 @@ pub struct View {
     pub image: RgbaImage,
 }
 
-impl View {
+/// A calibrated camera without its image: pose, intrinsics and image size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pinhole {
+    /// Centre of projection.
+    pub position: Vec3,
+    /// Camera +X, +Y and +Z (backward) axes in world coordinates.
+    pub axes: [Vec3; 3],
+    /// Focal lengths in pixels.
+    pub focal: [f32; 2],
+    /// Principal point in pixels.
+    pub centre: [f32; 2],
+    /// Image width and height, pixels.
+    pub size: [u32; 2],
+}
+
+impl Pinhole {
     /// Continuous pixel coordinates (pixel centres at +0.5) and depth of a world point, or
     /// `None` behind the camera.
     pub fn project(&self, p: Vec3) -> Option<(f32, f32, f32)> {
@@ -203,6 +268,33 @@ impl View {
         let x = self.centre[0] + self.focal[0] * d.dot(self.axes[0]) / depth;
         let y = self.centre[1] - self.focal[1] * d.dot(self.axes[1]) / depth;
         Some((x, y, depth))
+    }
+
+    /// The pixel index (row-major) holding continuous pixel coordinates (x, y), or `None`
+    /// outside the image.
+    fn pixel_index(&self, x: f32, y: f32) -> Option<usize> {
+        let [w, h] = self.size;
+        (x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32)
+            .then(|| y as usize * w as usize + x as usize)
+    }
+}
+
+impl View {
+    /// The view's camera without its image.
+    pub fn pinhole(&self) -> Pinhole {
+        Pinhole {
+            position: self.position,
+            axes: self.axes,
+            focal: self.focal,
+            centre: self.centre,
+            size: [self.image.width(), self.image.height()],
+        }
+    }
+
+    /// Continuous pixel coordinates (pixel centres at +0.5) and depth of a world point, or
+    /// `None` behind the camera.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32, f32)> {
+        self.pinhole().project(p)
     }
 
     /// RGBA (display values and alpha, each in [0, 1]) of the pixel that holds continuous pixel
@@ -324,6 +416,8 @@ pub struct Dataset {
     pub transforms: PathBuf,
     /// How each colour is read from the images (training samples by default).
     pub sampling: Sampling,
+    /// What [`CaptureOptions::orient_normals`] did, when it was asked for.
+    pub orientation: Option<Orientation>,
 }
 
 /// How a capture reads a point's colour from an image.
@@ -381,6 +475,12 @@ pub struct CaptureOptions {
     /// Accept a `file_path` that leaves the dataset folder (absolute, or through `..`). Off by
     /// default: a transforms file should not make the program read files elsewhere.
     pub allow_outside: bool,
+    /// Turn each point's normal toward the training cameras that see it
+    /// ([`orient_normals`]): for points whose normals were estimated without a sign, or come
+    /// from a mesh whose patches disagree. Off by default: the points' normals are used as
+    /// given. Every split of a dataset is oriented by the same training cameras, so a
+    /// capture and its held-out truth agree.
+    pub orient_normals: bool,
 }
 
 impl Default for CaptureOptions {
@@ -388,6 +488,7 @@ impl Default for CaptureOptions {
         Self {
             require_manifest: true,
             allow_outside: false,
+            orient_normals: false,
         }
     }
 }
@@ -438,15 +539,7 @@ impl Dataset {
         let t = Transforms::read(&tpath)?;
         let mut images = Vec::with_capacity(t.frames.len().min(1 << 16));
         for (i, f) in t.frames.iter().enumerate() {
-            if !options.allow_outside && !crate::manifest::stays_inside(Path::new(&f.file_path)) {
-                return Err(IoError::format(
-                    &tpath,
-                    format!(
-                        "frame {i}: file_path {:?} leaves the dataset folder (absolute or through ..); pass --allow-outside to read it anyway",
-                        f.file_path
-                    ),
-                ));
-            }
+            f.check_inside(i, &tpath, options)?;
             images.push(find_image(dir, &f.file_path));
         }
         let points_path = dir.join("points.ply");
@@ -454,6 +547,9 @@ impl Dataset {
         let has_mesh = mesh_path.exists();
         if options.require_manifest {
             let mut used = vec!["points.ply".to_owned(), format!("transforms_{split}.json")];
+            if options.orient_normals && split != "train" {
+                used.push("transforms_train.json".into());
+            }
             if has_mesh {
                 used.push("mesh.ply".into());
             }
@@ -465,7 +561,7 @@ impl Dataset {
             crate::manifest::verify_manifest(dir, &used)?;
         }
         let pts = read_ply(&points_path)?;
-        let normals = pts.normals.ok_or_else(|| IoError::Missing {
+        let mut normals = pts.normals.ok_or_else(|| IoError::Missing {
             path: points_path.clone(),
             what: "vertex properties nx, ny, nz (normals); a capture needs them".into(),
         })?;
@@ -500,28 +596,31 @@ impl Dataset {
                         ),
                     ));
                 }
-                let (w, h) = (image.width() as f32, image.height() as f32);
-                let fx = match (t.fl_x, t.camera_angle_x) {
-                    (Some(f), _) => f,
-                    (None, Some(a)) => 0.5 * w / (0.5 * a).tan(),
-                    (None, None) => {
-                        return Err(IoError::format(
-                            &tpath,
-                            format!("frame {i}: neither fl_x nor camera_angle_x"),
-                        ));
-                    }
-                };
+                let (focal, centre) = t.intrinsics(i, image.width(), image.height(), &tpath)?;
                 let (position, axes) = f.axes(i, &tpath)?;
                 Ok(View {
                     path,
                     position,
                     axes,
-                    focal: [fx, t.fl_y.unwrap_or(fx)],
-                    centre: [t.cx.unwrap_or(0.5 * w), t.cy.unwrap_or(0.5 * h)],
+                    focal,
+                    centre,
                     image,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
+        let orientation = if options.orient_normals {
+            // The training cameras decide for every split: with a mesh their centres are all
+            // that is needed, without one their images' sizes (read from the headers) too.
+            let cameras = if split == "train" {
+                views.iter().map(View::pinhole).collect()
+            } else {
+                train_pinholes(dir, options)?
+            };
+            let o = orient_normals(&pts.positions, &mut normals, mesh.as_ref(), &cameras);
+            Some(o)
+        } else {
+            None
+        };
         Ok(Self {
             positions: pts.positions,
             normals,
@@ -529,6 +628,7 @@ impl Dataset {
             views,
             transforms: tpath,
             sampling: Sampling::Training,
+            orientation,
         })
     }
 
@@ -537,31 +637,9 @@ impl Dataset {
         plf_core::point_spacing(&self.positions)
     }
 
-    /// Depth map of view `v` splatted from the points that face it (discs of about the point
-    /// spacing).
+    /// Depth map of view `v` splatted from the points that face it ([`splat_depth`]).
     fn splat_depth(&self, v: &View, spacing: f32) -> Vec<f32> {
-        let (w, h) = (v.image.width() as i64, v.image.height() as i64);
-        let mut z = vec![f32::INFINITY; (w * h) as usize];
-        for (p, n) in self.positions.iter().zip(&self.normals) {
-            if n.dot(v.position - *p) <= 0.0 {
-                continue;
-            }
-            let Some((x, y, d)) = v.project(*p) else {
-                continue;
-            };
-            let r = (0.6 * v.focal[0] * spacing / d).clamp(0.5, 16.0);
-            let (x0, x1) = ((x - r).floor() as i64, (x + r).ceil() as i64);
-            let (y0, y1) = ((y - r).floor() as i64, (y + r).ceil() as i64);
-            for j in y0.max(0)..y1.min(h) {
-                for i in x0.max(0)..x1.min(w) {
-                    let k = (j * w + i) as usize;
-                    if d < z[k] {
-                        z[k] = d;
-                    }
-                }
-            }
-        }
-        z
+        splat_depth(&self.positions, Some(&self.normals), &v.pinhole(), spacing)
     }
 
     /// Samples of every point from every view of the split, the view of each sample, and the
@@ -802,4 +880,179 @@ impl Iterator for CaptureChunks<'_> {
                 .capture_range(range, self.spacing, &self.depth_maps, &mut self.report),
         )
     }
+}
+
+/// Depth map of camera `cam` (row-major, `f32::INFINITY` where nothing lands) splatted from
+/// the points (discs of about the point spacing `spacing`): with `normals`, only the points
+/// that face the camera; without, every point.
+fn splat_depth(
+    positions: &[Vec3],
+    normals: Option<&[Vec3]>,
+    cam: &Pinhole,
+    spacing: f32,
+) -> Vec<f32> {
+    let (w, h) = (i64::from(cam.size[0]), i64::from(cam.size[1]));
+    let mut z = vec![f32::INFINITY; (w * h) as usize];
+    for (k, p) in positions.iter().enumerate() {
+        if normals.is_some_and(|n| n[k].dot(cam.position - *p) <= 0.0) {
+            continue;
+        }
+        let Some((x, y, d)) = cam.project(*p) else {
+            continue;
+        };
+        let r = (0.6 * cam.focal[0] * spacing / d).clamp(0.5, 16.0);
+        let (x0, x1) = ((x - r).floor() as i64, (x + r).ceil() as i64);
+        let (y0, y1) = ((y - r).floor() as i64, (y + r).ceil() as i64);
+        for j in y0.max(0)..y1.min(h) {
+            for i in x0.max(0)..x1.min(w) {
+                let k = (j * w + i) as usize;
+                if d < z[k] {
+                    z[k] = d;
+                }
+            }
+        }
+    }
+    z
+}
+
+/// What [`orient_normals`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Orientation {
+    /// Points.
+    pub points: usize,
+    /// Normals turned around: more of the cameras that see the point saw it from behind its
+    /// normal than from in front.
+    pub flipped: usize,
+    /// Points no camera sees (their normals are kept as given).
+    pub unseen: usize,
+}
+
+impl std::fmt::Display for Orientation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "turned {} of {} normals toward the training cameras that see their points ({} seen by none kept as given)",
+            self.flipped, self.points, self.unseen
+        )
+    }
+}
+
+/// Turn each normal toward the cameras that see its point. A camera sees a point when nothing
+/// hides it: with a mesh, no surface crosses the ray from the camera's centre to the point
+/// before it (the capture's ray test, whatever the frame); without, the point is in the frame
+/// and within [`ORIENT_DEPTH_TOLERANCE`] spacings of the depth map splatted from every point
+/// (the capture's splatted test, made without normals and tighter). Each camera that sees a point votes for the side of its tangent plane it
+/// stands on; a normal turns around when more votes are behind it than in front. A surface
+/// seen from outside is seen only from the side its outward normal points to, so the votes
+/// agree but for grazing cameras.
+pub fn orient_normals(
+    positions: &[Vec3],
+    normals: &mut [Vec3],
+    mesh: Option<&TriMesh>,
+    cameras: &[Pinhole],
+) -> Orientation {
+    let n = positions.len();
+    let spacing = plf_core::point_spacing(positions);
+    let given: &[Vec3] = normals;
+    // Votes per point: (in front of the normal, behind it).
+    let votes = cameras
+        .par_iter()
+        .fold(
+            || vec![(0u32, 0u32); n],
+            |mut votes, cam| {
+                let depth = mesh
+                    .is_none()
+                    .then(|| splat_depth(positions, None, cam, spacing));
+                for (k, p) in positions.iter().enumerate() {
+                    let to_cam = cam.position - *p;
+                    let seen = match (mesh, &depth) {
+                        (Some(m), _) => {
+                            let dist = to_cam.length();
+                            dist > 0.0 && {
+                                let ray = Ray::new(cam.position, -to_cam / dist);
+                                let limit = dist - MESH_DEPTH_TOLERANCE * spacing - 1e-4 * dist;
+                                m.cast_local_ray(&ray, dist, false)
+                                    .is_none_or(|t| t >= limit)
+                            }
+                        }
+                        (None, Some(z)) => cam.project(*p).is_some_and(|(x, y, d)| {
+                            cam.pixel_index(x, y)
+                                .is_some_and(|i| d <= z[i] + ORIENT_DEPTH_TOLERANCE * spacing)
+                        }),
+                        (None, None) => false,
+                    };
+                    if seen {
+                        let side = given[k].dot(to_cam);
+                        if side > 0.0 {
+                            votes[k].0 += 1;
+                        } else if side < 0.0 {
+                            votes[k].1 += 1;
+                        }
+                    }
+                }
+                votes
+            },
+        )
+        .reduce(
+            || vec![(0u32, 0u32); n],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    x.0 += y.0;
+                    x.1 += y.1;
+                }
+                a
+            },
+        );
+    let mut o = Orientation {
+        points: n,
+        ..Orientation::default()
+    };
+    for (normal, (front, behind)) in normals.iter_mut().zip(votes) {
+        if front == 0 && behind == 0 {
+            o.unseen += 1;
+        } else if behind > front {
+            *normal = -*normal;
+            o.flipped += 1;
+        }
+    }
+    o
+}
+
+/// The training cameras of dataset `dir` without their images (sizes from `w` / `h`, else
+/// from each image's header), for [`orient_normals`] when another split is loaded.
+///
+/// # Errors
+/// As [`Dataset::load_with`] for `transforms_train.json` and its images' headers.
+fn train_pinholes(dir: &Path, options: &CaptureOptions) -> Result<Vec<Pinhole>> {
+    let tpath = dir.join("transforms_train.json");
+    let t = Transforms::read(&tpath)?;
+    t.frames
+        .par_iter()
+        .enumerate()
+        .map(|(i, f)| {
+            f.check_inside(i, &tpath, options)?;
+            let size = match (t.w, t.h) {
+                (Some(w), Some(h)) => [w, h],
+                _ => {
+                    let path = find_image(dir, &f.file_path);
+                    let (file, _) = crate::files::open_regular(&path)?;
+                    let (w, h) = image::ImageReader::new(std::io::BufReader::new(file))
+                        .with_guessed_format()
+                        .map_err(|e| IoError::io(&path, e))?
+                        .into_dimensions()
+                        .map_err(|e| IoError::format(&path, e.to_string()))?;
+                    [w, h]
+                }
+            };
+            let (focal, centre) = t.intrinsics(i, size[0], size[1], &tpath)?;
+            let (position, axes) = f.axes(i, &tpath)?;
+            Ok(Pinhole {
+                position,
+                axes,
+                focal,
+                centre,
+                size,
+            })
+        })
+        .collect()
 }

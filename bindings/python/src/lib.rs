@@ -580,7 +580,8 @@ fn samples_dict<'py>(
 
 /// Capture a dataset folder's split into sample arrays (see `plf.capture`).
 #[pyfunction]
-#[pyo3(signature = (dataset_dir, split, truth, no_manifest, allow_outside, encoding))]
+#[pyo3(signature = (dataset_dir, split, truth, no_manifest, allow_outside, encoding, orient_normals))]
+#[allow(clippy::too_many_arguments)]
 fn capture<'py>(
     py: Python<'py>,
     dataset_dir: PathBuf,
@@ -589,13 +590,15 @@ fn capture<'py>(
     no_manifest: bool,
     allow_outside: bool,
     encoding: &str,
+    orient_normals: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let to = encoding_of(encoding, "encoding")?;
     let args = DatasetArgs {
         no_manifest,
         allow_outside,
+        orient_normals,
     };
-    let (set, views, report, eyes) = py
+    let (set, views, report, eyes, orientation) = py
         .detach(|| {
             let mut d = plf_io::capture::Dataset::load_with(&dataset_dir, split, &args.options())?;
             if truth {
@@ -609,7 +612,7 @@ fn capture<'py>(
                     path: dataset_dir.clone(),
                     source: e,
                 })?;
-            Ok::<_, IoError>((set, views, report, eyes))
+            Ok::<_, IoError>((set, views, report, eyes, d.orientation))
         })
         .map_err(|e| io_error(&e))?;
     let d = samples_dict(py, &set, capture_source(&dataset_dir, split), to)?;
@@ -627,6 +630,13 @@ fn capture<'py>(
     r.set_item("mesh_depth", report.mesh_depth)?;
     r.set_item("points_without_samples", report.points_without_samples)?;
     r.set_item("warnings", report.warnings())?;
+    if let Some(o) = orientation {
+        let od = PyDict::new(py);
+        od.set_item("points", o.points)?;
+        od.set_item("flipped", o.flipped)?;
+        od.set_item("unseen", o.unseen)?;
+        r.set_item("orientation", od)?;
+    }
     d.set_item("report", r)?;
     Ok(d)
 }
@@ -667,7 +677,7 @@ fn simulate<'py>(
 /// Encode one shard of an input into a part file (see `plf.distributed`): what
 /// `plf-eval encode INPUT --shard I/N -o PART` does. Returns a dict of the shard's figures.
 #[pyfunction]
-#[pyo3(signature = (input, backend, options, index, shards, output, color_space, chunk_points, no_manifest, allow_outside))]
+#[pyo3(signature = (input, backend, options, index, shards, output, color_space, chunk_points, no_manifest, allow_outside, orient_normals))]
 #[allow(clippy::too_many_arguments)]
 fn encode_shard<'py>(
     py: Python<'py>,
@@ -681,6 +691,7 @@ fn encode_shard<'py>(
     chunk_points: usize,
     no_manifest: bool,
     allow_outside: bool,
+    orient_normals: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let to = encoding_of(color_space, "color_space")?;
     if shards == 0 || index >= shards {
@@ -693,6 +704,7 @@ fn encode_shard<'py>(
     let args = DatasetArgs {
         no_manifest,
         allow_outside,
+        orient_normals,
     };
     let t = Instant::now();
     let part = py

@@ -197,6 +197,11 @@ def test_a_capture_carries_views_eyes_and_its_report(dataset):
     np.testing.assert_allclose(to_eye / np.linalg.norm(to_eye), cap["directions"][k], atol=1e-5)
     truth = plf.capture(dataset, "test", truth=True)
     assert truth["source"].endswith("(test)")
+    assert "orientation" not in cap["report"]
+    # Oriented toward the training cameras: a simulated dataset's normals are right already.
+    oriented = plf.capture(dataset, orient_normals=True)
+    o = oriented["report"]["orientation"]
+    assert o["points"] == cap["positions"].shape[0] and o["flipped"] <= o["points"] // 100
 
 
 def test_encode_takes_plain_arrays_of_any_real_dtype_and_layout():

@@ -37,9 +37,16 @@ pub fn run(a: Args) -> Result<()> {
     for w in r.warnings() {
         eprintln!("warning: {}: {w}", a.dataset.display());
     }
+    let mut report = serde_json::to_value(&r).input_at("the capture report")?;
+    if let (Some(o), Some(map)) = (d.orientation, report.as_object_mut()) {
+        map.insert(
+            "orientation".into(),
+            serde_json::to_value(o).input_at("the capture report")?,
+        );
+    }
     println!(
         "{}",
-        serde_json::to_string_pretty(&r).input_at("the capture report")?
+        serde_json::to_string_pretty(&report).input_at("the capture report")?
     );
     let source = crate::input::capture_source(&a.dataset, &a.split);
     write_samples(&a.output, &set, &source, CAPTURE_ENCODING)?;

@@ -217,6 +217,7 @@ def capture(
     no_manifest: bool = False,
     allow_outside: bool = False,
     encoding: str = "display",
+    orient_normals: bool = False,
 ) -> dict:
     """Capture colour samples from a dataset folder (the NeRF-synthetic layout: ``points.ply``,
     ``transforms_<split>.json``, images; ``plf-eval capture`` reads the same).
@@ -230,13 +231,21 @@ def capture(
     removed).
 
     ``no_manifest`` accepts a hand-made dataset without ``plf-manifest.json`` (real photographs);
-    ``allow_outside`` a ``file_path`` leaving the folder.
+    ``allow_outside`` a ``file_path`` leaving the folder; ``orient_normals`` turns each normal
+    toward the training cameras that see its point (``plf-eval --orient-normals``; the report's
+    ``orientation`` says how many turned), for normals estimated without a sign.
 
     Raises ``OSError`` subclasses for missing or unreadable files and :class:`FormatError` for
     invalid ones, naming the file.
     """
     return _plf.capture(
-        _path(dataset_dir, "dataset_dir"), split, bool(truth), bool(no_manifest), bool(allow_outside), encoding
+        _path(dataset_dir, "dataset_dir"),
+        split,
+        bool(truth),
+        bool(no_manifest),
+        bool(allow_outside),
+        encoding,
+        bool(orient_normals),
     )
 
 

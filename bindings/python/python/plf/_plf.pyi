@@ -81,7 +81,13 @@ def encode(
     quiet: bool,
 ) -> tuple[Field, dict[str, object]]: ...
 def capture(
-    dataset_dir: str, split: str, truth: bool, no_manifest: bool, allow_outside: bool, encoding: str
+    dataset_dir: str,
+    split: str,
+    truth: bool,
+    no_manifest: bool,
+    allow_outside: bool,
+    encoding: str,
+    orient_normals: bool,
 ) -> dict[str, object]: ...
 def simulate(scene: Optional[str], encoding: str, quiet: bool) -> dict[str, object]: ...
 def backends_help() -> str: ...
@@ -96,6 +102,7 @@ def encode_shard(
     chunk_points: int,
     no_manifest: bool,
     allow_outside: bool,
+    orient_normals: bool,
 ) -> dict[str, object]: ...
 def merge(
     parts: list[str], output: str, points: str = "f32", compress: str = "none", order: str = "input"

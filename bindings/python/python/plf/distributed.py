@@ -44,13 +44,14 @@ def encode_shard(
     chunk_points: int = 65536,
     no_manifest: bool = False,
     allow_outside: bool = False,
+    orient_normals: bool = False,
 ) -> dict:
     """Encode shard ``index`` of ``shards`` of ``input`` into the part file ``part`` (what
     ``plf-eval encode INPUT --shard index/shards -o part`` does); the task each Dask worker
     runs. Returns the shard's figures and the worker's peak memory (``peak_rss_bytes``)."""
     r = _plf.encode_shard(
         input, backend, options, int(index), int(shards), str(part), color_space,
-        int(chunk_points), bool(no_manifest), bool(allow_outside),
+        int(chunk_points), bool(no_manifest), bool(allow_outside), bool(orient_normals),
     )
     r["peak_rss_bytes"] = _peak_rss()
     r["pid"] = os.getpid()
@@ -83,6 +84,7 @@ def encode(
     chunk_points: int = 65536,
     no_manifest: bool = False,
     allow_outside: bool = False,
+    orient_normals: bool = False,
     points: str = "f32",
     compress: str = "none",
     progress: bool = True,
@@ -94,7 +96,8 @@ def encode(
     merge`` does).
 
     ``options`` are the backend's (``quantize="q8"``, ...), ``color`` and ``plan`` the colour
-    model, as for :func:`plf.encode`. Parts are written to ``parts_dir`` (default: a new folder
+    model, as for :func:`plf.encode`; ``no_manifest``, ``allow_outside`` and ``orient_normals``
+    read a dataset as :func:`plf.capture` does. Parts are written to ``parts_dir`` (default: a new folder
     beside ``output``, removed afterwards unless ``keep_parts``). ``client`` is a
     ``dask.distributed.Client``; without one a ``LocalCluster`` of
     ``min(shards, cpu_count)`` single-threaded worker processes is started and closed.
@@ -140,7 +143,7 @@ def encode(
         futures = [
             client.submit(
                 encode_shard, input, backend, opts, i, shards, part_paths[i], color_space,
-                chunk_points, no_manifest, allow_outside,
+                chunk_points, no_manifest, allow_outside, orient_normals,
                 key=f"plf-shard-{token}-{i}", retries=retries, pure=False,
             )
             for i in range(shards)
