@@ -9,6 +9,8 @@
 //!   spacing, bounding sphere);
 //! - `/api/field/<i>/points`, `/api/field/<i>/normals`: positions and unit normals,
 //!   little-endian f32, 3 per point;
+//! - `/api/field/<i>/radii`: each point's splat radius in world units, little-endian f32, one
+//!   per point (the CPU renderer's, [`crate::render::SplatParams::for_cloud`]);
 //! - `/api/field/<i>/colours?eye=X,Y,Z&seq=K[&client=C][&mean=1][&format=u8|f16]`: the colours
 //!   for that eye, 3 bytes per point (u8) or 3 little-endian f16; `mean=1` gives the
 //!   view-independent mean (the hemisphere average of each point's colour) instead. The
@@ -56,9 +58,11 @@ pub struct ViewField {
     pub field: Field,
     /// Bytes of the file it came from.
     pub file_bytes: u64,
-    /// The typical spacing of the points ([`plf_core::point_spacing`], the rule the CPU
-    /// renderer's splats use too).
+    /// The typical spacing of the points ([`plf_core::point_spacing`]).
     pub spacing: f32,
+    /// Each point's splat radius, world units: the CPU renderer's, from the distance to its
+    /// neighbours ([`crate::render::SplatParams::for_cloud`]).
+    pub radii: Vec<f32>,
     /// The view-independent mean colours, computed on first request.
     mean: OnceLock<Vec<[f32; 3]>>,
     /// The newest `seq` each client asked of this field.
@@ -66,14 +70,16 @@ pub struct ViewField {
 }
 
 impl ViewField {
-    /// A field to serve, with its point spacing measured.
+    /// A field to serve, with its point spacing and splat radii measured.
     pub fn new(name: String, field: Field, file_bytes: u64) -> Self {
         let spacing = plf_core::point_spacing(field.points.positions());
+        let radii = crate::render::SplatParams::for_cloud(&field.points).radii;
         Self {
             name,
             field,
             file_bytes,
             spacing,
+            radii,
             mean: OnceLock::new(),
             latest: Mutex::new(HashMap::new()),
         }
@@ -374,6 +380,11 @@ impl Viewer {
                 200,
                 "application/octet-stream",
                 vec3_bytes(f.field.points.normals()),
+            ),
+            "radii" => reply(
+                200,
+                "application/octet-stream",
+                f.radii.iter().flat_map(|r| r.to_le_bytes()).collect(),
             ),
             "colours" => {
                 let q = match parse_colour_query(query) {

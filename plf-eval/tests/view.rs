@@ -62,6 +62,7 @@ fn the_server_answers_colours_equal_to_the_library_and_refuses_bad_requests() {
         .representation
         .reconstruct_all(&field.points, eye, &mut want)
         .unwrap();
+    let splat_radii = plf_eval::render::SplatParams::for_cloud(&field.points).radii;
     let viewer = Viewer::new(vec![ViewField::new("sphere.plf".into(), field, 1000)]);
     let running = serve(viewer, "127.0.0.1:0", 2).unwrap();
     let addr = running.addr;
@@ -77,6 +78,14 @@ fn the_server_answers_colours_equal_to_the_library_and_refuses_bad_requests() {
     assert_eq!(f16.len(), 6 * n);
     let (_, points) = get(addr, "/api/field/0/points");
     assert_eq!(points.len(), 12 * n);
+    // The splat radii are the CPU renderer's.
+    let (status, radii) = get(addr, "/api/field/0/radii");
+    assert_eq!(status, 200);
+    let radii: Vec<f32> = radii
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    assert_eq!(radii, splat_radii);
     let (status, info) = get(addr, "/api/fields");
     assert_eq!(status, 200);
     let info: serde_json::Value = serde_json::from_slice(&info).unwrap();

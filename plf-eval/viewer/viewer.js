@@ -1,5 +1,5 @@
-// The page of `plf-eval view`: the points of each field as round splats sized from the point
-// spacing, orbit / zoom / pan, and for each new eye every point's colour from the server (the
+// The page of `plf-eval view`: the points of each field as round splats, each sized from its
+// own neighbourhood (the CPU renderer's radius, times the panel's slider), orbit / zoom / pan, and for each new eye every point's colour from the server (the
 // library's batch kernel), 8-bit display RGB. One colour request per field is in flight at a
 // time; eyes that arrive meanwhile collapse into the newest, sent when it returns.
 //
@@ -17,6 +17,7 @@ const client = (globalThis.crypto && crypto.randomUUID) ? crypto.randomUUID() : 
 // `position`, `normal` and `cameraPosition` for a ShaderMaterial.
 const vertexShader = `
   attribute vec3 rgb;
+  attribute float radius;
   uniform float size;
   uniform float scale;
   varying vec3 vRgb;
@@ -24,7 +25,7 @@ const vertexShader = `
     vRgb = rgb;
     vec4 mv = modelViewMatrix * vec4(position, 1.0);
     gl_Position = projectionMatrix * mv;
-    gl_PointSize = max(1.0, size * scale / -mv.z);
+    gl_PointSize = max(1.0, 2.0 * radius * size * scale / -mv.z);
     if (dot(normal, cameraPosition - position) < 0.0) gl_Position = vec4(2.0, 2.0, 2.0, 1.0);
   }`;
 // The colour is written as the server sent it: display values, no tone mapping, no conversion.
@@ -36,8 +37,10 @@ const fragmentShader = `
     gl_FragColor = vec4(vRgb, 1.0);
   }`;
 
-// Splat diameter over the point spacing (plf_core::point_spacing; the panel's slider).
-const state = { fields: [], frames: 0, mean: false, renderQueued: false, waiters: [], splat: 3.0 };
+// Splat radius over the CPU renderer's (`/api/field/<i>/radii`; the panel's slider); 1.25
+// times theirs by default: the page draws the nearest splat where the CPU renderer blends those
+// within a depth range, so its discs overlap more to leave no gap.
+const state = { fields: [], frames: 0, mean: false, renderQueued: false, waiters: [], splat: 1.25 };
 const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio || 1);
 renderer.setClearColor(0x202020, 1);
@@ -181,14 +184,16 @@ async function init() {
     const buf = await (await fetchOk(`/api/field/${info.index}/points`)).arrayBuffer();
     const positions = new Float32Array(buf);
     const normals = new Float32Array(await (await fetchOk(`/api/field/${info.index}/normals`)).arrayBuffer());
+    const radii = new Float32Array(await (await fetchOk(`/api/field/${info.index}/radii`)).arrayBuffer());
     const geometry = new THREE.BufferGeometry();
     geometry.setAttribute('position', new THREE.BufferAttribute(positions, 3));
     geometry.setAttribute('normal', new THREE.BufferAttribute(normals, 3));
+    geometry.setAttribute('radius', new THREE.BufferAttribute(radii, 1));
     const colours = new THREE.BufferAttribute(new Uint8Array(info.points * 3), 3, true);
     colours.setUsage(THREE.DynamicDrawUsage);
     geometry.setAttribute('rgb', colours);
     const material = new THREE.ShaderMaterial({
-      uniforms: { size: { value: info.spacing * state.splat }, scale: { value: 1 } },
+      uniforms: { size: { value: state.splat }, scale: { value: 1 } },
       vertexShader,
       fragmentShader,
     });
@@ -217,7 +222,7 @@ async function init() {
   $('splat').value = state.splat;
   $('splat').addEventListener('input', (ev) => {
     state.splat = Number(ev.target.value);
-    for (const f of state.fields) f.material.uniforms.size.value = f.info.spacing * state.splat;
+    for (const f of state.fields) f.material.uniforms.size.value = state.splat;
     requestRender();
   });
   $('mean').addEventListener('change', (ev) => {
