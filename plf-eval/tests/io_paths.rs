@@ -607,3 +607,53 @@ fn the_readme_path_runs_from_the_command_line() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("svd:40:20%"));
 }
+
+#[test]
+fn score_puts_a_reordered_field_back_and_refuses_another_inputs() {
+    let exe = env!("CARGO_BIN_EXE_plf-eval");
+    let s = small("sphere", 400, 12, 48);
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    write_dataset(&s, &ds).unwrap();
+    let cli = |args: &[&str]| Command::new(exe).args(args).output().unwrap();
+    let ok = |args: &[&str]| {
+        let out = cli(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let ds = ds.to_str().unwrap();
+    let psnr = |layout: &[&str]| {
+        let f = dir.path().join(format!("f{}.plf", layout.join("_")));
+        let f = f.to_str().unwrap();
+        let mut args = vec!["encode", ds, "--backend", "sh:2:2560", "--quiet", "-o", f];
+        args.extend(layout);
+        ok(&args);
+        let v: serde_json::Value = serde_json::from_str(&ok(&["score", f, ds])).unwrap();
+        (f.to_owned(), v["psnr_db"].as_f64().unwrap())
+    };
+    // Along the Morton curve, the same figures as in the input's order (it was 11 dB against
+    // 24 on the teapot, every point scored against another's truth).
+    let (plain, want) = psnr(&[]);
+    let (_, morton) = psnr(&["--order", "morton"]);
+    assert_eq!(morton, want);
+    let (_, compact) = psnr(&["--points", "compact"]);
+    let (_, both) = psnr(&["--points", "compact", "--order", "morton"]);
+    assert_eq!(both, compact);
+    assert!((compact - want).abs() < 0.05, "{compact} against {want}");
+    // The same number of points elsewhere: refused, naming the point.
+    let points = std::path::Path::new(ds).join("points.ply");
+    let mut ply = plf_io::ply::read_ply(&points).unwrap();
+    ply.positions[7] += Vec3::splat(0.01);
+    plf_io::ply::write_ply(&points, &ply, plf_io::ply::PlyEncoding::BinaryLittleEndian).unwrap();
+    let out = cli(&["score", &plain, ds, "--no-manifest"]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        e.contains("point 7 is at") && e.contains("not encoded from it"),
+        "{e}"
+    );
+}

@@ -34,7 +34,8 @@ pub struct Args {
 /// The field's or the input's error, or a field that does not match the input.
 pub fn run(a: Args) -> Result<()> {
     let (field, split) = (&a.field, a.split.as_str());
-    let f = plf_io::read_field(field, &registry())?;
+    let mut f = plf_io::read_field(field, &registry())?;
+    let order = plf_io::plf::read_header(field)?.order;
     if f.points.is_empty() {
         return Err(Error::input(format!(
             "{}: the field has no points, so there is nothing to score",
@@ -53,6 +54,29 @@ pub fn run(a: Args) -> Result<()> {
             eval.samples.point_count()
         )));
     }
+    // A field written in another order (`--order morton`) is put back in the input's, the
+    // permutation its writer applied found again from the input's points; then every point
+    // must be the input's.
+    if let Some(perm) = order.permutation(eval.samples.points()) {
+        let mut back = vec![0; perm.len()];
+        for (i, &p) in perm.iter().enumerate() {
+            back[p] = i;
+        }
+        f.representation = f.representation.reordered(&back).ok_or_else(|| {
+            Error::input(format!(
+                "{}: a `{}` field in {order} order cannot be put back in the input's",
+                field.display(),
+                f.representation.kind()
+            ))
+        })?;
+        f.points = f.points.reordered(&back);
+    }
+    check_same_points(&f.points, eval.samples.points()).map_err(|m| {
+        Error::input(format!(
+            "{}: {m} of {input}: the field was not encoded from it",
+            field.display()
+        ))
+    })?;
     let mut per_point = Vec::with_capacity(f.points.len());
     let mut total = ErrorSums::new(f.encoding);
     for p in 0..f.points.len() {
@@ -132,5 +156,39 @@ pub fn run(a: Args) -> Result<()> {
         "{}",
         serde_json::to_string_pretty(&v).input_at("the score")?
     );
+    Ok(())
+}
+
+/// `Err` naming the first point of `field` that is not where `input`'s is: farther on an axis
+/// than the compact point form's step (the box's extent / 65535) and a few ulps.
+fn check_same_points(
+    field: &plf_core::PointCloud,
+    input: &plf_core::PointCloud,
+) -> std::result::Result<(), String> {
+    let (lo, hi) = input.positions().iter().fold(
+        (
+            plf_core::glam::Vec3::INFINITY,
+            plf_core::glam::Vec3::NEG_INFINITY,
+        ),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let extent = hi - lo;
+    let scale = lo.abs().max(hi.abs());
+    let tol = extent / 65535.0 + scale * 4.0 * f32::EPSILON;
+    for (k, (a, b)) in field.positions().iter().zip(input.positions()).enumerate() {
+        if ((*a - *b)
+            .abs()
+            .cmplt(tol.max(plf_core::glam::Vec3::splat(f32::MIN_POSITIVE))))
+        .all()
+            || a == b
+        {
+            continue;
+        }
+        return Err(format!(
+            "point {k} is at {:?}, not at {:?} as point {k}",
+            a.to_array(),
+            b.to_array()
+        ));
+    }
     Ok(())
 }
