@@ -72,8 +72,23 @@ pub struct ViewField {
 impl ViewField {
     /// A field to serve, with its point spacing and splat radii measured.
     pub fn new(name: String, field: Field, file_bytes: u64) -> Self {
-        let spacing = plf_core::point_spacing(field.points.positions());
         let radii = crate::render::SplatParams::for_cloud(&field.points).radii;
+        Self::with_radii(name, field, file_bytes, radii)
+    }
+
+    /// A field to serve with the splat radii given (world units, one per point; a field
+    /// tiled for `--tile` repeats its own points' radii, whose copies lie on top of one
+    /// another).
+    ///
+    /// # Panics
+    /// When `radii` has not one entry per point.
+    pub fn with_radii(name: String, field: Field, file_bytes: u64, radii: Vec<f32>) -> Self {
+        assert_eq!(
+            radii.len(),
+            field.points.len(),
+            "ViewField::with_radii: one radius per point"
+        );
+        let spacing = plf_core::point_spacing(field.points.positions());
         Self {
             name,
             field,
@@ -584,9 +599,12 @@ pub fn load_fields(paths: &[impl AsRef<Path>], tile: Option<usize>) -> Result<Ve
             let mut field = plf_io::read_field(p, &crate::backends::registry())?;
             let file_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
             let mut bytes = file_bytes;
+            let mut radii = crate::render::SplatParams::for_cloud(&field.points).radii;
             if let Some(n) = tile {
                 let (points, representation) =
                     crate::bench::tile(&field.points, field.representation.as_ref(), n)?;
+                // The copies lie on top of one another: each keeps its original's radius.
+                radii = (0..n).map(|i| radii[i % radii.len()]).collect();
                 bytes = (file_bytes as f64 * n as f64 / field.points.len().max(1) as f64) as u64;
                 field = Field {
                     points,
@@ -598,7 +616,7 @@ pub fn load_fields(paths: &[impl AsRef<Path>], tile: Option<usize>) -> Result<Ve
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
-            Ok(ViewField::new(name, field, bytes))
+            Ok(ViewField::with_radii(name, field, bytes, radii))
         })
         .collect()
 }

@@ -57,6 +57,16 @@ fn the_development_capture_matrix_reproduces_the_reference_figures_and_ranks_the
         stderr.contains("against the held-out photograph"),
         "{stderr}"
     );
+    // Each render covers the photograph's foreground but for the inside of the body seen
+    // through the lid's gap (98.5 % at this view; one radius for every point covered 96.4 %
+    // of the held-out views' foreground on average).
+    let covered: Vec<f64> = stderr
+        .split("covers ")
+        .skip(1)
+        .map(|t| t.split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(covered.len(), 2, "{stderr}");
+    assert!(covered.iter().all(|&c| c >= 98.0), "{covered:?}");
     let sheet = image::open(out.join("comparison.png")).unwrap();
     assert_eq!((sheet.width(), sheet.height()), (3 * 200, 2 * 200));
     assert!(out.join("best_sh_error.png").exists() && out.join("truth.png").exists());

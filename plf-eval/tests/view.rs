@@ -174,3 +174,19 @@ fn a_colour_query_names_what_is_wrong() {
         assert!(e.contains(names), "{bad}: {e}");
     }
 }
+
+#[test]
+fn a_tiled_field_repeats_its_points_splat_radii() {
+    let field = sphere_field();
+    let n = field.points.len();
+    let want = plf_eval::render::SplatParams::for_cloud(&field.points).radii;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sphere.plf");
+    plf_io::write_field(&path, &field).unwrap();
+    let fields = plf_eval::view::load_fields(&[&path], Some(2 * n + 5)).unwrap();
+    let radii = &fields[0].radii;
+    // The copies lie on top of one another: measured on the tiled cloud, each would find
+    // its copies as neighbours and shrink to nothing.
+    assert_eq!(radii.len(), 2 * n + 5);
+    assert!(radii.iter().enumerate().all(|(i, r)| *r == want[i % n]));
+}

@@ -189,6 +189,7 @@ fn comparison(
         image: &truth,
         caption,
         noun: "the exact colours",
+        rendered: true,
     };
     sheet(dir, &reference, &cam, &params, cloud, fitted, encoding)
 }
@@ -225,6 +226,7 @@ fn photo_comparison(
         image: &view.image,
         caption,
         noun: "the held-out photograph",
+        rendered: false,
     };
     let params = SplatParams::for_cloud(cloud);
     sheet(dir, &reference, &cam, &params, cloud, fitted, encoding)
@@ -238,6 +240,9 @@ struct Reference<'a> {
     caption: Vec<String>,
     /// What it is, in a sentence ("the exact colours").
     noun: &'static str,
+    /// Whether it is itself rendered from these points, so that every render covers its
+    /// foreground exactly and the coverage tells nothing.
+    rendered: bool,
 }
 
 /// The reference, each backend's best row rendered from `cam` (with `params`) and their error
@@ -272,11 +277,19 @@ fn sheet(
         into_display(encoding, &mut colours);
         let img = render_points(cloud, &colours, cam, params);
         let (e, psnr) = error_image(&img, truth, 4.0);
-        let covered = 100.0 * coverage(&img, truth).unwrap_or(0.0);
+        let covered = (!reference.rendered).then(|| {
+            format!(
+                "covers {:.1} % of the foreground",
+                100.0 * coverage(&img, truth).unwrap_or(0.0)
+            )
+        });
         let label = &row.result.label;
         eprintln!(
-            "comparison {label}: image PSNR {psnr:.2} dB against {}, covering {covered:.1} % of its foreground",
-            reference.noun
+            "comparison {label}: image PSNR {psnr:.2} dB against {}{}",
+            reference.noun,
+            covered
+                .as_ref()
+                .map_or_else(String::new, |c| format!(", {c}"))
         );
         for (img, suffix) in [(&img, ""), (&e, "_error")] {
             let p = dir.join(format!("best_{}{suffix}.png", row.result.backend));
@@ -289,10 +302,11 @@ fn sheet(
             fit_caption(label, 46),
             format!("{:.2} dB held-out PSNR", row.result.psnr_heldout_db),
         ]);
-        captions.push(vec![
-            format!("error x4, image PSNR {psnr:.2} dB"),
-            format!("covers {covered:.1} % of the foreground"),
-        ]);
+        captions.push(
+            std::iter::once(format!("error x4, image PSNR {psnr:.2} dB"))
+                .chain(covered)
+                .collect(),
+        );
     }
     // One sheet: the renders on top, their error images (x4) below.
     let (w, h) = (cam.width, cam.height);
