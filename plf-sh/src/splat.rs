@@ -36,7 +36,9 @@ pub struct Splat {
     pub f_rest: [f32; 45],
     /// Opacity (logit).
     pub opacity: f32,
-    /// Log scales.
+    /// Log scales (standard deviations): [`to_splats`] gives every Gaussian half the cloud's
+    /// typical spacing ([`plf_core::point_spacing`]) along the tangent plane and a twentieth
+    /// across it; `plf-eval export` sizes each from its own point's neighbourhood instead.
     pub scale: [f32; 3],
     /// Rotation quaternion (w, x, y, z).
     pub rot: [f32; 4],

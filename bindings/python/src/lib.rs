@@ -415,8 +415,9 @@ impl PyField {
         let f = &self.field;
         let (splats, method) = py
             .detach(|| {
-                let (splats, method) =
+                let (mut splats, method) =
                     export_3dgs(f.representation.as_ref(), &f.points, f.encoding)?;
+                plf_eval::export::size_splats(&mut splats, &f.points);
                 plf_eval::export::write_splats(&path, &splats)
                     .map_err(plf_eval::error::Error::from)?;
                 Ok::<_, plf_eval::error::Error>((splats.len(), method))

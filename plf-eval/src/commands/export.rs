@@ -7,7 +7,7 @@ use plf_io::files::check_output_file;
 use crate::backends::gaussian_splatting::{ExportMethod, REFIT_DIRECTIONS, export_3dgs};
 use crate::backends::registry;
 use crate::error::{Context, Result};
-use crate::export::write_splats;
+use crate::export::{size_splats, write_splats};
 
 /// Formats a field exports to.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -40,8 +40,10 @@ pub fn run(a: Args) -> Result<()> {
     let f = plf_io::read_field(&a.field, &registry())?;
     match a.format {
         Format::Gs => {
-            let (splats, method) = export_3dgs(f.representation.as_ref(), &f.points, f.encoding)
-                .input_at(a.field.display())?;
+            let (mut splats, method) =
+                export_3dgs(f.representation.as_ref(), &f.points, f.encoding)
+                    .input_at(a.field.display())?;
+            size_splats(&mut splats, &f.points);
             write_splats(&a.output, &splats)?;
             let (n, out) = (splats.len(), a.output.display());
             match method {
