@@ -105,8 +105,8 @@ impl PointCloud {
 
 /// The typical spacing between points: the diagonal of their bounding box over the square root
 /// of their number (about the distance to a neighbour on a surface), at least 1e-6 so that it
-/// can size discs and tolerances. The one rule the capture's depth test, the renderer's splats
-/// and the 3DGS export's scales share.
+/// can size discs and tolerances: the capture's depth tests are measured in it, and the point
+/// renderer's splat radii (each from its own point's neighbours) are kept within a range of it.
 pub fn point_spacing(positions: &[Vec3]) -> f32 {
     let (lo, hi) = positions.iter().fold(
         (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),

@@ -527,10 +527,14 @@ impl Dataset {
     }
 
     /// Load `dir`'s points, mesh (if any) and the views of `split` (`train`, `val` or `test`).
+    /// With [`CaptureOptions::orient_normals`], the normals are turned toward the training
+    /// cameras ([`orient_normals`]; [`Dataset::orientation`] says how many turned): for another
+    /// split, `transforms_train.json` is read too, and its images' headers when it gives no
+    /// `w` and `h`.
     ///
     /// # Errors
-    /// [`IoError`] naming the file: a missing or malformed `transforms_{split}.json`, one with
-    /// no frames, a `file_path` outside `dir` (unless allowed), a missing manifest or files that
+    /// [`IoError`] naming the file: a missing or malformed `transforms_{split}.json` (or, when
+    /// orienting another split, `transforms_train.json`), one with no frames, a `file_path` outside `dir` (unless allowed), a missing manifest or files that
     /// disagree with it (when required), points without normals, an unreadable image, an image
     /// whose size disagrees with `w` / `h`, or intrinsics that cannot be determined or are not
     /// finite and positive.
