@@ -46,9 +46,9 @@ impl SplatParams {
     }
 }
 
-/// The distance from each point to its `k`-th nearest other point (an R*-tree's nearest
-/// neighbours, in parallel), or `f32::INFINITY` for a point with fewer than `k` others. A
-/// point repeated counts once per copy, so a copy's distance to the other is 0.
+/// The distance from each point to its `k`-th nearest other point (`k` >= 1; an R*-tree's
+/// nearest neighbours, in parallel), or `f32::INFINITY` for a point with fewer than `k`
+/// others. A point repeated counts once per copy, so a copy's distance to the other is 0.
 pub fn local_spacings(positions: &[Vec3], k: usize) -> Vec<f32> {
     let tree = RTree::bulk_load(positions.iter().map(|p| p.to_array()).collect());
     positions

@@ -1,6 +1,7 @@
 // The page of `plf-eval view`: the points of each field as round splats, each sized from its
-// own neighbourhood (the CPU renderer's radius, times the panel's slider), orbit / zoom / pan, and for each new eye every point's colour from the server (the
-// library's batch kernel), 8-bit display RGB. One colour request per field is in flight at a
+// own neighbourhood (the CPU renderer's radius, times the panel's slider), orbit / zoom / pan,
+// and for each new eye every point's colour from the server (the library's batch kernel),
+// 8-bit display RGB. One colour request per field is in flight at a
 // time; eyes that arrive meanwhile collapse into the newest, sent when it returns.
 //
 // `window.plf` is the page's interface for scripts (the end-to-end test): `ready`, `setEye`,

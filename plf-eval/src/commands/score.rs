@@ -176,12 +176,7 @@ fn check_same_points(
     let scale = lo.abs().max(hi.abs());
     let tol = extent / 65535.0 + scale * 4.0 * f32::EPSILON;
     for (k, (a, b)) in field.positions().iter().zip(input.positions()).enumerate() {
-        if ((*a - *b)
-            .abs()
-            .cmplt(tol.max(plf_core::glam::Vec3::splat(f32::MIN_POSITIVE))))
-        .all()
-            || a == b
-        {
+        if (*a - *b).abs().cmple(tol).all() {
             continue;
         }
         return Err(format!(
