@@ -399,7 +399,17 @@ impl Input {
                 for w in r.warnings() {
                     eprintln!("warning: {name} (train): {w}");
                 }
-                let mut test = Dataset::load_with(p, split, opts)?;
+                // The same points, oriented (if asked) by the same training cameras: the
+                // train split's normals, not a second orientation.
+                let given = CaptureOptions {
+                    orient_normals: false,
+                    ..*opts
+                };
+                let mut test = Dataset::load_with(p, split, &given)?;
+                if opts.orient_normals {
+                    test.normals.clone_from(&train.normals);
+                    test.orientation = train.orientation;
+                }
                 test.sampling = Sampling::GroundTruth;
                 let (truth, views, _) = test.capture()?;
                 let heldout = heldout_of(&truth, views).into_encoding(CAPTURE_ENCODING, encoding);

@@ -231,6 +231,40 @@ fn orienting_normals_turns_back_the_ones_turned_by_hand() {
     let s = small("bunny", 1500, 24, 96);
     let dir = tempfile::tempdir().unwrap();
     write_dataset(&s, dir.path()).unwrap();
+    // The held-out truth's pairs and PSNR `score` gives a field of the dataset as written.
+    let ds = dir.path().to_str().unwrap();
+    let score = |extra: &[&str]| {
+        let f = dir.path().join("f.plf");
+        let f = f.to_str().unwrap();
+        let mut enc = vec![
+            "encode",
+            ds,
+            "--backend",
+            "sh:2:642",
+            "--quiet",
+            "--no-manifest",
+        ];
+        enc.extend(extra);
+        enc.extend(["-o", f]);
+        let mut sc = vec!["score", f, ds, "--no-manifest"];
+        sc.extend(extra);
+        let mut out = String::new();
+        for args in [enc, sc] {
+            let o = Command::new(env!("CARGO_BIN_EXE_plf-eval"))
+                .args(&args)
+                .output()
+                .unwrap();
+            assert!(
+                o.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            out = String::from_utf8_lossy(&o.stdout).into_owned();
+        }
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        (v["pairs"].as_u64().unwrap(), v["psnr_db"].as_f64().unwrap())
+    };
+    let written = score(&[]);
     // Every third normal turned around, as an estimate without a sign would leave it.
     let points = dir.path().join("points.ply");
     let mut ply = plf_io::ply::read_ply(&points).unwrap();
@@ -242,6 +276,14 @@ fn orienting_normals_turns_back_the_ones_turned_by_hand() {
     plf_io::ply::write_ply(&points, &ply, plf_io::ply::PlyEncoding::BinaryLittleEndian).unwrap();
     let given = Dataset::load_with(dir.path(), "train", &HAND_MADE).unwrap();
     assert!(given.orientation.is_none());
+    // Turned, the truth loses the pairs of the points that now face away; oriented (the
+    // field and its held-out truth alike), it has every pair and score back.
+    let turned_score = score(&[]);
+    assert!(
+        turned_score.0 < written.0,
+        "{turned_score:?} against {written:?}"
+    );
+    assert_eq!(score(&["--orient-normals"]), written);
     let orient = plf_io::capture::CaptureOptions {
         orient_normals: true,
         ..HAND_MADE

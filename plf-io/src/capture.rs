@@ -774,17 +774,7 @@ impl Dataset {
                         continue;
                     }
                     let hidden = match &self.mesh {
-                        Some(m) => {
-                            let dist = to_cam.length();
-                            let dir = -to_cam / dist;
-                            let toi = m.cast_local_ray(&Ray::new(v.position, dir), dist, false);
-                            // A hit within half a point spacing of the point is the point's own
-                            // surface (the points sample it at that spacing): rays that graze
-                            // a neighbouring triangle near a silhouette still see the point.
-                            toi.is_some_and(|t| {
-                                t < dist - MESH_DEPTH_TOLERANCE * spacing.max(1e-6) - 1e-4 * dist
-                            })
-                        }
+                        Some(m) => mesh_hides(m, v.position, *p, spacing),
                         None => {
                             let k = (y as i64 * v.image.width() as i64 + x as i64) as usize;
                             // Neighbours on a surface seen obliquely lie nearer by up to a few
@@ -886,6 +876,21 @@ impl Iterator for CaptureChunks<'_> {
     }
 }
 
+/// Whether `mesh` hides point `p` from a camera at `eye`: a surface crosses the ray from the
+/// camera to the point before it. A hit within [`MESH_DEPTH_TOLERANCE`] point spacings of the
+/// point is the point's own surface (the points sample it at that spacing): rays that graze a
+/// neighbouring triangle near a silhouette still see the point. A camera at the point is not
+/// hidden from it.
+fn mesh_hides(mesh: &TriMesh, eye: Vec3, p: Vec3, spacing: f32) -> bool {
+    let dist = eye.distance(p);
+    if dist <= 0.0 {
+        return false;
+    }
+    let ray = Ray::new(eye, (p - eye) / dist);
+    mesh.cast_local_ray(&ray, dist, false)
+        .is_some_and(|t| t < dist - MESH_DEPTH_TOLERANCE * spacing.max(1e-6) - 1e-4 * dist)
+}
+
 /// Depth map of camera `cam` (row-major, `f32::INFINITY` where nothing lands) splatted from
 /// the points (discs of about the point spacing `spacing`): with `normals`, only the points
 /// that face the camera; without, every point.
@@ -945,10 +950,10 @@ impl std::fmt::Display for Orientation {
 /// hides it: with a mesh, no surface crosses the ray from the camera's centre to the point
 /// before it (the capture's ray test, whatever the frame); without, the point is in the frame
 /// and within [`ORIENT_DEPTH_TOLERANCE`] spacings of the depth map splatted from every point
-/// (the capture's splatted test, made without normals and tighter). Each camera that sees a point votes for the side of its tangent plane it
-/// stands on; a normal turns around when more votes are behind it than in front. A surface
-/// seen from outside is seen only from the side its outward normal points to, so the votes
-/// agree but for grazing cameras.
+/// (the capture's splatted test, made without normals and tighter). Each camera that sees a
+/// point votes for the side of its tangent plane it stands on; a normal turns around when more
+/// votes are behind it than in front. A surface seen from outside is seen only from the side
+/// its outward normal points to, so the votes agree but for grazing cameras.
 pub fn orient_normals(
     positions: &[Vec3],
     normals: &mut [Vec3],
@@ -970,15 +975,7 @@ pub fn orient_normals(
                 for (k, p) in positions.iter().enumerate() {
                     let to_cam = cam.position - *p;
                     let seen = match (mesh, &depth) {
-                        (Some(m), _) => {
-                            let dist = to_cam.length();
-                            dist > 0.0 && {
-                                let ray = Ray::new(cam.position, -to_cam / dist);
-                                let limit = dist - MESH_DEPTH_TOLERANCE * spacing - 1e-4 * dist;
-                                m.cast_local_ray(&ray, dist, false)
-                                    .is_none_or(|t| t >= limit)
-                            }
-                        }
+                        (Some(m), _) => !mesh_hides(m, cam.position, *p, spacing),
                         (None, Some(z)) => cam.project(*p).is_some_and(|(x, y, d)| {
                             cam.pixel_index(x, y)
                                 .is_some_and(|i| d <= z[i] + ORIENT_DEPTH_TOLERANCE * spacing)

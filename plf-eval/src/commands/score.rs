@@ -107,7 +107,12 @@ pub fn run(a: Args) -> Result<()> {
         Ok(render_points(&f.points, &colours, cam, &params))
     };
     if let Input::Dataset(dir, opts) = &input {
-        let d = plf_io::capture::Dataset::load_with(dir, split, opts)?;
+        // Only the photographs and their cameras: the renders use the field's own normals.
+        let opts = plf_io::capture::CaptureOptions {
+            orient_normals: false,
+            ..*opts
+        };
+        let d = plf_io::capture::Dataset::load_with(dir, split, &opts)?;
         for v in &d.views {
             let cam = Camera {
                 position: v.position,
