@@ -596,8 +596,9 @@ impl SvdField {
             self.cols
         );
         let first = self.first(p);
-        let (row, col) = self.cell_offsets(p, first, i, j);
-        self.value_at(p, row, col, first)
+        let terms = self.terms_of(p);
+        let (row, col) = self.cell_offsets(terms, first, i, j);
+        self.value_at(p, terms, row, col, first)
     }
 
     /// The index of point `p`'s first kept triplet over the field (the sum of K before it):
@@ -619,77 +620,46 @@ impl SvdField {
         r[0] as usize + r[1] as usize + r[2] as usize
     }
 
-    /// Where point `p` (whose first triplet is `first`)'s row `i` of U and column `j` of
-    /// Sigma V^T start in `data`.
+    /// Point `p`'s terms per channel: where its G and B terms start and how many it has.
     #[inline(always)]
-    fn cell_offsets(&self, p: usize, first: usize, i: usize, j: usize) -> (usize, usize) {
-        let m = self.rows as usize;
+    fn terms_of(&self, p: usize) -> Terms {
+        // (No overflow: each rank is at most the grid's side, `check_layout`.)
         let r = self.ranks[p];
-        let total = r[0] as usize + r[1] as usize + r[2] as usize;
-        let base = first * (m + self.cols as usize);
-        (base + i * total, base + (m + j) * total)
+        let b = r[0] + r[1];
+        Terms {
+            g: r[0],
+            b,
+            total: b + r[2],
+        }
     }
 
-    /// The value of point `p` from its row and column at those offsets and its first triplet
-    /// (see `cell_value`): its mean plus [`SvdField::sums_on`] on the portable lanes.
+    /// Where the row `i` of U and the column `j` of Sigma V^T of a point of `terms` (whose
+    /// first triplet is `first`) start in `data`.
     #[inline(always)]
-    fn value_at(&self, p: usize, row: usize, col: usize, first: usize) -> [f32; 3] {
+    fn cell_offsets(&self, terms: Terms, first: usize, i: usize, j: usize) -> (usize, usize) {
+        let m = self.rows as usize;
+        let base = first * (m + self.cols as usize);
+        (base + i * terms.total(), base + (m + j) * terms.total())
+    }
+
+    /// The value of point `p` (of `terms`) from its row and column at those offsets and its
+    /// first triplet (see `cell_value`): its mean plus [`sums_on`] on the portable lanes.
+    #[inline(always)]
+    fn value_at(&self, p: usize, terms: Terms, row: usize, col: usize, first: usize) -> [f32; 3] {
+        /// [`sums_on`] on the portable lanes.
+        #[inline(always)]
+        fn sums<F: Factors>(f: F, terms: Terms, at: (usize, usize, usize)) -> [f32; 3] {
+            if terms.total == 0 {
+                return [0.0; 3];
+            }
+            sums_on::<f32x8, F>((), f, terms, f.windows(at.0, at.1, at.2), at)
+        }
         let sum = match &self.coded {
-            None => self.sums_on::<f32x8, _>((), Floats(&self.data), p, row, col, first),
-            Some(q) => self.sums_on::<f32x8, _>((), q, p, row, col, first),
+            None => sums(Floats(&self.data), terms, (row, col, first)),
+            Some(q) => sums(q, terms, (row, col, first)),
         };
         let mean = self.means[p];
         [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
-    }
-
-    /// Point `p`'s terms (from `factors`, this field's) summed per channel on lanes `L`, eight
-    /// at a time: each eight with the other channels' terms set to zero, summed by
-    /// [`Lane::sum_lanes3`] and added to the channel's sum (zero before the first eight), so
-    /// every kind gives the same bits.
-    #[inline(always)]
-    fn sums_on<L: Lane, F: Factors>(
-        &self,
-        isa: L::Isa,
-        factors: F,
-        p: usize,
-        row: usize,
-        col: usize,
-        first_triplet: usize,
-    ) -> [f32; 3] {
-        let r = self.ranks[p];
-        let (k0, k1) = (r[0] as usize, r[1] as usize);
-        let total = k0 + k1 + r[2] as usize;
-        let mut sum = [0.0f32; 3];
-        if total == 0 {
-            return sum;
-        }
-        let zero = L::zero(isa);
-        let iota = L::new(isa, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
-        let (first, second, all) = (
-            L::splat(isa, k0 as f32),
-            L::splat(isa, (k0 + k1) as f32),
-            L::splat(isa, total as f32),
-        );
-        let mut t = 0;
-        loop {
-            let prod = factors.terms::<L>(isa, row + t, col + t, first_triplet + t);
-            let at = iota + L::splat(isa, t as f32);
-            let (first, second) = (at.simd_lt(first), at.simd_lt(second));
-            let prod = at.simd_lt(all) & prod;
-            let part = L::sum_lanes3([
-                first & prod,
-                first.select(zero, second & prod),
-                second.select(zero, prod),
-            ]);
-            for (s, part) in sum.iter_mut().zip(part) {
-                *s += part;
-            }
-            t += LANES;
-            if t >= total {
-                break;
-            }
-        }
-        sum
     }
 
     #[inline]
@@ -722,6 +692,103 @@ impl SvdField {
     }
 }
 
+/// How a point's K = k_R + k_G + k_B terms divide among the channels: R's are its terms
+/// 0..g, G's g..b, B's b..total (the block's order).
+/// (16 bits each: K is at most three times the grid's side.)
+#[derive(Clone, Copy, Debug, Default)]
+struct Terms {
+    g: u16,
+    b: u16,
+    total: u16,
+}
+
+impl Terms {
+    /// K.
+    #[inline(always)]
+    fn total(self) -> usize {
+        usize::from(self.total)
+    }
+}
+
+/// `SPANS[a][b]`: the mask of lanes a..b (empty where b <= a), as float bits.
+static SPANS: [[[f32; LANES]; LANES + 1]; LANES + 1] = {
+    let set = f32::from_bits(u32::MAX);
+    let mut spans = [[[0.0f32; LANES]; LANES + 1]; LANES + 1];
+    let mut a = 0;
+    while a <= LANES {
+        let mut b = a;
+        while b <= LANES {
+            let mut k = a;
+            while k < b {
+                spans[a][b][k] = set;
+                k += 1;
+            }
+            b += 1;
+        }
+        a += 1;
+    }
+    spans
+};
+
+/// The mask of the lanes a..b of the eight terms from the `t`-th of a point, for the terms
+/// a..b of the point counted from its first (lanes past the eight or before zero left out).
+#[inline(always)]
+fn span<L: Lane>(isa: L::Isa, a: usize, b: usize, t: usize) -> L {
+    L::new(
+        isa,
+        SPANS[a.saturating_sub(t).min(LANES)][b.saturating_sub(t).min(LANES)],
+    )
+}
+
+/// A point's terms (of `terms`, from `factors`) summed per channel on lanes `L`, eight at a
+/// time from its row's values at `row`, its column's at `col` and its weights from `first`
+/// (the first eight from `windows`, those of these offsets): each eight masked to each
+/// channel's lanes (a table of masks, [`SPANS`]), summed by [`Lane::sum_lanes3`] and, past the
+/// first eight, added to the channel's sum, so that every kind of lanes gives the same bits.
+#[inline(always)]
+fn sums_on<L: Lane, F: Factors>(
+    isa: L::Isa,
+    factors: F,
+    terms: Terms,
+    windows: F::Windows,
+    (row, col, first): (usize, usize, usize),
+) -> [f32; 3] {
+    if terms.total == 0 {
+        return [0.0; 3];
+    }
+    // (No closure for the eight terms: one may be left as a call, compiled without the
+    // kernel's instructions.)
+    let mut sum = eight_terms::<L, F>(isa, terms, windows, 0);
+    let mut t = LANES;
+    while t < terms.total() {
+        let windows = factors.windows(row + t, col + t, first + t);
+        let part = eight_terms::<L, F>(isa, terms, windows, t);
+        for (s, part) in sum.iter_mut().zip(part) {
+            *s += part;
+        }
+        t += LANES;
+    }
+    sum
+}
+
+/// The sums per channel of the eight terms in `windows`, from the `t`-th of a point of
+/// `terms` (of [`sums_on`]).
+#[inline(always)]
+fn eight_terms<L: Lane, F: Factors>(
+    isa: L::Isa,
+    Terms { g, b, total }: Terms,
+    windows: F::Windows,
+    t: usize,
+) -> [f32; 3] {
+    let (g, b, total) = (usize::from(g), usize::from(b), usize::from(total));
+    let prod = F::terms::<L>(isa, windows);
+    L::sum_lanes3([
+        span::<L>(isa, 0, g, t) & prod,
+        span::<L>(isa, g, b, t) & prod,
+        span::<L>(isa, b, total, t) & prod,
+    ])
+}
+
 /// Lane `k` of three channel rows := `c`.
 #[inline(always)]
 fn set_lane(out: &mut [[f32; LANES]; 3], k: usize, c: [f32; 3]) {
@@ -737,12 +804,15 @@ const PREFETCH_AHEAD: usize = 4;
 
 /// What the first stage of a nearest-lookup batch hands the second for one block.
 #[derive(Clone)]
-struct Prepared {
+struct Prepared<W> {
     /// Bit k set when lane k has a non-zero rank.
     ranked: u32,
-    /// Per ranked lane, the offsets of its row of U and its column of Sigma V^T, and its
-    /// first triplet (where its weights start).
-    cells: [(usize, usize, usize); LANES],
+    /// Per ranked lane, the windows its first eight terms are read from ([`Factors::windows`]:
+    /// checked here, read without checks in the second stage); the offsets of its row of U
+    /// and its column of Sigma V^T and its first triplet (where its weights start), from
+    /// which any terms past eight are read; and its terms per channel (the ranks are read
+    /// once a point).
+    cells: [(W, (usize, usize, usize), Terms); LANES],
 }
 
 /// What the first stage of a bilinear-lookup batch hands the second for one block.
@@ -765,61 +835,106 @@ struct PreparedBilinear<L> {
 /// A field's factors as its lookups read them, one type per stored form, so that a kernel is
 /// made for each form with no test of the form inside it.
 trait Factors: Copy {
-    /// Eight terms of one point on lanes `L`, from its row's values at `row`, its column's at
-    /// `col` and (8-bit form) its weights from `first` (its first triplet, plus how many of
-    /// its terms come before these eight); lanes past the point's terms hold whatever
-    /// follows, for the caller to mask.
-    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L;
+    /// The windows of [`LANES`] values that eight terms of a point are read from, checked
+    /// against the data's end when they are made and read without a check after.
+    type Windows: Copy;
 
-    /// [`prefetch`] what [`Factors::terms`] reads for the first `len` terms (at least one, at
-    /// most the point's K) of a point at `row`, `col` and (where `first` is given) `first`:
-    /// a lookup that reads two rows and columns of a point with the same weights (bilinear)
-    /// prefetches its weights with one pair only.
+    /// The windows of eight terms of one point: from its row's values at `row`, its column's
+    /// at `col` and (coded forms) its weights from `first` (its first triplet, plus how many
+    /// of its terms come before these eight).
     ///
     /// # Panics
-    /// As [`lane_load`], when those runs pass the end of the data.
-    fn prefetch(self, row: usize, col: usize, len: usize, first: Option<usize>);
+    /// As [`window`], when a window passes the end of the data, which a lookup of a cell in
+    /// the grid never asks for.
+    fn windows(self, row: usize, col: usize, first: usize) -> Self::Windows;
+
+    /// The eight terms in `windows` on lanes `L`; lanes past the point's terms hold whatever
+    /// follows, for the caller to mask.
+    fn terms<L: Lane>(isa: L::Isa, windows: Self::Windows) -> L;
+
+    /// [`prefetch`] the lines of `windows` (the first and the last value of each, as a window
+    /// may straddle two lines; the lanes past a point's terms too, since the load of a window
+    /// waits for all of its lines), the weights' only where `weights` is set: a lookup that
+    /// reads two rows and columns of a point with the same weights (bilinear) prefetches its
+    /// weights with one pair only.
+    fn prefetch(windows: Self::Windows, weights: bool);
 }
 
 /// The f32 factors (`data`).
 #[derive(Clone, Copy)]
 struct Floats<'a>(&'a [f32]);
 
-impl Factors for Floats<'_> {
+impl<'a> Factors for Floats<'a> {
+    type Windows = (&'a [f32; LANES], &'a [f32; LANES]);
+
     #[inline(always)]
-    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, _first: usize) -> L {
-        lane_load::<L>(isa, self.0, row) * lane_load(isa, self.0, col)
+    fn windows(self, row: usize, col: usize, _first: usize) -> Self::Windows {
+        (window(self.0, row), window(self.0, col))
     }
 
     #[inline(always)]
-    fn prefetch(self, row: usize, col: usize, len: usize, _first: Option<usize>) {
-        // The first and the last value of each run (a run may straddle two lines).
-        for at in [row, row + len - 1, col, col + len - 1] {
-            prefetch(&self.0[at]);
+    fn terms<L: Lane>(isa: L::Isa, (row, col): Self::Windows) -> L {
+        L::new(isa, *row) * L::new(isa, *col)
+    }
+
+    #[inline(always)]
+    fn prefetch((row, col): Self::Windows, _weights: bool) {
+        prefetch_window(row);
+        prefetch_window(col);
+    }
+}
+
+impl<'a> Factors for &'a CodedFactors {
+    type Windows = (&'a [u8; LANES], &'a [u8; LANES], &'a [f32; LANES]);
+
+    #[inline(always)]
+    fn windows(self, row: usize, col: usize, first: usize) -> Self::Windows {
+        (
+            window(&self.codes, row),
+            window(&self.codes, col),
+            window(&self.weights, first),
+        )
+    }
+
+    #[inline(always)]
+    fn terms<L: Lane>(isa: L::Isa, (row, col, weights): Self::Windows) -> L {
+        let z = L::splat(isa, f32::from(Q8_ZERO));
+        let a = L::from_bytes(isa, *row) - z;
+        let b = L::from_bytes(isa, *col) - z;
+        // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
+        (a * b) * L::new(isa, *weights)
+    }
+
+    #[inline(always)]
+    fn prefetch((row, col, weights): Self::Windows, with_weights: bool) {
+        prefetch_window(row);
+        prefetch_window(col);
+        if with_weights {
+            prefetch_window(weights);
         }
     }
 }
 
-impl Factors for &CodedFactors {
-    #[inline(always)]
-    fn terms<L: Lane>(self, isa: L::Isa, row: usize, col: usize, first: usize) -> L {
-        let z = L::splat(isa, f32::from(Q8_ZERO));
-        let a = code_load::<L>(isa, &self.codes, row) - z;
-        let b = code_load::<L>(isa, &self.codes, col) - z;
-        // The product of the codes is exact (|q_u q_v| <= 127^2), then weighted.
-        (a * b) * lane_load(isa, &self.weights, first)
+/// The window of [`LANES`] values of `data` from `at`.
+///
+/// # Panics
+/// When fewer than eight follow `at`, which a lookup of a cell in the grid never asks for: a
+/// point's runs lie within the data, whose last run is followed by [`LANES`] values of
+/// padding, and a run of K values is read eight at a time from its start while fewer than K
+/// have been read.
+#[inline(always)]
+fn window<T>(data: &[T], at: usize) -> &[T; LANES] {
+    match data.get(at..).and_then(<[T]>::first_chunk::<LANES>) {
+        Some(window) => window,
+        None => panic!("a window of {LANES} values from {at} of {}", data.len()),
     }
+}
 
-    #[inline(always)]
-    fn prefetch(self, row: usize, col: usize, len: usize, first: Option<usize>) {
-        // Eight codes and eight weights: one or two lines each.
-        for at in [row, row + len - 1, col, col + len - 1] {
-            prefetch(&self.codes[at]);
-        }
-        if let Some(first) = first {
-            prefetch(&self.weights[first]);
-        }
-    }
+/// [`prefetch`] the lines of `window`: its first and its last value's.
+#[inline(always)]
+fn prefetch_window<T>(window: &[T; LANES]) {
+    prefetch(&window[0]);
+    prefetch(&window[LANES - 1]);
 }
 
 /// [`nearest_cell`] of eight coordinates, with the same arithmetic per lane (`x` in [-1, 1], so
@@ -861,28 +976,6 @@ fn bilinear_cells_lanes<L: Lane>(x: L, count: u32) -> ([usize; LANES], [usize; L
     (first, second, f - L::new(isa, at))
 }
 
-/// Eight floats from `at`.
-///
-/// # Panics
-/// When fewer than eight follow `at`, which a lookup of a cell in the grid never asks for: a
-/// point's runs lie within the data, whose last run is followed by [`LANES`] values of
-/// padding, and a run of K values is read eight at a time from its start while fewer than K
-/// have been read.
-#[inline(always)]
-fn lane_load<L: Lane>(isa: L::Isa, data: &[f32], at: usize) -> L {
-    let mut v = [0.0f32; LANES];
-    v.copy_from_slice(&data[at..at + LANES]);
-    L::new(isa, v)
-}
-
-/// Eight stored codes from `at` as floats (0 to 254), as [`lane_load`].
-#[inline(always)]
-fn code_load<L: Lane>(isa: L::Isa, codes: &[u8], at: usize) -> L {
-    let mut v = [0u8; LANES];
-    v.copy_from_slice(&codes[at..at + LANES]);
-    L::from_bytes(isa, v)
-}
-
 impl SvdField {
     /// The first stage of the nearest-lookup batch for block `b`, into `prepared`: the lanes
     /// of non-zero rank (a bit mask), their cell offsets (the other lanes' left as they were),
@@ -894,7 +987,7 @@ impl SvdField {
         factors: F,
         b: usize,
         views: BlockViews<'_, L>,
-        prepared: &mut Prepared,
+        prepared: &mut Prepared<F::Windows>,
     ) {
         let base = b * LANES;
         let ranked = u32::from(self.ranked.get(b).copied().unwrap_or(0));
@@ -910,11 +1003,12 @@ impl SvdField {
             while todo != 0 {
                 let k = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
-                let (row, col) = self.cell_offsets(base + k, first, i[k], j[k]);
-                let total = self.total(base + k);
-                factors.prefetch(row, col, total.min(LANES), Some(first));
-                cells[k] = (row, col, first);
-                first += total;
+                let terms = self.terms_of(base + k);
+                let (row, col) = self.cell_offsets(terms, first, i[k], j[k]);
+                let windows = factors.windows(row, col, first);
+                F::prefetch(windows, true);
+                cells[k] = (windows, (row, col, first), terms);
+                first += terms.total();
             }
         }
     }
@@ -944,7 +1038,7 @@ impl SvdField {
         isa: L::Isa,
         factors: F,
         b: usize,
-        prepared: &Prepared,
+        prepared: &Prepared<F::Windows>,
     ) -> [L; 3] {
         let mean = self.mean_lanes::<L>(isa, b);
         let mut sums = [[0.0f32; LANES]; 3];
@@ -952,11 +1046,11 @@ impl SvdField {
         while todo != 0 {
             let k = todo.trailing_zeros() as usize;
             todo &= todo - 1;
-            let (row, col, first) = prepared.cells[k];
+            let (windows, at, terms) = prepared.cells[k];
             set_lane(
                 &mut sums,
                 k,
-                self.sums_on::<L, F>(isa, factors, b * LANES + k, row, col, first),
+                sums_on::<L, F>(isa, factors, terms, windows, at),
             );
         }
         let [r, g, bl] = [0, 1, 2].map(|c| mean[c] + L::new(isa, sums[c]));
@@ -992,12 +1086,13 @@ impl SvdField {
             while todo != 0 {
                 let k = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
-                let (row0, col0) = self.cell_offsets(base + k, first, i0[k], j0[k]);
-                let total = self.total(base + k);
+                let terms = self.terms_of(base + k);
+                let total = terms.total();
+                let (row0, col0) = self.cell_offsets(terms, first, i0[k], j0[k]);
                 let (di, dj) = (i1[k] - i0[k], j1[k] - j0[k]);
                 let (row1, col1) = (row0 + di * total, col0 + dj * total);
-                factors.prefetch(row0, col0, total.min(LANES), Some(first));
-                factors.prefetch(row1, col1, total.min(LANES), None);
+                F::prefetch(factors.windows(row0, col0, first), true);
+                F::prefetch(factors.windows(row1, col1, first), false);
                 cells[k] = (row0, col0);
                 steps[k] = (di + 2 * dj) as u8;
                 first += total;
@@ -1006,7 +1101,7 @@ impl SvdField {
     }
 
     /// The second stage: the four cells of each point of block `b` (its mean plus, for a
-    /// ranked point, [`SvdField::sums_on`] at each), mixed by its weights in the lanes: the
+    /// ranked point, [`sums_on`] at each), mixed by its weights in the lanes: the
     /// scalar path's operations lane by lane, so the batch and the single-point call agree
     /// bit for bit.
     #[inline(always)]
@@ -1045,12 +1140,14 @@ impl SvdField {
                 let k = todo.trailing_zeros() as usize;
                 todo &= todo - 1;
                 let p = b * LANES + k;
-                let total = self.total(p);
+                let terms = self.terms_of(p);
+                let total = terms.total();
                 let ((row0, col0), step) = (prepared.cells[k], usize::from(prepared.steps[k]));
                 let (row1, col1) = (row0 + (step & 1) * total, col0 + (step >> 1) * total);
                 let mean = self.means[p];
                 let cell = |row, col| {
-                    let sum = self.sums_on::<L, F>(isa, factors, p, row, col, first);
+                    let windows = factors.windows(row, col, first);
+                    let sum = sums_on::<L, F>(isa, factors, terms, windows, (row, col, first));
                     [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
                 };
                 let (a, bb) = (cell(row0, col0), cell(row0, col1));
@@ -1137,10 +1234,11 @@ impl<const BILINEAR: bool> Batch<'_, BILINEAR> {
                 out,
                 Prepared {
                     ranked: 0,
-                    cells: [(0, 0, 0); LANES],
+                    // (Any windows: only ranked lanes' are read, each made first.)
+                    cells: [(factors.windows(0, 0, 0), (0, 0, 0), Terms::default()); LANES],
                 },
                 #[inline(always)]
-                |b, views: BlockViews<'_, L>, prepared: &mut Prepared| {
+                |b, views: BlockViews<'_, L>, prepared: &mut Prepared<F::Windows>| {
                     field.prepare_block_nearest(factors, b, views, prepared);
                 },
                 #[inline(always)]
