@@ -418,7 +418,7 @@ impl Input {
                     samples,
                     heldout,
                     encoding,
-                    photograph: test.views.into_iter().next(),
+                    photographs: test.views,
                 };
                 Ok((e, None))
             }
@@ -434,7 +434,7 @@ impl Input {
                     samples,
                     heldout: heldout_of(&truth, Vec::new()),
                     encoding,
-                    photograph: None,
+                    photographs: Vec::new(),
                 };
                 Ok((e, None))
             }
@@ -451,7 +451,7 @@ impl Input {
                     samples: sim.samples,
                     heldout: sim.heldout,
                     encoding,
-                    photograph: None,
+                    photographs: Vec::new(),
                 };
                 Ok((e, Some(s)))
             }

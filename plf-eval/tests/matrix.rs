@@ -135,7 +135,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         samples: sim.samples,
         heldout: sim.heldout,
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
-        photograph: None,
+        photographs: Vec::new(),
     };
     let eyes = [s.test_cameras[0].position];
     // The default matrix's row, with the paper's size for it.
@@ -169,7 +169,7 @@ fn file_bytes_and_accuracy_are_measured_not_assumed() {
         samples: sim2.samples,
         heldout: sim2.heldout,
         encoding: plf_eval::simulate::SIMULATION_ENCODING,
-        photograph: None,
+        photographs: Vec::new(),
     };
     let r = run_row(
         &RowSpec::new("sh:2:320", ""),

@@ -129,7 +129,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut files = crate::plots::write_plots(out, &results)?;
     if let Some(s) = &scene {
         files.extend(comparison(out, s, &cloud, &fitted, eval.encoding)?);
-    } else if let Some(view) = &eval.photograph {
+    } else if let Some(view) = eval.photographs.first() {
         files.extend(photo_comparison(out, view, &cloud, &fitted, eval.encoding)?);
     }
     println!("{md}");

@@ -106,14 +106,10 @@ pub fn run(a: Args) -> Result<()> {
         into_display(f.encoding, &mut colours);
         Ok(render_points(&f.points, &colours, cam, &params))
     };
-    if let Input::Dataset(dir, opts) = &input {
-        // Only the photographs and their cameras: the renders use the field's own normals.
-        let opts = plf_io::capture::CaptureOptions {
-            orient_normals: false,
-            ..*opts
-        };
-        let d = plf_io::capture::Dataset::load_with(dir, split, &opts)?;
-        for v in &d.views {
+    if let Input::Dataset(..) = &input {
+        // The split's photographs and cameras as the evaluation loaded them (the renders
+        // use the field's own normals).
+        for v in &eval.photographs {
             let cam = Camera {
                 position: v.position,
                 right: v.axes[0],

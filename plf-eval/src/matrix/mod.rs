@@ -202,9 +202,10 @@ pub struct Evaluation {
     pub heldout: HeldOut,
     /// The encoding of the samples and the ground truth, and so of every field fitted.
     pub encoding: ColorEncoding,
-    /// A dataset's first held-out view (its photograph and pose), which `matrix` draws its
-    /// comparison sheet against; `None` for a scene or a samples file.
-    pub photograph: Option<plf_io::capture::View>,
+    /// A dataset's views of the evaluated split (photographs and poses), in the split's
+    /// order: `score` renders the field from each, and `matrix` draws its comparison sheet
+    /// against the first; empty for a scene or a samples file.
+    pub photographs: Vec<plf_io::capture::View>,
 }
 
 /// Accuracy of a representation: at held-out directions (pooled, and per held-out view when
