@@ -924,7 +924,11 @@ impl<'a> Factors for &'a CodedFactors {
 /// have been read.
 #[inline(always)]
 fn window<T>(data: &[T], at: usize) -> &[T; LANES] {
-    match data.get(at..).and_then(<[T]>::first_chunk::<LANES>) {
+    // (A range that overflows is empty, so refused too.)
+    match data
+        .get(at..at.wrapping_add(LANES))
+        .and_then(|w| <&[T; LANES]>::try_from(w).ok())
+    {
         Some(window) => window,
         None => panic!("a window of {LANES} values from {at} of {}", data.len()),
     }
