@@ -14,7 +14,9 @@
 //! straddle a line, not how many do over a million points). It prints the bench's count, the
 //! count with the runs as whole lines and their ratio, and both over this machine's streaming
 //! bandwidth (measured as the bench measures it) beside the 1.5x budget of `plf-eval bench`'s
-//! rule.
+//! rule. The batch loads more than the runs: a window of eight values from each run's start
+//! (the lanes past K masked), whose lines it prefetches and waits for; the last columns count
+//! those windows' lines the same way.
 //!
 //! `cargo run --release -p plf-eval --example svd_lines`
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -43,9 +45,9 @@ fn main() {
     let (stream, _) = stream_bandwidth(probe_bytes(POINTS as f64 * 160.0));
     println!("streaming read bandwidth, one thread: {stream:.1} GB/s\n");
     println!(
-        "| row | ranked points | mean K of a ranked point | bytes/pt (bench) | of them, the row and column runs | lines of those runs a point | bytes/pt with the runs as lines | over the bench's bytes | rule's budget (1.5 x bench bytes / stream), ns | the lines' bytes / stream, ns |"
+        "| row | ranked points | mean K of a ranked point | bytes/pt (bench) | of them, the row and column runs | lines of those runs a point | bytes/pt with the runs as lines | over the bench's bytes | rule's budget (1.5 x bench bytes / stream), ns | the lines' bytes / stream, ns | lines of the windows a point | bytes/pt with the windows as lines | over the bench's bytes |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (spec, cloud, repr) in &fields {
         let any: &dyn std::any::Any = repr.as_ref();
         let field = any
@@ -58,7 +60,7 @@ fn main() {
         } else {
             1
         };
-        let mut lines = HashSet::new();
+        let (mut lines, mut window_lines) = (HashSet::new(), HashSet::new());
         let (mut ranked, mut runs, mut first) = (0usize, 0usize, 0usize);
         for p in 0..field.point_count() {
             let k: usize = field.ranks()[p].iter().map(|&k| usize::from(k)).sum();
@@ -77,6 +79,10 @@ fn main() {
                 for line in a / LINE..=b / LINE {
                     lines.insert(line);
                 }
+                let end = (start + plf_core::lanes::LANES) * value - 1;
+                for line in a / LINE..=end / LINE {
+                    window_lines.insert(line);
+                }
             }
             runs += 2 * k * value;
             first += k;
@@ -86,13 +92,16 @@ fn main() {
         let per_runs = runs as f64 / points;
         let per_lines = lines.len() as f64 / points;
         let with_lines = bench - per_runs + per_lines * LINE as f64;
+        let per_windows = window_lines.len() as f64 / points;
+        let with_windows = bench - per_runs + per_windows * LINE as f64;
         println!(
-            "| {spec} | {:.1} % | {:.2} | {bench:.1} | {per_runs:.1} | {per_lines:.2} | {with_lines:.1} | {:.2} | {:.2} | {:.2} |",
+            "| {spec} | {:.1} % | {:.2} | {bench:.1} | {per_runs:.1} | {per_lines:.2} | {with_lines:.1} | {:.2} | {:.2} | {:.2} | {per_windows:.2} | {with_windows:.1} | {:.2} |",
             100.0 * ranked as f64 / points,
             (first as f64) / (ranked.max(1) as f64),
             with_lines / bench,
             1.5 * bench / stream,
             with_lines / stream,
+            with_windows / bench,
         );
     }
 }
