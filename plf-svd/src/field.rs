@@ -789,6 +789,21 @@ fn eight_terms<L: Lane, F: Factors>(
     ])
 }
 
+/// The value of one cell of a point of `mean` and `terms` whose row, column and first triplet
+/// are at `at`: its mean plus [`sums_on`] on lanes `L`.
+#[inline(always)]
+fn cell_on<L: Lane, F: Factors>(
+    isa: L::Isa,
+    factors: F,
+    mean: [f32; 3],
+    terms: Terms,
+    at: (usize, usize, usize),
+) -> [f32; 3] {
+    let windows = factors.windows(at.0, at.1, at.2);
+    let sum = sums_on::<L, F>(isa, factors, terms, windows, at);
+    [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
+}
+
 /// Lane `k` of three channel rows := `c`.
 #[inline(always)]
 fn set_lane(out: &mut [[f32; LANES]; 3], k: usize, c: [f32; 3]) {
@@ -1149,13 +1164,12 @@ impl SvdField {
                 let ((row0, col0), step) = (prepared.cells[k], usize::from(prepared.steps[k]));
                 let (row1, col1) = (row0 + (step & 1) * total, col0 + (step >> 1) * total);
                 let mean = self.means[p];
-                let cell = |row, col| {
-                    let windows = factors.windows(row, col, first);
-                    let sum = sums_on::<L, F>(isa, factors, terms, windows, (row, col, first));
-                    [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
-                };
-                let (a, bb) = (cell(row0, col0), cell(row0, col1));
-                let (c, d) = (cell(row1, col0), cell(row1, col1));
+                // (No closure for a cell: one may be left as a call, compiled without the
+                // kernel's instructions, which made this batch several times slower.)
+                let a = cell_on::<L, F>(isa, factors, mean, terms, (row0, col0, first));
+                let bb = cell_on::<L, F>(isa, factors, mean, terms, (row0, col1, first));
+                let c = cell_on::<L, F>(isa, factors, mean, terms, (row1, col0, first));
+                let d = cell_on::<L, F>(isa, factors, mean, terms, (row1, col1, first));
                 let (u, v) = (wu[k], wv[k]);
                 for (ch, lanes) in lanes.iter_mut().enumerate() {
                     lanes[k] = (a[ch] * (1.0 - u) + bb[ch] * u) * (1.0 - v)
