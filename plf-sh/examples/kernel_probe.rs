@@ -2,7 +2,8 @@
 //! shared machine are not) and for a quick timing.
 //!
 //! `kernel_probe ORDER FORM ROUNDS`: fits the 4,096-point field of the `sh_reconstruct_rgb`
-//! criterion bench at `ORDER` (RGB, `FORM` one of `f32`, `f16`, `q8`, `q4`), then reconstructs
+//! criterion bench at `ORDER` (RGB, `FORM` one of `f32`, `f16`, `q8`, `q4`, or `cbN`: the bands
+//! above the mean as the index of one of N codebook entries), then reconstructs
 //! all of it toward one eye `10 * ROUNDS` times and prints the fastest round's ns per point.
 //! The instructions per point of the kernel are the difference of two counts over
 //! `10 * ROUNDS * 4096` (the fit runs single-threaded, so the counts repeat exactly):
@@ -30,19 +31,21 @@ const BATCH: usize = 4096;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: kernel_probe ORDER f32|f16|q8|q4 ROUNDS";
+    let usage = "usage: kernel_probe ORDER f32|f16|q8|q4|cbN ROUNDS";
     let order: u32 = args.get(1).and_then(|a| a.parse().ok()).expect(usage);
-    let quantize = match args.get(2).map(String::as_str) {
-        Some("f32") => ShQuantize::F32,
-        Some("f16") => ShQuantize::F16,
-        Some("q8") => ShQuantize::Q8,
-        Some("q4") => ShQuantize::Q4,
+    let (quantize, codebook) = match args.get(2).map(String::as_str) {
+        Some("f32") => (ShQuantize::F32, None),
+        Some("f16") => (ShQuantize::F16, None),
+        Some("q8") => (ShQuantize::Q8, None),
+        Some("q4") => (ShQuantize::Q4, None),
+        Some(cb) if cb.starts_with("cb") => (ShQuantize::F32, Some(cb[2..].parse().expect(usage))),
         _ => panic!("{usage}"),
     };
     let rounds: usize = args.get(3).and_then(|a| a.parse().ok()).expect(usage);
     let set = common::sphere_samples(BATCH);
     let mut p = ShParams::paper(order, 320, ColorSpace::Rgb);
     p.quantize = quantize;
+    p.codebook = codebook;
     let fitter = ShFitter::new(p.check().unwrap()).unwrap();
     let (field, _) = encode(&set, &fitter, &|_| {}).unwrap();
     let mut out = vec![[0.0f32; 3]; BATCH];

@@ -811,7 +811,13 @@ impl ShField {
                 );
             }
             Form::Codebook(dc, index, cb) => {
-                let idx = index[b].map(usize::from);
+                // Each lane's entry, `dim` values each (a plain loop: `map` may be left as a
+                // call), so that a value's eight reads share one check of its index.
+                let mut entries: [&[f32]; LANES] = [&[]; LANES];
+                for (entry, &i) in entries.iter_mut().zip(&index[b]) {
+                    let at = usize::from(i) * cb.dim;
+                    *entry = &cb.entries[at..at + cb.dim];
+                }
                 let mut from = 0;
                 for (c, &count) in self.counts.iter().enumerate() {
                     // Band 0 as (q - z) step, the bands above it from the points' entries.
@@ -823,10 +829,7 @@ impl ShField {
                         #[inline(always)]
                         |k| match k {
                             0 => dc,
-                            k => L::new(
-                                isa,
-                                std::array::from_fn(|l| cb.entries[idx[l] * cb.dim + from + k - 1]),
-                            ),
+                            k => entry_lanes::<L>(isa, &entries, from + k - 1),
                         },
                     );
                     from += count - 1;
@@ -1055,6 +1058,22 @@ impl ShField {
 /// dependent chain, each started by its first product (not a zero it is added to, which cost
 /// two additions a channel). The scalar and the lane path add in the same order, so they agree
 /// bit for bit.
+/// Value `at` of each lane's codebook entry (`entries`, of one length) as lanes. A plain loop:
+/// the `std::array::from_fn` it replaces was left as a call per lane, compiled without the
+/// kernel's instructions, and indexed the whole table (a check per lane; `BENCHMARKS.md`,
+/// "SH codebooks").
+///
+/// # Panics
+/// When `at` is past an entry's end, which a field's counts never ask for.
+#[inline(always)]
+fn entry_lanes<L: ShLane>(isa: L::Isa, entries: &[&[f32]; LANES], at: usize) -> L {
+    let mut v = [0.0f32; LANES];
+    for (v, entry) in v.iter_mut().zip(entries) {
+        *v = entry[at];
+    }
+    L::new(isa, v)
+}
+
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
     let n = count.min(basis.len());
