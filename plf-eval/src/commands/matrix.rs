@@ -87,7 +87,11 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::create_dir_all(out).io_at(out.display())?;
     let t0 = std::time::Instant::now();
     let encoding: ColorEncoding = a.color_space.into();
-    let (eval, scene) = input.evaluation("test", a.quiet, encoding)?;
+    let (mut eval, scene) = input.evaluation("test", a.quiet, encoding)?;
+    // The comparison sheet is drawn against the first photograph only: the others are not
+    // held for the matrix's whole run.
+    eval.photographs.truncate(1);
+    eval.photographs.shrink_to_fit();
     let layout: WriteOptions = a.layout.into();
     // Every row is sized as this layout writes it and scored on the points it reads back.
     let cloud = layout
