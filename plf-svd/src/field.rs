@@ -643,23 +643,15 @@ impl SvdField {
     }
 
     /// The value of point `p` (of `terms`) from its row and column at those offsets and its
-    /// first triplet (see `cell_value`): its mean plus [`sums_on`] on the portable lanes.
+    /// first triplet (see `cell_value`): [`cell_on`] on the portable lanes, as the bilinear
+    /// batch takes each of its cells.
     #[inline(always)]
     fn value_at(&self, p: usize, terms: Terms, row: usize, col: usize, first: usize) -> [f32; 3] {
-        /// [`sums_on`] on the portable lanes.
-        #[inline(always)]
-        fn sums<F: Factors>(f: F, terms: Terms, at: (usize, usize, usize)) -> [f32; 3] {
-            if terms.total == 0 {
-                return [0.0; 3];
-            }
-            sums_on::<f32x8, F>((), f, terms, f.windows(at.0, at.1, at.2), at)
+        let (mean, at) = (self.means[p], (row, col, first));
+        match &self.coded {
+            None => cell_on::<f32x8, _>((), Floats(&self.data), mean, terms, at),
+            Some(q) => cell_on::<f32x8, _>((), q, mean, terms, at),
         }
-        let sum = match &self.coded {
-            None => sums(Floats(&self.data), terms, (row, col, first)),
-            Some(q) => sums(q, terms, (row, col, first)),
-        };
-        let mean = self.means[p];
-        [mean[0] + sum[0], mean[1] + sum[1], mean[2] + sum[2]]
     }
 
     #[inline]
