@@ -164,6 +164,11 @@ pub trait Lane:
     /// per lane the `i32` w0 q\[2k\] + w1 q\[2k + 1\], exact, as `i32` bits (one AVX2
     /// `vpmaddwd` and the sign extension of the bytes).
     fn madd_i8_pairs(self, q: [i8; 2 * LANES]) -> Self;
+    /// The 8 x 8 matrix whose rows are `rows` transposed: lane j of row i becomes lane i of
+    /// row j, exactly (values are moved, never computed). How a batch reads eight points'
+    /// values that lie along each point's own run (a codebook entry a point) as lanes: eight
+    /// whole-vector loads and the shuffles of one transpose, not 64 loads and inserts.
+    fn transpose8(rows: [Self; LANES]) -> [Self; LANES];
     /// The x, y and z coordinates of the eight vectors `c` (x, y, z, x, ...) as three lanes:
     /// whole-vector loads and shuffles, not 24 inserts.
     #[inline(always)]
@@ -303,6 +308,10 @@ impl Lane for f32x8 {
     #[inline(always)]
     fn trunc_to_i32s(self) -> [i32; LANES] {
         self.trunc_int().to_array()
+    }
+    #[inline(always)]
+    fn transpose8(rows: [Self; LANES]) -> [Self; LANES] {
+        f32x8::transpose(rows)
     }
     #[inline(always)]
     fn from_bytes((): (), q: [u8; LANES]) -> Self {
@@ -546,6 +555,37 @@ mod v3 {
         #[inline(always)]
         fn trunc_to_i32s(self) -> [i32; LANES] {
             cast(self.simd.avx._mm256_cvttps_epi32(self.v))
+        }
+        #[inline(always)]
+        fn transpose8(rows: [Self; LANES]) -> [Self; LANES] {
+            let avx = rows[0].simd.avx;
+            let mut r = [avx._mm256_setzero_ps(); LANES];
+            // (Plain loops and no closures: either may be left as a call in a kernel.)
+            for (r, row) in r.iter_mut().zip(rows) {
+                *r = row.v;
+            }
+            // Rows interleaved in pairs (rows 2p and 2p + 1: lanes 0, 1, 4, 5 of each, then
+            // lanes 2, 3, 6, 7), those in pairs of pairs, then the halves exchanged: lane i of
+            // row j ends in lane j of row i.
+            let mut a = r;
+            for p in 0..LANES / 2 {
+                a[2 * p] = avx._mm256_unpacklo_ps(r[2 * p], r[2 * p + 1]);
+                a[2 * p + 1] = avx._mm256_unpackhi_ps(r[2 * p], r[2 * p + 1]);
+            }
+            let mut b = a;
+            for q in [0, 4] {
+                for h in 0..2 {
+                    let (x, y) = (a[q + h], a[q + h + 2]);
+                    b[q + 2 * h] = avx._mm256_shuffle_ps::<0x44>(x, y);
+                    b[q + 2 * h + 1] = avx._mm256_shuffle_ps::<0xee>(x, y);
+                }
+            }
+            let mut out = rows;
+            for k in 0..LANES / 2 {
+                out[k].v = avx._mm256_permute2f128_ps::<0x20>(b[k], b[k + 4]);
+                out[k + 4].v = avx._mm256_permute2f128_ps::<0x31>(b[k], b[k + 4]);
+            }
+            out
         }
         #[inline(always)]
         fn from_bytes(simd: V3, q: [u8; LANES]) -> Self {
@@ -1619,6 +1659,38 @@ mod tests {
                 assert_eq!(L::from_high_i4s(isa, e).to_array(), [f32::from(h); LANES]);
                 assert_eq!(L::from_low_i4s(isa, e).to_array(), l.map(f32::from));
             }
+        }
+        on::<f32x8>(());
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            on::<V3Lanes>(simd);
+        }
+    }
+
+    #[test]
+    fn transpose8_moves_lane_j_of_row_i_to_lane_i_of_row_j_on_every_kind_of_lanes() {
+        fn on<L: Lane>(isa: L::Isa) {
+            // Distinct bit patterns in every place, -0 and a NaN's payload among them: the
+            // transpose moves bits, so every one must arrive unchanged.
+            let bits = |i: usize, j: usize| 0x3f80_0000u32 + (i * LANES + j) as u32;
+            let mut m = [[0.0f32; LANES]; LANES];
+            for (i, row) in m.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = f32::from_bits(bits(i, j));
+                }
+            }
+            m[2][5] = -0.0;
+            m[6][1] = f32::from_bits(0x7fc0_1234);
+            let rows = m.map(|r| L::new(isa, r));
+            let t = L::transpose8(rows);
+            for (j, row) in t.iter().enumerate() {
+                let got = row.to_array().map(f32::to_bits);
+                let want: [u32; LANES] = std::array::from_fn(|i| m[i][j].to_bits());
+                assert_eq!(got, want, "row {j} of the transpose");
+            }
+            // Its own inverse.
+            let back = L::transpose8(t).map(|r| r.to_array().map(f32::to_bits));
+            assert_eq!(back, m.map(|r| r.map(f32::to_bits)));
         }
         on::<f32x8>(());
         #[cfg(target_arch = "x86_64")]

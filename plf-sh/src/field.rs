@@ -605,7 +605,8 @@ impl ShField {
         let form = self.form();
         scaled(basis, form.basis_scale());
         scaled(basis, form.leading_scale());
-        self.to_rgb_lanes(self.block_colour::<f32x8>(form, b, top, basis))
+        let mut values = vec![f32x8::ZERO; self.store.codebook.as_ref().map_or(0, |cb| cb.dim)];
+        self.to_rgb_lanes(self.block_colour::<f32x8>(form, b, top, basis, &mut values))
     }
 
     /// The lane blocks of the stored form.
@@ -673,7 +674,7 @@ impl ShField {
     /// worked out [`plf_core::lanes::AHEAD`] blocks earlier, so that their chain of square
     /// roots and divisions overlaps an earlier block's sums), the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
-    /// in the plan's space, `colour(b, top, basis)` (the basis times `basis_scale` where the
+    /// in the plan's space, `colour(b, top, basis, values)` (the basis times `basis_scale` where the
     /// form asks for one: [`Form::basis_scale`]), then the conversion to RGB. `colour`
     /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
     /// that every form gets its own instance of this loop and of the driver with nothing of the
@@ -698,29 +699,30 @@ impl ShField {
         out: &mut [[f32; 3]],
     ) -> Result<()>
     where
-        C: Fn(usize, usize, &[L]) -> [L; 3],
+        C: Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
     {
         /// The block kernel of order `top`, with (top + 1)^2 = `N` basis values.
         #[cfg_attr(not(plf_unoptimized), inline(always))]
         fn fixed<L: ShLane, const N: usize>(
-            colour: &impl Fn(usize, usize, &[L]) -> [L; 3],
+            colour: &impl Fn(usize, usize, &[L], &mut [L]) -> [L; 3],
             [scale, leading]: [Option<f32>; 2],
             top: usize,
             b: usize,
             dir: [L; 3],
+            values: &mut [L],
         ) -> [L; 3] {
             let zero = L::zero(dir[0].isa());
             let mut basis = [zero; N];
             closed_form_scaled(top, dir, &mut basis, leading.map_or(1.0, f64::from));
             scaled(&mut basis, scale);
-            colour(b, top, &basis)
+            colour(b, top, &basis, values)
         }
         let scales = [basis_scale, leading_scale];
         let n = self.point_count();
         self.with_lane_buffer(
             isa,
             #[inline(always)]
-            |buf: &mut [L], wide: &mut [f32x8]| {
+            |buf: &mut [L], wide: &mut [f32x8], values: &mut [L]| {
                 for_each_view_block_ahead_on(
                     isa,
                     cloud,
@@ -736,11 +738,11 @@ impl ShField {
                         let top = usize::from(self.block_orders[b]);
                         let dir = [v.x, v.y, v.z];
                         let c = match top {
-                            0 => fixed::<L, 1>(&colour, scales, 0, b, dir),
-                            1 => fixed::<L, 4>(&colour, scales, 1, b, dir),
-                            2 => fixed::<L, 9>(&colour, scales, 2, b, dir),
-                            3 => fixed::<L, 16>(&colour, scales, 3, b, dir),
-                            4 => fixed::<L, 25>(&colour, scales, 4, b, dir),
+                            0 => fixed::<L, 1>(&colour, scales, 0, b, dir, values),
+                            1 => fixed::<L, 4>(&colour, scales, 1, b, dir, values),
+                            2 => fixed::<L, 9>(&colour, scales, 2, b, dir, values),
+                            3 => fixed::<L, 16>(&colour, scales, 3, b, dir, values),
+                            4 => fixed::<L, 25>(&colour, scales, 4, b, dir, values),
                             _ => {
                                 // Above the closed forms, the recurrence on the portable lanes
                                 // (the same operations, so the same bits), its values moved over.
@@ -753,7 +755,7 @@ impl ShField {
                                 }
                                 scaled(basis, basis_scale);
                                 scaled(basis, leading_scale);
-                                colour(b, top, basis)
+                                colour(b, top, basis, values)
                             }
                         };
                         self.to_rgb_lanes(c)
@@ -764,10 +766,20 @@ impl ShField {
     }
 
     /// The colour (plan space) of block `b`, whose basis up to its order `top` is `basis`,
-    /// from the coefficients in `form`.
+    /// from the coefficients in `form`; `values` is room for a codebook form's entries as
+    /// lanes (its `dim` of them, [`ShField::with_lane_buffer`]).
+    ///
+    /// # Panics
+    /// When `values` is shorter than a codebook form's `dim`.
     #[cfg_attr(not(plf_unoptimized), inline(always))]
-    fn block_colour<L: ShLane>(&self, form: Form<'_>, b: usize, top: usize, basis: &[L]) -> [L; 3] {
-        let n = basis.len();
+    fn block_colour<L: ShLane>(
+        &self,
+        form: Form<'_>,
+        b: usize,
+        top: usize,
+        basis: &[L],
+        values: &mut [L],
+    ) -> [L; 3] {
         let st = self.stride();
         let isa = basis[0].isa();
         // The block this batch will read STREAM_AHEAD blocks on, on its way.
@@ -818,22 +830,17 @@ impl ShField {
                     let at = usize::from(i) * cb.dim;
                     *entry = &cb.entries[at..at + cb.dim];
                 }
-                let mut from = 0;
-                for (c, &count) in self.counts.iter().enumerate() {
-                    // Band 0 as (q - z) step, the bands above it from the points' entries.
-                    let step = L::from_wide(isa, self.store.dc_step_lanes(c));
-                    let dc = (L::from_u16s(isa, dc[b * 3 + c]) - L::splat(isa, 32767.0)) * step;
-                    colour[c] = channel_dot(
-                        count.min(n),
-                        basis,
-                        #[inline(always)]
-                        |k| match k {
-                            0 => dc,
-                            k => entry_lanes::<L>(isa, &entries, from + k - 1),
-                        },
-                    );
-                    from += count - 1;
+                let values = &mut values[..cb.dim];
+                if cb.dim >= LANES {
+                    // Eight values at a time: eight loads and a transpose, not 64 loads and
+                    // inserts.
+                    transposed_entries(isa, &entries, values);
+                } else {
+                    for (at, v) in values.iter_mut().enumerate() {
+                        *v = entry_lanes::<L>(isa, &entries, at);
+                    }
                 }
+                colour = self.codebook_block(b, basis, dc, values);
             }
             Form::Bytes(codes) => {
                 colour = self.coded_block::<L, _, 1>(
@@ -863,6 +870,48 @@ impl ShField {
                 );
             }
             Form::Pairs(codes) => colour = paired_block(b, top, basis, codes),
+        }
+        colour
+    }
+
+    /// [`ShField::block_colour`] of a codebook form: band 0 of block `b` from its codes `dc`,
+    /// the bands above it from its points' entries as lanes (`values`, value `at` of the
+    /// eight entries in `values[at]`).
+    #[cfg_attr(not(plf_unoptimized), inline(always))]
+    fn codebook_block<L: ShLane>(
+        &self,
+        b: usize,
+        basis: &[L],
+        dc: &[[u16; LANES]],
+        values: &[L],
+    ) -> [L; 3] {
+        let (n, isa) = (basis.len(), basis[0].isa());
+        let mut colour = [L::zero(isa); 3];
+        let mut from = 0;
+        for (c, &count) in self.counts.iter().enumerate() {
+            // Band 0 as (q - z) step, the bands above it from the points' entries.
+            let step = L::from_wide(isa, self.store.dc_step_lanes(c));
+            let dc = (L::from_u16s(isa, dc[b * 3 + c]) - L::splat(isa, 32767.0)) * step;
+            let above = &values[from..from + count - 1];
+            // A channel holding the block's whole order reads `n` - 1 values above band 0
+            // (known to the compiler in an order's own kernel), as `dense_block`.
+            colour[c] = if count >= n {
+                let above = &above[..n - 1];
+                channel_dot(
+                    n,
+                    basis,
+                    #[inline(always)]
+                    |k| if k == 0 { dc } else { above[k - 1] },
+                )
+            } else {
+                channel_dot(
+                    count,
+                    basis,
+                    #[inline(always)]
+                    |k| if k == 0 { dc } else { above[k - 1] },
+                )
+            };
+            from += count - 1;
         }
         colour
     }
@@ -1028,36 +1077,61 @@ impl ShField {
         }
     }
 
-    /// Room for the basis values of the largest order as lanes `L`, and for them on the
-    /// portable lanes (the recurrence's, above the closed forms).
+    /// Room for the basis values of the largest order as lanes `L`, for them on the portable
+    /// lanes (the recurrence's, above the closed forms), and for a block's codebook entries
+    /// as lanes (a codebook form's `dim` values; none for the other forms): made once a batch,
+    /// so that no block's kernel fills its own.
     #[inline(always)]
     fn with_lane_buffer<L: Lane, R>(
         &self,
         isa: L::Isa,
-        f: impl FnOnce(&mut [L], &mut [f32x8]) -> R,
+        f: impl FnOnce(&mut [L], &mut [f32x8], &mut [L]) -> R,
     ) -> R {
         let n = sh_count(self.max_order);
+        // (No allocation for the forms without a codebook: an empty `Vec` holds none.)
+        let mut values = vec![L::zero(isa); self.store.codebook.as_ref().map_or(0, |cb| cb.dim)];
         if self.max_order <= CLOSED_FORM_MAX_ORDER {
             // Every block's basis is in closed form, on the kernel's own stack.
-            f(&mut [], &mut [])
+            f(&mut [], &mut [], &mut values)
         } else if n <= STACK_LANE_BASIS {
             let mut stack = [L::zero(isa); STACK_LANE_BASIS];
             let mut wide = [f32x8::ZERO; STACK_LANE_BASIS];
-            f(&mut stack, &mut wide)
+            f(&mut stack, &mut wide, &mut values)
         } else {
             let mut heap = vec![L::zero(isa); n];
             let mut wide = vec![f32x8::ZERO; n];
-            f(&mut heap, &mut wide)
+            f(&mut heap, &mut wide, &mut values)
         }
     }
 }
 
-/// One channel's dot product of its `count` coefficients (`coef(k)`, `T` is `f32` for the
-/// scalar path, one lane of each coefficient, or `f32x8` for a whole block) with basis values,
-/// summed over two independent accumulators (even and odd k) so the additions are not one
-/// dependent chain, each started by its first product (not a zero it is added to, which cost
-/// two additions a channel). The scalar and the lane path add in the same order, so they agree
-/// bit for bit.
+/// Every value of the lanes' codebook entries (`entries`, each `out.len()` values, at least
+/// [`LANES`]) as lanes into `out` (value `at` into `out[at]`, as [`entry_lanes`] gives it): for
+/// each eight values of the entries, eight whole-vector loads (one an entry) and a
+/// [`Lane::transpose8`]; the last eight overlap the eight before where the length is not a
+/// multiple of eight, and write the same values again.
+///
+/// # Panics
+/// When an entry is shorter than `out` or `out` shorter than eight, which the codebook batch
+/// never asks for.
+#[inline(always)]
+fn transposed_entries<L: ShLane>(isa: L::Isa, entries: &[&[f32]; LANES], out: &mut [L]) {
+    let dim = out.len();
+    let mut at = 0;
+    while at < dim {
+        let from = at.min(dim - LANES);
+        let mut rows = [L::zero(isa); LANES];
+        for (row, entry) in rows.iter_mut().zip(entries) {
+            let values = entry[from..from + LANES]
+                .first_chunk::<LANES>()
+                .expect("a slice of eight values");
+            *row = L::new(isa, *values);
+        }
+        out[from..from + LANES].copy_from_slice(&L::transpose8(rows));
+        at = from + LANES;
+    }
+}
+
 /// Value `at` of each lane's codebook entry (`entries`, of one length) as lanes. A plain loop:
 /// the `std::array::from_fn` it replaces was left as a call per lane, compiled without the
 /// kernel's instructions, and indexed the whole table (a check per lane; `BENCHMARKS.md`,
@@ -1074,6 +1148,12 @@ fn entry_lanes<L: ShLane>(isa: L::Isa, entries: &[&[f32]; LANES], at: usize) -> 
     L::new(isa, v)
 }
 
+/// One channel's dot product of its `count` coefficients (`coef(k)`, `T` is `f32` for the
+/// scalar path, one lane of each coefficient, or `f32x8` for a whole block) with basis values,
+/// summed over two independent accumulators (even and odd k) so the additions are not one
+/// dependent chain, each started by its first product (not a zero it is added to, which cost
+/// two additions a channel). The scalar and the lane path add in the same order, so they agree
+/// bit for bit.
 #[cfg_attr(not(plf_unoptimized), inline(always))]
 fn channel_dot<T: Arith>(count: usize, basis: &[T], coef: impl Fn(usize) -> T) -> T {
     let n = count.min(basis.len());
@@ -1308,7 +1388,9 @@ impl<const FORM: u8> Batch<'_, FORM> {
                 field.batch::<L, _>(
                     isa,
                     #[inline(always)]
-                    |b, top, basis: &[L]| field.block_colour($form, b, top, basis),
+                    |b, top, basis: &[L], values: &mut [L]| {
+                        field.block_colour($form, b, top, basis, values)
+                    },
                     $form.basis_scale(),
                     $form.leading_scale(),
                     cloud,
@@ -1498,6 +1580,9 @@ mod tests {
             [4, 2, 1],
             [5, 3, 0],
             [17, 8, 2],
+            // Fewer than eight values above band 0 a codebook entry (read lane by lane, not
+            // by a transpose).
+            [1, 0, 0],
         ];
         for (orders, form, adaptive) in cases.into_iter().flat_map(|o| {
             ShQuantize::ALL

@@ -563,12 +563,15 @@ impl Store {
         }
     }
 
-    /// The step of channel `c`'s band 0, as lanes.
+    /// The step of channel `c`'s band 0, as lanes. (Inlined: the batch kernels take it once
+    /// a channel and a block, and a call from one is compiled without its instructions.)
+    #[inline(always)]
     pub(crate) fn dc_step_lanes(&self, c: usize) -> f32x8 {
         self.step_lanes[self.dc_slot(c)]
     }
 
     /// The step slot of channel `c`'s band 0.
+    #[inline(always)]
     fn dc_slot(&self, c: usize) -> usize {
         let first: usize = self.counts[..c].iter().sum();
         self.slots[first]
