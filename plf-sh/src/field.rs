@@ -674,9 +674,11 @@ impl ShField {
     /// worked out [`plf_core::lanes::AHEAD`] blocks earlier, so that their chain of square
     /// roots and divisions overlaps an earlier block's sums), the basis up to the
     /// block's largest order (no band above it: its points hold zeros there), then its colour
-    /// in the plan's space, `colour(b, top, basis, values)` (the basis times `basis_scale` where the
-    /// form asks for one: [`Form::basis_scale`]), then the conversion to RGB. `colour`
-    /// is [`ShField::block_colour`] with the form fixed, a closure type of its own per form, so
+    /// in the plan's space, `colour(b, top, basis, values)` (the basis times `basis_scale`
+    /// where the form asks for one: [`Form::basis_scale`]; `values` the room for a codebook's
+    /// entries that [`ShField::with_lane_buffer`] makes once a batch), then the conversion to
+    /// RGB. `colour` is [`ShField::block_colour`] with the form fixed, a closure type of its
+    /// own per form, so
     /// that every form gets its own instance of this loop and of the driver with nothing of the
     /// others in it (a form passed as a value made one instance that tested it in every block).
     /// Blocks of order 4 or less take a copy of the kernel made for their order (the basis in
